@@ -1,0 +1,3 @@
+from armnet.cli import main
+
+raise SystemExit(main())
