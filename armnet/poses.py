@@ -66,3 +66,22 @@ class BodyMotion:
 
     def __len__(self) -> int:
         return len(self.t)
+
+
+@dataclass
+class SensorTrack:
+    """What a tracker sees: per-station sensor poses in the FASTRAK transmitter frame (+X forward, +Y right,
+    +Z down; metres), sampled at times ``t`` (N,) seconds. ``buttons`` holds the stylus/3D-mouse button state
+    (N,) int per station where there is one. Emulator, takes and virtual sensors all exchange this."""
+
+    t: np.ndarray
+    stations: dict[int, Poses]
+    buttons: dict[int, np.ndarray] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def index_at(self, time_s: float) -> int:
+        """Index of the latest sample at or before ``time_s`` (clamped to the track)."""
+        i = int(np.searchsorted(self.t, time_s, side="right")) - 1
+        return min(max(i, 0), len(self.t) - 1)
