@@ -1,0 +1,537 @@
+"""Capture takes: the raw FASTRAK stream with the calibration and labels that interpret it.
+
+A take is a directory ``NAME.take/`` (schema ``armnet-take`` version 1, documented in ``docs/takes.md``):
+
+- ``header.json`` — written once, atomically, before any sample: schema, labels, device settings (units, output
+  lists), the station -> body-part map, the calibration and the numpy dtype of the rows.
+- ``records.bin`` — a 16-byte file header (``RECORDS_MAGIC``, version, row size) and then fixed-size little-endian
+  rows (``RECORD_DTYPE``), one per tracker record, appended and flushed (flush + fsync) at least every
+  ``flush_interval_s``. Each row carries a sync word, a sequence number and a CRC32 of its other bytes.
+- ``end.json`` — written atomically by ``close()``: the row count. Its absence means the writer never closed
+  (crash, kill); the take still opens with everything up to the last flush.
+
+Raw samples are stored in device units (positions in the header's ``units``, angles in degrees); features and
+metres are derived at read time, so a new arm specification can be applied to old takes.
+
+Reading policy: a partial final row, or a run of bad rows reaching the end of an unclosed take, is a torn tail from
+a crash and is dropped (counted in ``Take.dropped_tail_rows``). A bad row followed by good rows is corruption: by
+default ``open_take`` raises ``TakeError`` naming the file and the row; ``on_corrupt="skip"`` drops such rows with
+a warning and counts them in ``Take.skipped_rows``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+import threading
+import time
+import warnings
+import zlib
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import numpy as np
+
+SCHEMA = "armnet-take"
+SCHEMA_VERSION = 1
+HEADER_FILE = "header.json"
+RECORDS_FILE = "records.bin"
+END_FILE = "end.json"
+TAKE_SUFFIX = ".take"
+
+RECORDS_MAGIC = b"ARMNETRB"  # records.bin file header: magic, u4 version, u4 row size
+RECORDS_FILE_HEADER = struct.Struct("<8sII")
+ROW_SYNC = 0xA55A  # first two bytes of every row
+
+# field presence bits in a row's ``fields``
+HAS_POS, HAS_EULER, HAS_QUAT, HAS_STYLUS, HAS_DEVICE_TIME = 1, 2, 4, 8, 16
+
+RECORD_DTYPE = np.dtype(
+    [
+        ("sync", "<u2"),  # ROW_SYNC
+        ("station", "u1"),  # 1..4
+        ("status", "u1"),  # ASCII code of the record's status character
+        ("fields", "u1"),  # HAS_* bits: which of the value columns were in the record
+        ("reserved", "u1"),  # 0
+        ("seq", "<u4"),  # row index in the file, from 0
+        ("arrival_s", "<f8"),  # host clock when the record was complete, seconds (time.time() epoch or relative)
+        ("device_s", "<f8"),  # device timestamp, seconds; NaN when the device sends none (FASTRAK)
+        ("pos", "<f8", (3,)),  # item 2/52: x, y, z in header units (cm or in); NaN if absent
+        ("euler_deg", "<f8", (3,)),  # item 4/54: azimuth, elevation, roll, degrees; NaN if absent
+        ("quat", "<f8", (4,)),  # item 11/61: q0 (scalar), q1, q2, q3; NaN if absent
+        ("stylus", "<i2"),  # item 16/66: 0/1; -1 if absent
+        ("crc32", "<u4"),  # zlib.crc32 of all the row's preceding bytes
+    ]
+)
+assert RECORD_DTYPE.itemsize == 112
+
+# output-list item code -> (row column, presence bit). Items 0 (space) and 1 (CRLF) are formatting only.
+ITEM_COLUMNS: dict[int, tuple[str, int]] = {
+    2: ("pos", HAS_POS),
+    52: ("pos", HAS_POS),
+    4: ("euler_deg", HAS_EULER),
+    54: ("euler_deg", HAS_EULER),
+    11: ("quat", HAS_QUAT),
+    61: ("quat", HAS_QUAT),
+    16: ("stylus", HAS_STYLUS),
+    66: ("stylus", HAS_STYLUS),
+}
+FORMAT_ITEMS = (0, 1)
+UNITS_TO_M = {"cm": 0.01, "in": 0.0254, "m": 1.0}
+
+
+class TakeError(ValueError):
+    """A take that cannot be read or written as asked; the message names the file and the problem."""
+
+
+@dataclass
+class TakeLabels:
+    """What a take is: thesis naming ``<user>-<task>-<run>`` (e.g. ``B-rot-3``), plus session and free notes."""
+
+    user: str
+    task: str
+    run: int
+    session: int = 1
+    notes: str = ""
+
+    @property
+    def name(self) -> str:
+        return f"{self.user}-{self.task}-{self.run}"
+
+    @classmethod
+    def from_name(cls, name: str, session: int = 1, notes: str = "") -> "TakeLabels":
+        """Parse ``B-rot-3`` (a ``.take`` suffix is ignored)."""
+        stem = name[: -len(TAKE_SUFFIX)] if name.endswith(TAKE_SUFFIX) else name
+        parts = stem.rsplit("-", 2)
+        if len(parts) != 3 or not parts[0] or not parts[1] or not parts[2].isdigit():
+            raise TakeError(f"take name {name!r} is not <user>-<task>-<run>, e.g. B-rot-3")
+        return cls(parts[0], parts[1], int(parts[2]), session, notes)
+
+    def to_dict(self) -> dict:
+        return {"user": self.user, "task": self.task, "run": self.run, "session": self.session, "notes": self.notes}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "TakeLabels":
+        return cls(str(d["user"]), str(d["task"]), int(d["run"]), int(d.get("session", 1)), str(d.get("notes", "")))
+
+
+# ---------------------------------------------------------------------------------------------------- writing
+
+
+def _atomic_write_json(path: Path, obj: dict) -> None:
+    """Write JSON to ``path`` via a temporary file, fsync and ``os.replace`` (never a half-written file)."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(obj, f, indent=2, sort_keys=False, allow_nan=False)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _normalise_output_lists(output_list, stations: Iterable[int]) -> dict[str, list[int]]:
+    """One output list per station (a single list applies to all); checks every item is storable."""
+    stations = list(stations)
+    if isinstance(output_list, Mapping):
+        lists = {int(k): list(v) for k, v in output_list.items()}
+    else:
+        lists = {s: list(output_list) for s in stations}
+    for st, items in lists.items():
+        seen: dict[str, int] = {}
+        for code in items:
+            code = int(code)
+            if code in FORMAT_ITEMS:
+                continue
+            if code not in ITEM_COLUMNS:
+                raise TakeError(f"output list of station {st}: item {code} cannot be stored in a take "
+                                f"(supported: {sorted(ITEM_COLUMNS)} and formatting items 0, 1)")
+            column = ITEM_COLUMNS[code][0]
+            if column in seen:
+                raise TakeError(f"output list of station {st}: items {seen[column]} and {code} both give {column}")
+            seen[column] = code
+    return {str(k): [int(c) for c in v] for k, v in sorted(lists.items())}
+
+
+def _calibration_dict(calibration) -> dict | None:
+    if calibration is None or isinstance(calibration, dict):
+        return calibration
+    return calibration.to_dict()
+
+
+def records_to_rows(records: Iterable, first_seq: int = 0) -> np.ndarray:
+    """Codec ``Record`` objects (``station``, ``status``, ``values`` {item: floats}, ``arrival_s``, optional
+    ``device_s``) as checksummed rows of ``RECORD_DTYPE``."""
+    records = list(records)
+    rows = np.zeros(len(records), dtype=RECORD_DTYPE)
+    rows["sync"] = ROW_SYNC
+    rows["seq"] = np.arange(first_seq, first_seq + len(records), dtype=np.uint32)
+    for col in ("device_s", "pos", "euler_deg", "quat"):
+        rows[col] = np.nan
+    rows["stylus"] = -1
+    for i, rec in enumerate(records):
+        row = rows[i]
+        station = int(rec.station)
+        if not 1 <= station <= 255:
+            raise TakeError(f"record {i}: station {station} out of range")
+        status = rec.status if isinstance(rec.status, str) else chr(int(rec.status))
+        if len(status) != 1:
+            raise TakeError(f"record {i}: status {status!r} is not one character")
+        row["station"] = station
+        row["status"] = ord(status)
+        row["arrival_s"] = float(rec.arrival_s)
+        fields = 0
+        device_s = getattr(rec, "device_s", None)
+        if device_s is not None and not math.isnan(float(device_s)):
+            row["device_s"] = float(device_s)
+            fields |= HAS_DEVICE_TIME
+        for code, value in rec.values.items():
+            code = int(code)
+            if code in FORMAT_ITEMS:
+                continue
+            if code not in ITEM_COLUMNS:
+                raise TakeError(f"record {i} (station {station}): item {code} cannot be stored in a take")
+            column, bit = ITEM_COLUMNS[code]
+            value = np.atleast_1d(np.asarray(value, dtype=float))
+            if column == "stylus":
+                row["stylus"] = int(round(float(value[0])))
+            else:
+                if value.shape != rows.dtype[column].shape:
+                    raise TakeError(f"record {i} (station {station}): item {code} has {value.size} values, "
+                                    f"expected {rows.dtype[column].shape[0]}")
+                row[column] = value
+            fields |= bit
+        row["fields"] = fields
+    _stamp_crc(rows)
+    return rows
+
+
+def _stamp_crc(rows: np.ndarray) -> None:
+    body = RECORD_DTYPE.itemsize - 4
+    raw = rows.view(np.uint8).reshape(len(rows), RECORD_DTYPE.itemsize)
+    rows["crc32"] = [zlib.crc32(raw[i, :body].tobytes()) for i in range(len(rows))]
+
+
+def _row_crc_ok(raw: np.ndarray) -> np.ndarray:
+    """Per row of raw bytes (N, itemsize): sync word right and CRC32 matching."""
+    body = RECORD_DTYPE.itemsize - 4
+    n = len(raw)
+    ok = np.zeros(n, dtype=bool)
+    stored = raw[:, body:].copy().view("<u4").reshape(n)
+    sync = raw[:, :2].copy().view("<u2").reshape(n)
+    for i in range(n):
+        ok[i] = sync[i] == ROW_SYNC and zlib.crc32(raw[i, :body].tobytes()) == stored[i]
+    return ok
+
+
+class TakeWriter:
+    """Append-only, crash-safe writer of one take directory.
+
+    ``append(records)`` may be called from any thread. Rows are flushed to disk (flush + fsync) whenever
+    ``flush_interval_s`` has passed since the last flush — checked at each ``append`` and by a background timer —
+    and on ``close()``. After a crash the take opens with every row up to the last flush.
+    """
+
+    def __init__(self, path, *, labels: TakeLabels | Mapping, stations: Mapping[int, str], units: str = "cm",
+                 output_list: Mapping[int, list[int]] | list[int] = (2, 4, 1), calibration=None, source: str = "",
+                 extra: Mapping | None = None, flush_interval_s: float = 0.5):
+        if units not in UNITS_TO_M:
+            raise TakeError(f"units {units!r}: expected one of {sorted(UNITS_TO_M)}")
+        if not 0 < flush_interval_s <= 1.0:
+            raise TakeError(f"flush_interval_s must be in (0, 1] s, got {flush_interval_s}")
+        self.path = Path(path)
+        labels = labels if isinstance(labels, TakeLabels) else TakeLabels.from_dict(labels)
+        stations = {int(k): str(v) for k, v in stations.items()}
+        self.header = {
+            "schema": SCHEMA,
+            "version": SCHEMA_VERSION,
+            "name": labels.name,
+            "labels": labels.to_dict(),
+            "created_utc": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
+            "source": source,
+            "device": {"units": units, "angles": "deg", "output_list": _normalise_output_lists(output_list, stations)},
+            "stations": {str(k): v for k, v in sorted(stations.items())},
+            "calibration": _calibration_dict(calibration),
+            "records": {"file": RECORDS_FILE, "offset": RECORDS_FILE_HEADER.size,
+                        "row_bytes": RECORD_DTYPE.itemsize, "dtype": _dtype_descr()},
+            "extra": dict(extra or {}),
+        }
+        self.path.mkdir(parents=True, exist_ok=False)  # never overwrite a recorded take
+        _atomic_write_json(self.path / HEADER_FILE, self.header)
+        self._file = open(self.path / RECORDS_FILE, "xb", buffering=1 << 16)
+        self._file.write(RECORDS_FILE_HEADER.pack(RECORDS_MAGIC, SCHEMA_VERSION, RECORD_DTYPE.itemsize))
+        self._lock = threading.Lock()
+        self._rows = 0
+        self._flushed_rows = 0
+        self._flush_interval = float(flush_interval_s)
+        self._last_flush = time.monotonic()
+        self._flush_locked()
+        self._closed = False
+        self._stop = threading.Event()
+        self._timer = threading.Thread(target=self._flush_loop, name=f"take-flush:{self.path.name}", daemon=True)
+        self._timer.start()
+
+    @property
+    def rows_written(self) -> int:
+        return self._rows
+
+    @property
+    def rows_flushed(self) -> int:
+        """Rows known to be on disk (fsynced)."""
+        return self._flushed_rows
+
+    def append(self, records: Iterable) -> int:
+        """Append codec records; returns the number of rows in the take so far."""
+        with self._lock:
+            if self._closed:
+                raise TakeError(f"{self.path}: append after close")
+            rows = records_to_rows(records, first_seq=self._rows)
+            self._file.write(rows.tobytes())
+            self._rows += len(rows)
+            if time.monotonic() - self._last_flush >= self._flush_interval:
+                self._flush_locked()
+            return self._rows
+
+    def flush(self) -> None:
+        with self._lock:
+            if not self._closed:
+                self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._flushed_rows = self._rows
+        self._last_flush = time.monotonic()
+
+    def _flush_loop(self) -> None:
+        while not self._stop.wait(self._flush_interval / 2):
+            with self._lock:
+                if self._closed:
+                    return
+                if self._flushed_rows != self._rows and time.monotonic() - self._last_flush >= self._flush_interval:
+                    self._flush_locked()
+
+    def close(self) -> None:
+        """Flush everything and mark the take complete (``end.json``). Idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._flush_locked()
+            self._file.close()
+            self._closed = True
+        self._stop.set()
+        if self._timer is not threading.current_thread():
+            self._timer.join(timeout=2.0)
+        _atomic_write_json(self.path / END_FILE, {
+            "rows": self._rows, "closed_utc": datetime.now(timezone.utc).isoformat(timespec="milliseconds")})
+
+    def __enter__(self) -> "TakeWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _dtype_descr() -> list:
+    """``RECORD_DTYPE`` as JSON: ``np.dtype([tuple(f) for f in descr])`` rebuilds it."""
+    out = []
+    for name in RECORD_DTYPE.names:
+        dt, _ = RECORD_DTYPE.fields[name]
+        if dt.subdtype:
+            out.append([name, dt.subdtype[0].str, list(dt.subdtype[1])])
+        else:
+            out.append([name, dt.str])
+    return out
+
+
+def dtype_from_header(header: Mapping) -> np.dtype:
+    """The row dtype a header declares (plain numpy: ``np.fromfile(records.bin, dtype, offset=...)``)."""
+    return np.dtype([tuple(f[:2]) + ((tuple(f[2]),) if len(f) > 2 else ()) for f in header["records"]["dtype"]])
+
+
+# ---------------------------------------------------------------------------------------------------- reading
+
+
+@dataclass
+class Take:
+    """One take read back: ``header`` (dict), ``rows`` (structured array of ``RECORD_DTYPE``, in file order)."""
+
+    path: Path
+    header: dict
+    rows: np.ndarray
+    complete: bool
+    dropped_tail_rows: int = 0
+    dropped_tail_bytes: int = 0
+    skipped_rows: list[int] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    @property
+    def name(self) -> str:
+        return self.header["name"]
+
+    @property
+    def labels(self) -> TakeLabels:
+        return TakeLabels.from_dict(self.header["labels"])
+
+    @property
+    def units(self) -> str:
+        return self.header["device"]["units"]
+
+    @property
+    def stations(self) -> dict[int, str]:
+        """Station number -> body part."""
+        return {int(k): v for k, v in self.header["stations"].items()}
+
+    def output_list(self, station: int) -> list[int]:
+        return list(self.header["device"]["output_list"][str(station)])
+
+    def station_rows(self, station: int) -> np.ndarray:
+        return self.rows[self.rows["station"] == station]
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat columns (``pos_x`` … ``quat_3``) for ``pandas.DataFrame(take.columns())``."""
+        out: dict[str, np.ndarray] = {}
+        for name in RECORD_DTYPE.names:
+            col = self.rows[name]
+            if col.ndim == 1:
+                out[name] = col
+            else:
+                suffixes = "xyz" if name == "pos" else range(col.shape[1])
+                for j, s in enumerate(suffixes):
+                    out[f"{name}_{s}"] = col[:, j]
+        return out
+
+    def to_records(self) -> list:
+        """The rows as ``armnet.fastrak.codec.Record`` objects, item codes as in the header's output lists."""
+        from armnet.fastrak.codec import Record
+
+        lists = {int(k): v for k, v in self.header["device"]["output_list"].items()}
+        out = []
+        for row in self.rows:
+            station = int(row["station"])
+            values: dict[int, tuple[float, ...]] = {}
+            for code in lists.get(station, []):
+                if code in FORMAT_ITEMS:
+                    continue
+                column, bit = ITEM_COLUMNS[code]
+                if row["fields"] & bit:
+                    values[code] = (float(row["stylus"]),) if column == "stylus" else tuple(
+                        float(v) for v in row[column])
+            out.append(Record(station=station, status=chr(int(row["status"])), values=values,
+                              arrival_s=float(row["arrival_s"])))
+        return out
+
+
+def _read_json(path: Path, what: str) -> dict:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise TakeError(f"{path}: missing ({what})") from None
+    except UnicodeDecodeError:
+        raise TakeError(f"{path}: not UTF-8 text, so not a take {what}") from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise TakeError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}); truncated or foreign?") from None
+    if not isinstance(obj, dict):
+        raise TakeError(f"{path}: expected a JSON object for the {what}")
+    return obj
+
+
+def read_header(path) -> dict:
+    """Read and check a take's ``header.json``: schema name, version and the fields readers rely on."""
+    path = Path(path)
+    if not path.is_dir():
+        raise TakeError(f"{path}: not a take directory (a take is a folder NAME{TAKE_SUFFIX} with {HEADER_FILE})")
+    hpath = path / HEADER_FILE
+    header = _read_json(hpath, "take header")
+    if header.get("schema") != SCHEMA:
+        raise TakeError(f"{hpath}: schema {header.get('schema')!r}, not {SCHEMA!r}: a foreign file")
+    version = header.get("version")
+    if not isinstance(version, int) or version < 1:
+        raise TakeError(f"{hpath}: bad schema version {version!r}")
+    if version > SCHEMA_VERSION:
+        raise TakeError(f"{hpath}: schema version {version} is newer than this armnet reads ({SCHEMA_VERSION})")
+    for key in ("name", "labels", "device", "stations", "records"):
+        if key not in header:
+            raise TakeError(f"{hpath}: missing field {key!r}")
+    if header["records"].get("row_bytes") != RECORD_DTYPE.itemsize:
+        raise TakeError(f"{hpath}: rows of {header['records'].get('row_bytes')} bytes, expected "
+                        f"{RECORD_DTYPE.itemsize}")
+    if header["device"].get("units") not in UNITS_TO_M:
+        raise TakeError(f"{hpath}: unknown units {header['device'].get('units')!r}")
+    return header
+
+
+def open_take(path, on_corrupt: str = "raise") -> Take:
+    """Read a take directory. See the module docstring for the torn-tail and corruption policy."""
+    if on_corrupt not in ("raise", "skip"):
+        raise ValueError(f"on_corrupt must be 'raise' or 'skip', got {on_corrupt!r}")
+    path = Path(path)
+    header = read_header(path)
+    end_path = path / END_FILE
+    end = _read_json(end_path, "end marker") if end_path.exists() else None
+    complete = end is not None
+    rpath = path / RECORDS_FILE
+    try:
+        data = rpath.read_bytes()
+    except FileNotFoundError:
+        if complete:
+            raise TakeError(f"{rpath}: missing, but {END_FILE} says the take was closed") from None
+        return Take(path, header, np.zeros(0, RECORD_DTYPE), complete=False)
+    fh = RECORDS_FILE_HEADER.size
+    if len(data) < fh:
+        if complete:
+            raise TakeError(f"{rpath}: truncated file header ({len(data)} of {fh} bytes)")
+        return Take(path, header, np.zeros(0, RECORD_DTYPE), complete=False, dropped_tail_bytes=len(data))
+    magic, version, row_bytes = RECORDS_FILE_HEADER.unpack_from(data)
+    if magic != RECORDS_MAGIC:
+        raise TakeError(f"{rpath}: starts with {magic!r}, not {RECORDS_MAGIC!r}: not an armnet records file")
+    if version > SCHEMA_VERSION or row_bytes != RECORD_DTYPE.itemsize:
+        raise TakeError(f"{rpath}: records version {version} with {row_bytes}-byte rows; this armnet reads "
+                        f"version <= {SCHEMA_VERSION} with {RECORD_DTYPE.itemsize}-byte rows")
+    body = len(data) - fh
+    n, tail = divmod(body, row_bytes)
+    raw = np.frombuffer(data, dtype=np.uint8, count=n * row_bytes, offset=fh).reshape(n, row_bytes)
+    ok = _row_crc_ok(raw)
+    rows = raw.copy().view(RECORD_DTYPE).reshape(n)
+    if n:
+        ok &= rows["seq"] == np.arange(n, dtype=np.uint32)
+    bad = np.flatnonzero(~ok)
+    last_good = int(np.flatnonzero(ok)[-1]) if ok.any() else -1
+    torn = bad[bad > last_good]  # bad rows running to the end of the file
+    inner = bad[bad < last_good]
+    if complete and (tail or len(torn)):
+        raise TakeError(f"{rpath}: the take was closed with {end.get('rows')} rows but the file ends in a torn "
+                        f"or corrupt row (row {last_good + 1}, {tail} stray bytes)")
+    if len(inner):
+        where = ", ".join(str(i) for i in inner[:5]) + (" …" if len(inner) > 5 else "")
+        if on_corrupt == "raise":
+            raise TakeError(f"{rpath}: corrupt row {inner[0]} (checksum, sync or sequence wrong; "
+                            f"{len(inner)} bad row(s): {where}); open with on_corrupt='skip' to drop them")
+        warnings.warn(f"{rpath}: skipped {len(inner)} corrupt row(s): {where}", stacklevel=2)
+    keep = ok.copy()
+    rows = rows[keep]
+    if complete and end.get("rows") != n:
+        raise TakeError(f"{rpath}: {n} rows, but {END_FILE} says {end.get('rows')}")
+    return Take(path, header, rows, complete, dropped_tail_rows=len(torn), dropped_tail_bytes=tail,
+                skipped_rows=[int(i) for i in inner])

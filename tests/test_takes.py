@@ -1,0 +1,247 @@
+"""Takes: round trip, crash safety (a real recorder killed with SIGKILL), and clear errors for bad files."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from armnet import takes
+from armnet.takes import TakeError, TakeLabels, TakeWriter, open_take
+
+try:
+    from armnet.fastrak.codec import Record
+except ImportError:  # the codec lands in parallel; the same fields
+    @dataclass
+    class Record:
+        station: int
+        status: str
+        values: dict = field(default_factory=dict)
+        arrival_s: float = 0.0
+
+STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
+
+
+def make_record(i: int) -> Record:
+    """Record number ``i`` of a deterministic stream (four stations in turn, list 2,4,11,1)."""
+    st = i % 4 + 1
+    q = np.array([1.0, 0.01 * (i % 7), -0.02 * (i % 5), 0.003 * i])
+    q /= np.linalg.norm(q)
+    return Record(station=st, status=" " if i % 11 else "x",
+                  values={2: (0.01 * i, -2.5 + 0.001 * i, 30.25), 4: (i % 360 - 180.0, 12.5, -0.75),
+                          11: tuple(q)}, arrival_s=1000.0 + i / 480.0)
+
+
+def write_take(path, n: int, **kw) -> None:
+    with TakeWriter(path, labels=TakeLabels.from_name("B-rot-3", session=1, notes="n"), stations=STATIONS,
+                    output_list=[2, 4, 11, 1], source="test", **kw) as w:
+        w.append(make_record(i) for i in range(n // 2))
+        w.append([make_record(i) for i in range(n // 2, n)])
+
+
+def test_round_trip_identical_samples(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 203)
+    take = open_take(p)
+    assert take.complete and len(take) == 203 and take.dropped_tail_rows == 0
+    assert take.name == "B-rot-3" and take.labels == TakeLabels("B", "rot", 3, 1, "n")
+    assert take.stations == STATIONS and take.units == "cm"
+    for i in (0, 1, 57, 202):
+        rec, row = make_record(i), take.rows[i]
+        assert row["station"] == rec.station and chr(row["status"]) == rec.status
+        assert row["arrival_s"] == rec.arrival_s and np.isnan(row["device_s"])
+        np.testing.assert_array_equal(row["pos"], rec.values[2])
+        np.testing.assert_array_equal(row["euler_deg"], rec.values[4])
+        np.testing.assert_array_equal(row["quat"], rec.values[11])
+        assert row["stylus"] == -1
+        assert row["fields"] == takes.HAS_POS | takes.HAS_EULER | takes.HAS_QUAT
+    assert np.array_equal(take.station_rows(3)["seq"], np.arange(2, 203, 4))
+
+
+def test_records_come_back_as_records(tmp_path):
+    pytest.importorskip("armnet.fastrak.codec")
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 9)
+    back = open_take(p).to_records()
+    for i, rec in enumerate(back):
+        want = make_record(i)
+        assert (rec.station, rec.status, rec.arrival_s) == (want.station, want.status, want.arrival_s)
+        assert rec.values == {k: tuple(float(x) for x in v) for k, v in want.values.items()}
+
+
+def test_readable_with_plain_numpy(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 20)
+    header = json.loads((p / "header.json").read_text())
+    dtype = takes.dtype_from_header(header)
+    rows = np.fromfile(p / "records.bin", dtype=dtype, offset=header["records"]["offset"])
+    assert dtype == takes.RECORD_DTYPE
+    np.testing.assert_array_equal(rows["pos"][:, 0], 0.01 * np.arange(20))
+    cols = open_take(p).columns()
+    np.testing.assert_array_equal(cols["pos_x"], rows["pos"][:, 0])
+    assert cols["quat_0"].shape == (20,)
+
+
+def test_stylus_and_device_time(tmp_path):
+    p = tmp_path / "A-rand-1.take"
+    rec = Record(station=1, status=" ", values={2: (1.0, 2.0, 3.0), 16: (1.0,)}, arrival_s=5.0)
+    rec.device_s = 4.25
+    with TakeWriter(p, labels={"user": "A", "task": "rand", "run": 1}, stations={1: "right_hand"},
+                    output_list={1: [2, 16, 1]}) as w:
+        w.append([rec])
+    row = open_take(p).rows[0]
+    assert row["stylus"] == 1 and row["device_s"] == 4.25 and np.isnan(row["quat"]).all()
+    assert row["fields"] == takes.HAS_POS | takes.HAS_STYLUS | takes.HAS_DEVICE_TIME
+
+
+def test_refuses_to_overwrite_and_bad_settings(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 4)
+    with pytest.raises(FileExistsError):
+        write_take(p, 4)
+    assert len(open_take(p)) == 4  # recorded data untouched
+    with pytest.raises(TakeError, match="item 5"):
+        TakeWriter(tmp_path / "x.take", labels=TakeLabels("A", "rot", 1), stations=STATIONS, output_list=[2, 5])
+    with pytest.raises(TakeError, match="units"):
+        TakeWriter(tmp_path / "y.take", labels=TakeLabels("A", "rot", 1), stations=STATIONS, units="ft")
+    with TakeWriter(tmp_path / "z.take", labels=TakeLabels("A", "rot", 1), stations=STATIONS) as w:
+        with pytest.raises(TakeError, match="item 7"):
+            w.append([Record(station=1, status=" ", values={7: (1.0, 0.0, 0.0)}, arrival_s=0.0)])
+
+
+def test_take_names_parse():
+    assert TakeLabels.from_name("H-highrot-1.take") == TakeLabels("H", "highrot", 1)
+    assert TakeLabels.from_name("all-rand-12").run == 12
+    for bad in ("B-rot", "B-rot-x", "rot-3", "-rot-3"):
+        with pytest.raises(TakeError):
+            TakeLabels.from_name(bad)
+
+
+# ------------------------------------------------------------------------------------------- crash safety
+
+RECORDER = textwrap.dedent("""
+    import sys, time
+    from dataclasses import dataclass, field
+    from armnet.takes import TakeWriter, TakeLabels
+
+    @dataclass
+    class Rec:
+        station: int
+        status: str
+        values: dict = field(default_factory=dict)
+        arrival_s: float = 0.0
+
+    w = TakeWriter(sys.argv[1], labels=TakeLabels("C", "rand", 2), stations={1: "torso", 2: "right_hand"},
+                   output_list=[2, 11, 1], flush_interval_s=0.2)
+    i, reported = 0, 0
+    while True:
+        w.append([Rec(i % 2 + 1, " ", {2: (i * 0.5, -i * 0.25, 7.0), 11: (1.0, 0.0, 0.0, 0.0)}, float(i))
+                  for i in range(i, i + 3)])
+        i += 3
+        if w.rows_flushed != reported:
+            reported = w.rows_flushed
+            print(reported, flush=True)
+        time.sleep(0.002)
+""")
+
+
+def test_kill_minus_9_keeps_everything_flushed(tmp_path):
+    p = tmp_path / "C-rand-2.take"
+    proc = subprocess.Popen([sys.executable, "-c", RECORDER, str(p)], stdout=subprocess.PIPE, text=True)
+    flushed = 0
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 2.0:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            flushed = int(line)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=5)
+    assert flushed > 100, "the recorder should have flushed several times in 2 s"
+    take = open_take(p)
+    assert not take.complete
+    assert len(take) >= flushed
+    seq = np.arange(len(take))
+    np.testing.assert_array_equal(take.rows["seq"], seq)
+    np.testing.assert_array_equal(take.rows["pos"][:, 0], seq * 0.5)
+    np.testing.assert_array_equal(take.rows["station"], seq % 2 + 1)
+
+
+def test_torn_last_row_is_dropped(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 10)
+    (p / "end.json").unlink()  # as after a crash
+    full = (p / "records.bin").read_bytes()
+    for cut in (1, 50, 111):
+        (p / "records.bin").write_bytes(full[:-cut])
+        take = open_take(p)
+        assert len(take) == 9 and take.dropped_tail_bytes == takes.RECORD_DTYPE.itemsize - cut
+        np.testing.assert_array_equal(take.rows["pos"][:, 0], 0.01 * np.arange(9))
+    # a whole last row garbled (zeros after a power cut) is dropped too
+    (p / "records.bin").write_bytes(full[:-40] + bytes(40))
+    assert len(open_take(p)) == 9 and open_take(p).dropped_tail_rows == 1
+
+
+def test_torn_row_in_a_closed_take_is_an_error(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 10)
+    data = (p / "records.bin").read_bytes()
+    (p / "records.bin").write_bytes(data[:-5])
+    with pytest.raises(TakeError, match="records.bin.*closed with 10 rows"):
+        open_take(p)
+
+
+def test_corrupt_middle_row_raises_or_is_skipped(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 10)
+    data = bytearray((p / "records.bin").read_bytes())
+    data[16 + 4 * 112 + 40] ^= 0x10  # flip one bit inside row 4's position
+    (p / "records.bin").write_bytes(bytes(data))
+    with pytest.raises(TakeError, match=r"records\.bin: corrupt row 4"):
+        open_take(p)
+    with pytest.warns(UserWarning, match="skipped 1 corrupt row"):
+        take = open_take(p, on_corrupt="skip")
+    assert take.skipped_rows == [4]
+    np.testing.assert_array_equal(take.rows["seq"], [0, 1, 2, 3, 5, 6, 7, 8, 9])
+
+
+def test_foreign_and_truncated_files_name_the_file(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    with pytest.raises(TakeError, match="not a take directory"):
+        open_take(p)
+    write_take(p, 3)
+    header = (p / "header.json").read_text()
+    (p / "header.json").write_text(header[: len(header) // 2])
+    with pytest.raises(TakeError, match=r"header\.json: not valid JSON"):
+        open_take(p)
+    (p / "header.json").write_text(json.dumps({"schema": "something-else", "version": 1}))
+    with pytest.raises(TakeError, match=r"header\.json: schema 'something-else'.*foreign"):
+        open_take(p)
+    newer = json.loads(header)
+    newer["version"] = 99
+    (p / "header.json").write_text(json.dumps(newer))
+    with pytest.raises(TakeError, match="schema version 99 is newer"):
+        open_take(p)
+    (p / "header.json").write_text(header)
+    (p / "header.json").write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(TakeError, match="not UTF-8"):
+        open_take(p)
+    (p / "header.json").write_text(header)
+    (p / "records.bin").write_bytes(b"PK\x03\x04" + bytes(200))
+    with pytest.raises(TakeError, match=r"records\.bin: starts with .*not an armnet records file"):
+        open_take(p)
+    (p / "records.bin").write_bytes(b"")
+    with pytest.raises(TakeError, match=r"records\.bin: truncated file header"):
+        open_take(p)
+    os.remove(p / "end.json")
+    assert len(open_take(p)) == 0  # a take killed before its first flush is empty, not an error
