@@ -1,0 +1,111 @@
+"""Motion-capture files as ArmNet motion: BVH -> :class:`armnet.poses.BodyMotion`, and the labelled file list.
+
+``load_bvh_body_motion`` keeps the BVH's own world axes, converted to metres. ``mocap_files`` lists the BVH files
+under a folder with labels parsed from their names (see the mocap folder's README):
+
+- Bandai Namco ``dataset-<1|2>_<content>_<style>_<NNN>.bvh``; performer groups are the styles that share a hips
+  offset (one actor each): dataset-2 {active, elderly, exhausted} and {masculine, normal}; all dataset-1 styles.
+- CMU ``<subject>_<trial>.bvh``; one performer per subject.
+Hold out whole performer groups, not frames, when measuring generalisation to new people.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from armnet.bvh import BvhMotion, forward_kinematics, read_bvh
+from armnet.poses import BodyMotion, Poses
+from armnet.skeletons import SIDES, RigMap, anatomical_offsets, rig_for
+
+_BANDAI = re.compile(r"^dataset-(?P<set>[12])_(?P<content>[a-z-]+)_(?P<style>[a-z]+)_(?P<take>\d+)$")
+_CMU = re.compile(r"^(?P<subject>\d+)_(?P<trial>\d+)$")
+_BANDAI2_GROUPS = {"active": "A", "elderly": "A", "exhausted": "A", "masculine": "B", "normal": "B"}
+
+
+@dataclass(frozen=True)
+class MocapLabels:
+    """What a mocap file holds: ``performer`` (group id, one actor), ``style``, ``content``, ``take`` number."""
+
+    source: str
+    performer: str
+    style: str
+    content: str
+    take: int
+
+    @property
+    def take_name(self) -> str:
+        """Thesis-style ``<user>-<task>-<run>`` (hyphens inside the parts become dots)."""
+        task = f"{self.content}.{self.style}" if self.style else self.content
+        return f"{self.performer}-{task.replace('-', '.')}-{self.take}"
+
+    def to_dict(self) -> dict:
+        return {"source": self.source, "performer": self.performer, "style": self.style,
+                "content": self.content, "take": self.take}
+
+
+@dataclass(frozen=True)
+class MocapFile:
+    path: Path
+    labels: MocapLabels
+
+
+def labels_from_name(path: str | Path) -> MocapLabels:
+    """Labels parsed from a BVH file name; unknown names get performer ``unknown`` and the stem as content."""
+    stem = Path(path).stem
+    m = _BANDAI.match(stem)
+    if m:
+        style = m["style"]
+        group = "1" if m["set"] == "1" else "2" + _BANDAI2_GROUPS.get(style, style)
+        return MocapLabels("bandai", f"bandai{group}", style, m["content"], int(m["take"]))
+    m = _CMU.match(stem)
+    if m:
+        return MocapLabels("cmu", f"cmu{int(m['subject'])}", "", f"trial{int(m['trial'])}", 1)
+    return MocapLabels("unknown", "unknown", "", stem.replace("_", "-") or "motion", 1)
+
+
+def mocap_files(root: str | Path) -> list[MocapFile]:
+    """Every ``*.bvh`` under ``root`` (recursively, sorted) with its labels."""
+    return [MocapFile(p, labels_from_name(p)) for p in sorted(Path(root).rglob("*.bvh"))]
+
+
+def body_motion_from_bvh(motion: BvhMotion, rig: RigMap | str | Path | None = None,
+                         skip_frames: int | None = None) -> BodyMotion:
+    """BodyMotion (BVH world axes, metres) from a parsed BVH; ``skip_frames`` overrides the rig's.
+
+    ``meta``: ``frames`` (kept BVH frame indices), ``rig``, ``unit_m``, ``path``, ``labels``, ``measurements``
+    (shoulder half width, upper arm, forearm in metres: medians over frames of the joint distances).
+    """
+    rig = rig_for(motion, rig)
+    skip = rig.skip_frames if skip_frames is None else skip_frames
+    if skip >= motion.n_frames:
+        raise ValueError(f"{motion.path}: skipping {skip} frames leaves none of {motion.n_frames}")
+    frames = np.arange(skip, motion.n_frames)
+    pos, rot = forward_kinematics(motion, rig.unit_m, frames)
+    consts = anatomical_offsets(motion, rig)
+    j = lambda role: motion.index(rig.joint(role))  # noqa: E731
+    shoulder = {s: pos[:, j(f"{s}_shoulder")] for s in SIDES}
+    elbow = {s: pos[:, j(f"{s}_elbow")] for s in SIDES}
+    wrist = {s: pos[:, j(f"{s}_wrist")] for s in SIDES}
+    hand = {s: Poses(wrist[s], rot[:, j(f"{s}_hand")] @ consts.hand[s]) for s in SIDES}
+    torso = Poses(0.5 * (shoulder["left"] + shoulder["right"]), rot[:, j("chest")] @ consts.chest)
+    head = Poses(pos[:, j("head")], rot[:, j("head")] @ consts.head)
+    dist = lambda a, b: float(np.median(np.linalg.norm(a - b, axis=-1)))  # noqa: E731
+    measurements = {
+        "shoulder_half_width_m": 0.5 * dist(shoulder["left"], shoulder["right"]),
+        "upper_arm_m": 0.5 * (dist(shoulder["left"], elbow["left"]) + dist(shoulder["right"], elbow["right"])),
+        "forearm_m": 0.5 * (dist(elbow["left"], wrist["left"]) + dist(elbow["right"], wrist["right"])),
+    }
+    meta = {"path": motion.path, "rig": rig.name, "unit_m": rig.unit_m, "frames": frames,
+            "frame_time_s": motion.frame_time_s, "labels": labels_from_name(motion.path).to_dict(),
+            "measurements": measurements}
+    return BodyMotion(frames * motion.frame_time_s, torso, head, shoulder, elbow, wrist, hand, meta)
+
+
+def load_bvh_body_motion(path: str | Path, rig: RigMap | str | Path | None = None,
+                         skip_frames: int | None = None) -> BodyMotion:
+    """Read a BVH file and map it to BodyMotion (see :func:`body_motion_from_bvh`)."""
+    return body_motion_from_bvh(read_bvh(path), rig, skip_frames)
