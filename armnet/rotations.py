@@ -176,3 +176,14 @@ def frame_from_axes(y_axis: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
     x = normalize(x_hint - dot(x_hint, y)[..., None] * y)
     z = np.cross(x, y)
     return np.stack([x, y, z], axis=-1)
+
+
+
+def cross_safe_axis(a: np.ndarray, b: np.ndarray, fallback=(0.0, 0.0, -1.0), second=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """Unit normal ``a x b``; where a and b are (anti)parallel, ``b x fallback`` (or ``b x second`` where b is
+    along the fallback too), so the result is always a unit vector perpendicular to b."""
+    n = np.cross(a, b)
+    alt = np.cross(b, np.asarray(fallback, dtype=float))
+    alt2 = np.cross(b, np.asarray(second, dtype=float))
+    alt = np.where(np.linalg.norm(alt, axis=-1, keepdims=True) > 1e-6, alt, alt2)
+    return normalize(np.where(np.linalg.norm(n, axis=-1, keepdims=True) > 1e-9, n, alt))

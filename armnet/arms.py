@@ -1,0 +1,106 @@
+"""Both arms from the torso-frame body: network prediction, IK correction, forearm roll, left arm by mirroring.
+
+The same vectorised path serves one live frame (N=1) and offline batches. Positions in metres, torso frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from armnet.body import SIDES, Measurements, elbow_from_upper_arm_sensor
+from armnet.ik import forearm_frame, ik_correct, mirror_points, mirror_rotations, place_hand, upper_arm_frame
+from armnet.poses import Poses
+from armnet.rotations import apply
+
+
+class Predictor(Protocol):
+    """What ``solve_arms`` needs of a model (``armnet.model`` provides ONNX models and the fallback heuristic).
+
+    ``predict_elbow`` takes right-arm hands in the torso frame (left arms arrive mirrored) and returns the
+    predicted elbow (N,3) before IK. ``stream`` names the arm ("right"/"left") so temporal models keep their
+    history apart; ``reset()`` forgets all history (a new take, a reconnect)."""
+
+    def predict_elbow(self, hand_pos: np.ndarray, hand_rot: np.ndarray, measurements: Measurements, *,
+                      stream: str) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+
+@dataclass
+class ArmPoses:
+    """One arm over N frames (metres; frames as in armnet.poses). ``elbow_pred`` is the elbow before IK."""
+
+    shoulder: np.ndarray
+    elbow: np.ndarray
+    hand: np.ndarray
+    elbow_pred: np.ndarray
+    upper_arm_rot: np.ndarray
+    forearm_rot: np.ndarray
+    hand_rot: np.ndarray
+    reachable: np.ndarray
+
+    def in_frame(self, parent: Poses) -> "ArmPoses":
+        """These torso-frame poses expressed in the torso's parent (e.g. the world or the transmitter frame)."""
+        p = lambda v: apply(parent.rot, v) + parent.pos  # noqa: E731
+        r = lambda m: parent.rot @ m  # noqa: E731
+        return ArmPoses(p(self.shoulder), p(self.elbow), p(self.hand), p(self.elbow_pred), r(self.upper_arm_rot),
+                        r(self.forearm_rot), r(self.hand_rot), self.reachable)
+
+
+def canonical_hand(parts: dict[str, Poses], side: str) -> Poses:
+    """The hand of ``side`` as a right hand in the torso frame (the left one mirrored, 2.5.3)."""
+    hand = parts[f"{side}_hand"]
+    if side == "right":
+        return hand
+    return Poses(mirror_points(hand.pos), mirror_rotations(hand.rot))
+
+
+def solve_arm(hand: Poses, measurements: Measurements, elbow_pred: np.ndarray, ik: bool = True) -> ArmPoses:
+    """A right arm from its hand and a predicted elbow: IK correction (2.5.2) then both segment frames."""
+    s = measurements.shoulder
+    elbow = ik_correct(s, elbow_pred, hand.pos, measurements.upper_arm_m, measurements.forearm_m) if ik \
+        else np.asarray(elbow_pred, dtype=float)
+    reach = np.linalg.norm(hand.pos - s, axis=-1)
+    reachable = (reach <= measurements.upper_arm_m + measurements.forearm_m) & \
+        (reach >= abs(measurements.upper_arm_m - measurements.forearm_m))
+    hand_pos = place_hand(elbow, hand.pos, measurements.forearm_m)
+    forearm = forearm_frame(elbow, hand_pos, hand.rot)
+    upper = upper_arm_frame(s, elbow, hand_pos, forearm)
+    shoulder = np.broadcast_to(s, elbow.shape).copy()
+    return ArmPoses(shoulder, elbow, hand_pos, np.asarray(elbow_pred, dtype=float), upper, forearm, hand.rot, reachable)
+
+
+def mirror_arm(arm: ArmPoses) -> ArmPoses:
+    """A canonical (right) arm back to the left side, or the other way round."""
+    mp, mr = mirror_points, mirror_rotations
+    return ArmPoses(mp(arm.shoulder), mp(arm.elbow), mp(arm.hand), mp(arm.elbow_pred), mr(arm.upper_arm_rot),
+                    mr(arm.forearm_rot), mr(arm.hand_rot), arm.reachable)
+
+
+def solve_arms(parts: dict[str, Poses], measurements: Measurements, predictor: Predictor,
+               sides=SIDES, ik: bool = True) -> dict[str, ArmPoses]:
+    """Both arms (torso frame) from torso-frame parts that include ``right_hand``/``left_hand``."""
+    arms = {}
+    for side in sides:
+        if f"{side}_hand" not in parts:
+            continue
+        hand = canonical_hand(parts, side)
+        pred = predictor.predict_elbow(hand.pos, hand.rot, measurements, stream=side)
+        arm = solve_arm(hand, measurements, pred, ik=ik)
+        arms[side] = arm if side == "right" else mirror_arm(arm)
+    return arms
+
+
+def sensor_elbows(parts: dict[str, Poses], measurements: Measurements, sides=SIDES) -> dict[str, np.ndarray]:
+    """Ground-truth elbows (torso frame) from worn upper-arm sensors (2.4.3 step 2), by side."""
+    out = {}
+    for side in sides:
+        arm = parts.get(f"{side}_upper_arm")
+        if arm is None:
+            continue
+        s = measurements.shoulder if side == "right" else mirror_points(measurements.shoulder)
+        out[side] = elbow_from_upper_arm_sensor(arm.pos, s, measurements.upper_arm_m)
+    return out

@@ -1,0 +1,508 @@
+"""FASTRAK record codec: output-list layouts, data records (ASCII and binary), readback records, a resyncing
+stream parser.
+
+Byte layouts follow the FASTRAK manual (OPM00PI002-G) as summarised in the project's protocol notes: a data record
+is ``'0'``, station ``'1'..'4'``, a status byte (space, or a BIT error letter), then the station's output-list items
+in order. ASCII numbers are fixed width with no separator before a minus sign (``%7.2f``, ``%7.4f``, extended
+``%12.5E`` + blank); binary numbers are IEEE float32 little-endian; items 0/50 (space) and 1/51 (CR LF) are literal.
+Readback records start with ``'2'``, a station digit or blank, a letter, and end with CR LF; they stay ASCII in binary
+mode. Values stay in device units (inches or cm, degrees); :mod:`armnet.fastrak.sensor_poses` converts them.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import struct
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+# --- output-list items --------------------------------------------------------------------------------------------
+
+SPACE_ITEMS = (0, 50)
+CRLF_ITEMS = (1, 51)
+#: item code -> (ASCII code it is reported under, number of values, ASCII field kind)
+_VALUE_ITEMS: dict[int, tuple[int, int, str]] = {
+    2: (2, 3, "f2"), 3: (3, 3, "f2"), 4: (4, 3, "f2"),
+    5: (5, 3, "f4"), 6: (6, 3, "f4"), 7: (7, 3, "f4"), 11: (11, 4, "f4"),
+    52: (2, 3, "e"), 53: (3, 3, "e"), 54: (4, 3, "e"),
+    55: (5, 3, "e"), 56: (6, 3, "e"), 57: (7, 3, "e"), 61: (11, 4, "e"),
+}
+STYLUS_ITEMS = (16, 66)
+SUPPORTED_ITEMS = frozenset((*SPACE_ITEMS, *CRLF_ITEMS, *_VALUE_ITEMS, *STYLUS_ITEMS))
+DEFAULT_OUTPUT_LIST = (2, 4, 1)
+
+_ASCII_WIDTH = {"f2": 7, "f4": 7, "e": 13}
+_ASCII_FMT = {"f2": "%7.2f", "f4": "%7.4f", "e": "%12.5E "}
+# fixed-width number fields: the lookahead pins the width, the group pins the form (blanks, optional minus, digits)
+_ASCII_RE = {
+    "f2": r"(?=[ \-\d]{4}\.\d\d)( *-?\d+\.\d\d)",
+    "f4": r"(?=[ \-\d]{2}\.\d{4})( *-?\d+\.\d{4})",
+    "e": r"([ \-]\d\.\d{5}E[+\-]\d\d) ",
+}
+#: plausibility bounds per ASCII code (device units): a binary record outside them is rejected as damaged
+_BOUNDS = {2: 400.0, 3: 400.0, 4: 180.01, 5: 1.001, 6: 1.001, 7: 1.001, 11: 1.001}
+_ELEVATION_MAX = 90.01
+_QUATERNION_NORM_TOL = 0.01
+HEADER_LEN = 3
+STATUS_OK = " "
+
+
+@dataclass(frozen=True, slots=True)
+class Record:
+    """One data record: station 1..4, status byte (``' '`` ok or the BIT letter), values by ASCII item code
+    (binary/extended items are reported under their ASCII code: 52 -> 2, 61 -> 11, 66 -> 16), device units."""
+
+    station: int
+    status: str
+    values: dict[int, tuple[float, ...]]
+    arrival_s: float = float("nan")  # host time.time() when the record's last byte arrived
+
+
+@dataclass(frozen=True, slots=True)
+class Readback:
+    """A ``'2'`` record: ``kind`` is its letter (``S``, ``l``, ``O``, ``H``, ``E``...), ``station`` 1..4 or None
+    for a blank, ``text`` the bytes after the letter up to (not including) CR LF."""
+
+    kind: str
+    station: int | None
+    text: str
+    arrival_s: float = float("nan")
+
+
+def _is_status_byte(b: int) -> bool:
+    return b == 0x20 or 0x41 <= b <= 0x5A or 0x61 <= b <= 0x7A
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The byte layout of one station's data record for an output list, in ASCII or binary."""
+
+    items: tuple[int, ...]
+    binary: bool
+    length: int = field(init=False)
+    terminated: bool = field(init=False)  # the record ends with a literal space or CR LF (strong framing evidence)
+
+    def __post_init__(self) -> None:
+        items = tuple(int(i) for i in self.items)
+        object.__setattr__(self, "items", items)
+        unknown = [i for i in items if i not in SUPPORTED_ITEMS]
+        if unknown:
+            raise ValueError(f"unsupported FASTRAK output-list item(s) {unknown}")
+        codes = [self.code_of(i) for i in items if self.code_of(i) is not None]
+        if len(codes) != len(set(codes)):
+            raise ValueError(f"output list {items} names the same quantity twice")
+        if len(items) > 32:
+            raise ValueError("an output list holds at most 32 items")
+        n = HEADER_LEN + sum(self._item_len(i) for i in items)
+        object.__setattr__(self, "length", n)
+        object.__setattr__(self, "terminated", bool(items) and items[-1] in (*SPACE_ITEMS, *CRLF_ITEMS))
+        object.__setattr__(self, "_struct", self._build_struct() if self.binary else None)
+        object.__setattr__(self, "_regex", None if self.binary else self._build_regex())
+        self._build_plan()
+
+    @staticmethod
+    def code_of(item: int) -> int | None:
+        if item in _VALUE_ITEMS:
+            return _VALUE_ITEMS[item][0]
+        if item in STYLUS_ITEMS:
+            return 16
+        return None
+
+    def _item_len(self, item: int) -> int:
+        if item in SPACE_ITEMS:
+            return 1
+        if item in CRLF_ITEMS or item in STYLUS_ITEMS:
+            return 2
+        _, n, kind = _VALUE_ITEMS[item]
+        return 4 * n if self.binary else _ASCII_WIDTH[kind] * n
+
+    def _build_struct(self) -> struct.Struct:
+        parts = ["<3s"]
+        for i in self.items:
+            if i in SPACE_ITEMS:
+                parts.append("1s")
+            elif i in CRLF_ITEMS or i in STYLUS_ITEMS:
+                parts.append("2s")
+            else:
+                parts.append(f"{_VALUE_ITEMS[i][1]}f")
+        return struct.Struct("".join(parts))
+
+    def _build_regex(self) -> re.Pattern:
+        parts = [r"0([1-4])([ A-Za-z])"]
+        for i in self.items:
+            if i in SPACE_ITEMS:
+                parts.append(" ")
+            elif i in CRLF_ITEMS:
+                parts.append(r"\r\n")
+            elif i in STYLUS_ITEMS:
+                parts.append(r" ([01])")
+            else:
+                _, n, kind = _VALUE_ITEMS[i]
+                parts.append(_ASCII_RE[kind] * n)
+        return re.compile("".join(parts).encode(), re.DOTALL)
+
+    # -- encode ----------------------------------------------------------------------------------------------------
+    def encode(self, station: int, status: str, values: dict[int, Sequence[float]]) -> bytes:
+        """Bytes of one record; ``values`` is keyed by ASCII item code in device units."""
+        out = [b"0", str(station).encode(), status.encode()]
+        for i in self.items:
+            if i in SPACE_ITEMS:
+                out.append(b" ")
+            elif i in CRLF_ITEMS:
+                out.append(b"\r\n")
+            elif i in STYLUS_ITEMS:
+                out.append(b" 1" if values.get(16, (0,))[0] else b" 0")
+            else:
+                code, n, kind = _VALUE_ITEMS[i]
+                v = values[code]
+                if len(v) != n:
+                    raise ValueError(f"item {i} needs {n} values, got {len(v)}")
+                if self.binary:
+                    out.append(struct.pack(f"<{n}f", *v))
+                else:
+                    out.append("".join(_ASCII_FMT[kind] % x for x in v).encode())
+        return b"".join(out)
+
+    # -- decode ----------------------------------------------------------------------------------------------------
+    def decode(self, buf: bytes | bytearray, start: int = 0, arrival_s: float = float("nan")) -> Record | None:
+        """The record at ``buf[start:start+length]``, or None if those bytes are not an intact record."""
+        end = start + self.length
+        if end > len(buf) or buf[start] != 0x30 or not 0x31 <= buf[start + 1] <= 0x34:
+            return None
+        if self.binary:
+            return self._decode_binary(buf, start, arrival_s)
+        m = self._regex.fullmatch(buf, start, end)
+        if m is None:
+            return None
+        g = m.groups()
+        values = {code: tuple(map(float, g[a:b])) for code, a, b in self._plan}
+        if self._checks and not _plausible(values, self._checks):
+            return None
+        return Record(g[0][0] - 0x30, chr(g[1][0]), values, arrival_s)
+
+    def _decode_binary(self, buf: bytes | bytearray, start: int, arrival_s: float) -> Record | None:
+        if not _is_status_byte(buf[start + 2]):
+            return None
+        fields = self._struct.unpack_from(buf, start)
+        for k, lit in self._literals:
+            if fields[k] != lit:
+                return None
+        nums = [fields[k] for k in self._numeric]
+        for k in self._stylus_fields:
+            if fields[k] not in (b" 0", b" 1"):
+                return None
+            nums.append(float(fields[k][1] - 0x30))
+        values = {code: tuple(nums[a:b]) for code, a, b in self._plan}
+        if not _plausible(values, self._checks):
+            return None
+        return Record(buf[start + 1] - 0x30, chr(buf[start + 2]), values, arrival_s)
+
+    def _build_plan(self) -> None:
+        """Where each reported quantity sits in the list of decoded numbers, and which literals to check."""
+        plan, checks, literals, numeric, stylus = [], [], [], [], []
+        a, k = 0, 1  # a: index into decoded numbers; k: index into struct fields (binary)
+        stylus_codes = []
+        for i in self.items:
+            if i in SPACE_ITEMS or i in CRLF_ITEMS:
+                literals.append((k, b" " if i in SPACE_ITEMS else b"\r\n"))
+                k += 1
+            elif i in STYLUS_ITEMS:
+                if self.binary:
+                    stylus.append(k)
+                    stylus_codes.append(16)
+                    k += 1
+                else:
+                    plan.append((16, a, a + 1))
+                    a += 1
+            else:
+                code, n, _ = _VALUE_ITEMS[i]
+                plan.append((code, a, a + n))
+                numeric.extend(range(k, k + n))
+                if code in _BOUNDS:
+                    checks.append((code, _BOUNDS[code]))
+                a += n
+                k += n
+        if self.binary:  # stylus numbers are appended after all floats
+            for code in stylus_codes:
+                plan.append((code, a, a + 1))
+                a += 1
+        else:  # ASCII: regex groups 0 and 1 are station and status; the format already bounds every number
+            plan = [(code, a + 2, b + 2) for code, a, b in plan]
+            checks = [(code, bound) for code, bound in checks if code in (4, 11)]
+        for name, val in (("_plan", tuple(plan)), ("_checks", tuple(checks)), ("_literals", tuple(literals)),
+                          ("_numeric", tuple(numeric)), ("_stylus_fields", tuple(stylus))):
+            object.__setattr__(self, name, val)
+
+
+def _plausible(values: dict[int, tuple[float, ...]], checks: tuple[tuple[int, float], ...]) -> bool:
+    """Finite, in range, elevation within +-90 deg, quaternion of unit norm: rejects damaged binary records."""
+    for code, bound in checks:
+        v = values[code]
+        for x in v:
+            if not -bound <= x <= bound:  # also false for NaN
+                return False
+        if code == 11:
+            q0, q1, q2, q3 = v
+            if not -_QUATERNION_NORM_TOL < q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3 - 1.0 < _QUATERNION_NORM_TOL:
+                return False
+        elif code == 4 and not -_ELEVATION_MAX <= v[1] <= _ELEVATION_MAX:
+            return False
+    return True
+
+
+# --- readback records ---------------------------------------------------------------------------------------------
+
+#: readback letter -> total record length in bytes including CR LF (None: variable)
+READBACK_LENGTHS: dict[str, tuple[int, ...] | None] = {
+    "S": (54, 55), "l": (9,), "H": (26,), "G": (26,), "I": (12,), "r": (29,), "V": (53,), "Q": (59,),
+    "A": (68,), "X": (37,), "y": (6,), "v": (33,), "x": (33,), "O": None, "E": None, "N": (26,), "T": None,
+}
+READBACK_MAX_LEN = 160
+_GLOBAL_READBACKS = frozenset("XyvxET")
+
+
+def _readback_end(buf: bytes | bytearray, start: int) -> int | None:
+    """End index (exclusive) of a readback record starting at ``start``; -1 if it cannot be one; None if more
+    bytes are needed to decide."""
+    if len(buf) - start < 3:
+        return None
+    st, kind = buf[start + 1], chr(buf[start + 2])
+    if kind not in READBACK_LENGTHS or not (st == 0x20 or 0x31 <= st <= 0x34):
+        return -1
+    lengths = READBACK_LENGTHS[kind]
+    if lengths is not None:
+        for n in lengths:
+            if len(buf) - start < n:
+                return None
+            if buf[start + n - 2:start + n] == b"\r\n" and b"\r" not in buf[start:start + n - 2]:
+                return start + n
+        return -1
+    end = buf.find(b"\r\n", start + 3, start + READBACK_MAX_LEN)
+    if end < 0:
+        return None if len(buf) - start < READBACK_MAX_LEN else -1
+    return end + 2
+
+
+def _decode_readback(chunk: bytes, arrival_s: float) -> Readback | None:
+    try:
+        text = chunk[3:-2].decode("ascii")
+    except UnicodeDecodeError:
+        return None
+    if not text.isprintable():
+        return None
+    kind = chr(chunk[2])
+    if kind == "O" and not re.fullmatch(r"(?:[ \d]\d)*", text):
+        return None
+    st = chunk[1]
+    return Readback(kind, None if st == 0x20 else st - 0x30, text, arrival_s)
+
+
+def encode_readback(kind: str, station: int | None, text: str) -> bytes:
+    """Bytes of a readback record: ``'2'``, station digit or blank, letter, text, CR LF."""
+    return b"2" + (b" " if station is None else str(station).encode()) + kind.encode() + text.encode("ascii") + b"\r\n"
+
+
+@dataclass(frozen=True)
+class SystemStatus:
+    """The ``S`` record (55 bytes): flags, BIT error, version, system ID, active-station map."""
+
+    station: int | None
+    binary: bool
+    centimetres: bool
+    compensation: bool
+    continuous: bool
+    bit_error: str
+    version: str
+    system_id: str
+    station_map: int | None
+
+    @property
+    def units(self) -> str:
+        return "cm" if self.centimetres else "inches"
+
+
+def parse_status(rb: Readback) -> SystemStatus:
+    """Decode an ``S`` readback; raises ValueError if it is not one."""
+    if rb.kind != "S" or len(rb.text) < 49:
+        raise ValueError(f"not a FASTRAK status record: {rb!r}")
+    t = rb.text
+    try:
+        flags = int(t[0:3], 16)
+    except ValueError as exc:
+        raise ValueError(f"bad status flags in {rb!r}") from exc
+    smap = t[9:10]
+    return SystemStatus(
+        station=rb.station, binary=bool(flags & 1), centimetres=bool(flags & 2), compensation=bool(flags & 4),
+        continuous=bool(flags & 8), bit_error=t[3:6].strip(), version=t[12:18].strip(), system_id=t[18:50].strip(),
+        station_map=int(smap, 16) if smap and smap in "0123456789ABCDEFabcdef" else None)
+
+
+def parse_active_stations(rb: Readback) -> list[int]:
+    """Stations switched on, from an ``l`` readback (``21l1100``)."""
+    if rb.kind != "l" or not re.fullmatch(r"[01]{4}", rb.text):
+        raise ValueError(f"not a FASTRAK station-state record: {rb!r}")
+    return [i + 1 for i, c in enumerate(rb.text) if c == "1"]
+
+
+def parse_output_list(rb: Readback) -> tuple[int, ...]:
+    """Item codes from an ``O`` readback (each item as I2: ``21O 2 4 1``)."""
+    if rb.kind != "O" or len(rb.text) % 2:
+        raise ValueError(f"not a FASTRAK output-list record: {rb!r}")
+    return tuple(int(rb.text[i:i + 2]) for i in range(0, len(rb.text), 2))
+
+
+def parse_hemisphere(rb: Readback) -> tuple[float, float, float]:
+    """Hemisphere vector from an ``H`` readback (3 x ``%7.3f``)."""
+    if rb.kind != "H" or len(rb.text) != 21:
+        raise ValueError(f"not a FASTRAK hemisphere record: {rb!r}")
+    return tuple(float(rb.text[i:i + 7]) for i in range(0, 21, 7))  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class CommandError:
+    """A command-error record (``2 E*ERROR*...EC code...``)."""
+
+    command: str
+    code: int
+    text: str
+
+
+def parse_error(rb: Readback) -> CommandError:
+    m = re.match(r"\*ERROR\*(.*?)\*ERROR\* EC *(-?\d+)", rb.text) if rb.kind == "E" else None
+    if m is None:
+        raise ValueError(f"not a FASTRAK error record: {rb!r}")
+    return CommandError(m.group(1), int(m.group(2)), rb.text)
+
+
+# --- stream parser ------------------------------------------------------------------------------------------------
+
+@dataclass
+class ParserCounts:
+    records: int = 0
+    readbacks: int = 0
+    skipped_bytes: int = 0   # bytes that belonged to no intact record (garbage, damaged or truncated records)
+    damaged: int = 0         # record-shaped candidates that failed validation
+
+
+class StreamParser:
+    """Incremental parser for the bytes a FASTRAK sends: feed chunks, get intact records and readbacks back.
+
+    It never raises on input. Each station's layout comes from its output list (``set_layout``); stations
+    without one are parsed with the device default ``2,4,1``. On bytes that are not an intact record it moves
+    on by one byte and looks for the next header (``'0'`` + station + status byte, or ``'2'`` + readback
+    header), so one damaged record costs only that record. A record whose list has no literal terminator
+    (space / CR LF) is accepted only once the next header follows it or :meth:`flush_idle` says the line went
+    quiet, so garbage cannot pass for it.
+    """
+
+    def __init__(self, binary: bool = False, layouts: dict[int, Sequence[int]] | None = None) -> None:
+        self.binary = binary
+        self._lists: dict[int, tuple[int, ...]] = {s: DEFAULT_OUTPUT_LIST for s in range(1, 5)}
+        for s, items in (layouts or {}).items():
+            self._lists[s] = tuple(items)
+        self._layouts: dict[int, Layout] = {}
+        self._rebuild()
+        self._buf = bytearray()
+        self.counts = ParserCounts()
+
+    def _rebuild(self) -> None:
+        self._layouts = {s: Layout(items, self.binary) for s, items in self._lists.items()}
+        self._max_len = max(max(l.length for l in self._layouts.values()), READBACK_MAX_LEN)
+
+    def set_binary(self, binary: bool) -> None:
+        if binary != self.binary:
+            self.binary = binary
+            self._rebuild()
+
+    def set_layout(self, station: int, items: Sequence[int]) -> None:
+        self._lists[station] = tuple(items)
+        self._rebuild()
+
+    def layout(self, station: int) -> Layout:
+        return self._layouts[station]
+
+    def reset(self) -> None:
+        """Forget buffered bytes (after a flush or reconnect)."""
+        self.counts.skipped_bytes += len(self._buf)
+        self._buf.clear()
+
+    def feed(self, data: bytes, arrival_s: float = float("nan")) -> list[Record | Readback]:
+        """Parse ``data`` after whatever is buffered; returns the intact records completed by it, in order."""
+        self._buf += data
+        return self._scan(arrival_s, idle=False)
+
+    def flush_idle(self, arrival_s: float = float("nan")) -> list[Record | Readback]:
+        """The line has been quiet: accept a buffered unterminated record that is complete and intact."""
+        return self._scan(arrival_s, idle=True)
+
+    def _scan(self, arrival_s: float, idle: bool) -> list[Record | Readback]:
+        buf = self._buf
+        out: list[Record | Readback] = []
+        pos, n = 0, len(buf)
+        while pos < n:
+            b = buf[pos]
+            if b == 0x30:
+                st = buf[pos + 1] - 0x30 if pos + 1 < n else None
+                if st is None:
+                    break
+                layout = self._layouts.get(st)
+                if layout is None:
+                    pos = self._skip(pos)
+                    continue
+                end = pos + layout.length
+                if end > n:
+                    break  # wait for the rest
+                rec = layout.decode(buf, pos, arrival_s)
+                if rec is not None and not layout.terminated:
+                    if end + HEADER_LEN > n and not idle:
+                        break  # wait for the next header to confirm the framing
+                    if end + HEADER_LEN <= n and not self._header_at(end):
+                        rec = None
+                if rec is None:
+                    self.counts.damaged += 1
+                    pos = self._skip(pos)
+                    continue
+                out.append(rec)
+                self.counts.records += 1
+                pos = end
+            elif b == 0x32:
+                end = _readback_end(buf, pos)
+                if end is None:
+                    break
+                rb = _decode_readback(bytes(buf[pos:end]), arrival_s) if end > 0 else None
+                if rb is None:
+                    pos = self._skip(pos)
+                    continue
+                out.append(rb)
+                self.counts.readbacks += 1
+                pos = end
+            else:
+                pos = self._skip(pos)
+        del buf[:pos]
+        if len(buf) > 4 * self._max_len:  # cannot happen with sane layouts; bound memory on pathological input
+            self.counts.skipped_bytes += len(buf) - self._max_len
+            del buf[:len(buf) - self._max_len]
+        return out
+
+    def _header_at(self, pos: int) -> bool:
+        buf = self._buf
+        if buf[pos] == 0x30:
+            return 0x31 <= buf[pos + 1] <= 0x34 and _is_status_byte(buf[pos + 2])
+        return buf[pos] == 0x32 and chr(buf[pos + 2]) in READBACK_LENGTHS
+
+    def _skip(self, pos: int) -> int:
+        """Index of the next possible record start after ``pos``; counts the bytes passed over."""
+        buf = self._buf
+        nxt = len(buf)
+        for marker in (b"0", b"2"):
+            i = buf.find(marker, pos + 1)
+            if 0 <= i < nxt:
+                nxt = i
+        self.counts.skipped_bytes += nxt - pos
+        return nxt
+
+
+def encode_records(layouts: dict[int, Layout], records: Iterable[Record]) -> bytes:
+    """Concatenated bytes of ``records``, each in its station's layout (for tests and the emulator)."""
+    return b"".join(layouts[r.station].encode(r.station, r.status, r.values) for r in records)

@@ -1,0 +1,133 @@
+"""Input layouts of the arm networks: one place that turns right-arm hand poses into network inputs.
+
+Training (``training.data``) and runtime (``armnet.model``) both call :func:`encode`, so a model sees at run time
+exactly the numbers it was trained on. A model file names its layout and parameters in its metadata
+(``features: {"name", "version", "params"}``); :func:`check_layout` refuses anything else.
+
+Everything here is in the right-arm torso frame (X to the subject's left, Y up, Z forward; metres, seconds):
+left arms are mirrored by the caller before they get here.
+
+Layouts
+-------
+``thesis-6`` v1
+    The thesis's 6 inputs (2.5.1): hand position normalised by the maximum reach into [0,1] and the hand's Euler
+    angles / 360. Delegated to :mod:`armnet.armspec` (the thesis encoding lives there, not here).
+``hand6d`` v1
+    Per frame, no temporal context: hand position relative to the shoulder divided by the arm length
+    ``l_ua + l_la`` (3), the hand rotation as the continuous 6-D representation (6), and the upper-arm share
+    ``l_ua / (l_ua + l_la)`` (1). 10 inputs, no Euler wrap.
+``hand6d-window`` v1
+    ``hand6d`` plus causal temporal context: for each lag ``L`` in ``params["lags_s"]`` (seconds) the change of
+    the normalised hand position and of the 6-D rotation since ``t - L``, divided by ``L`` (so units are
+    "per second" and do not depend on the frame rate). Past values are linearly interpolated in time from the
+    frames seen so far; before the first frame the first frame is repeated (velocity 0). ``10 + 9 * len(lags)``
+    inputs. At run time the predictor keeps the recent frames itself (a fixed window of history), so the ONNX
+    graph stays a plain per-frame function.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from armnet import rotations
+
+DEFAULT_LAGS_S = (1 / 30, 2 / 30, 4 / 30, 8 / 30)
+
+LAYOUTS = {
+    ("thesis-6", 1): "thesis 2.5.1 inputs (armnet.armspec)",
+    ("hand6d", 1): "shoulder-relative hand position / arm length, 6-D hand rotation, upper-arm share",
+    ("hand6d-window", 1): "hand6d + hand linear and rotational velocity over past lags (seconds)",
+}
+
+
+def check_layout(name: str, version: int, params: dict | None = None) -> dict:
+    """Validate a declared layout and return its full parameters; ValueError names what is wrong."""
+    if (name, version) not in LAYOUTS:
+        known = ", ".join(f"{n} v{v}" for n, v in LAYOUTS)
+        raise ValueError(f"unknown input layout {name!r} v{version} (known: {known})")
+    params = dict(params or {})
+    if name == "hand6d-window":
+        lags = params.get("lags_s", list(DEFAULT_LAGS_S))
+        if not lags or any(float(x) <= 0 for x in lags):
+            raise ValueError(f"input layout hand6d-window needs positive lags_s, got {lags!r}")
+        params["lags_s"] = [float(x) for x in lags]
+    return params
+
+
+def input_size(name: str, version: int = 1, params: dict | None = None) -> int:
+    """Number of network inputs of a layout."""
+    params = check_layout(name, version, params)
+    if name == "thesis-6":
+        return 6
+    if name == "hand6d":
+        return 10
+    return 10 + 9 * len(params["lags_s"])
+
+
+def history_s(name: str, version: int = 1, params: dict | None = None) -> float:
+    """How many seconds of past frames the layout looks at (0 for per-frame layouts)."""
+    params = check_layout(name, version, params)
+    return max(params["lags_s"]) if name == "hand6d-window" else 0.0
+
+
+def frame_features(hand_pos: np.ndarray, hand_rot: np.ndarray, shoulder: np.ndarray, upper_arm_m: float,
+                   forearm_m: float) -> np.ndarray:
+    """The ``hand6d`` inputs (N,10) of right-arm hand poses in the torso frame (metres)."""
+    reach = float(upper_arm_m) + float(forearm_m)
+    p = (np.asarray(hand_pos, float).reshape(-1, 3) - np.asarray(shoulder, float).reshape(1, 3)) / reach
+    r6 = rotations.sixd_from_matrix(np.asarray(hand_rot, float).reshape(-1, 3, 3))
+    share = np.full((len(p), 1), float(upper_arm_m) / reach)
+    return np.concatenate([p, r6, share], axis=1)
+
+
+def sample_at(t: np.ndarray, values: np.ndarray, t_query: np.ndarray) -> np.ndarray:
+    """Linear interpolation of ``values`` (N,D) sampled at increasing times ``t`` (N,) s at ``t_query`` (M,),
+    clamped to the first/last sample outside the range."""
+    t = np.asarray(t, float)
+    values = np.asarray(values, float)
+    tq = np.clip(np.asarray(t_query, float), t[0], t[-1])
+    if len(t) == 1:
+        return np.repeat(values[:1], len(tq), axis=0)
+    i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, len(t) - 2)
+    dt = t[i + 1] - t[i]
+    w = np.divide(tq - t[i], dt, out=np.zeros_like(tq), where=dt > 0)[:, None]
+    return values[i] * (1 - w) + values[i + 1] * w
+
+
+def window_features(t: np.ndarray, base: np.ndarray, lags_s) -> np.ndarray:
+    """``hand6d-window`` inputs from ``hand6d`` rows ``base`` (N,10) of consecutive frames at times ``t`` (N,) s.
+
+    Causal: row i uses only rows 0..i."""
+    t = np.asarray(t, float)
+    moving = base[:, :9]
+    parts = [base]
+    for lag in lags_s:
+        past = sample_at(t, moving, t - lag)
+        parts.append((moving - past) / lag)
+    return np.concatenate(parts, axis=1)
+
+
+def encode(name: str, version: int, params: dict | None, hand_pos: np.ndarray, hand_rot: np.ndarray,
+           measurements, t: np.ndarray | None = None) -> np.ndarray:
+    """Network inputs (N,D) float32 for N consecutive right-arm frames in the torso frame.
+
+    ``measurements`` is an :class:`armnet.body.Measurements` (its ``shoulder`` is the right shoulder in the torso
+    frame); ``t`` (N,) seconds, needed by temporal layouts (consecutive frames, oldest first)."""
+    params = check_layout(name, version, params)
+    hand_pos = np.asarray(hand_pos, float).reshape(-1, 3)
+    hand_rot = np.asarray(hand_rot, float).reshape(-1, 3, 3)
+    if name == "thesis-6":
+        from armnet import armspec
+
+        return np.asarray(armspec.thesis_inputs(hand_pos, hand_rot, measurements), np.float32)
+    base = frame_features(hand_pos, hand_rot, measurements.shoulder, measurements.upper_arm_m, measurements.forearm_m)
+    if name == "hand6d":
+        return base.astype(np.float32)
+    if t is None:
+        raise ValueError("input layout hand6d-window needs frame times t (seconds)")
+    t = np.asarray(t, float).reshape(-1)
+    if len(t) != len(base):
+        raise ValueError(f"{len(t)} frame times for {len(base)} frames")
+    if np.any(np.diff(t) < 0):
+        raise ValueError("frame times must not decrease")
+    return window_features(t, base, params["lags_s"]).astype(np.float32)

@@ -1,0 +1,274 @@
+"""Arm models at run time: ONNX files that declare what they are, predictors that turn hand poses into elbows.
+
+A model file is an ONNX graph ``features (N, D) float32 -> outputs (N, K) float32`` with one metadata property,
+key ``"armnet"``, holding JSON (``METADATA_KEY``; schema ``FORMAT``/``FORMAT_VERSION``)::
+
+    {"format": "armnet-arm-model", "format_version": 1,
+     "arm_spec": {"name": "swivel", "version": 1},             # armnet.armspec: what the outputs mean
+     "features": {"name": "hand6d-window", "version": 1,        # armnet.features: what the inputs are
+                  "params": {"lags_s": [...]}},
+     "input": {"name": "features", "size": 46}, "output": {"name": "outputs", "size": 2},
+     "normalisation": "...",                                   # human-readable; the numbers live in the graph
+     "frame_rate_hz": 30,                                      # assumed when no frame times are given
+     "training": {...}, "errors": {...}}                       # data summary and measured errors (informative)
+
+:func:`load_onnx` refuses (``ModelFileError``, a ``ValueError``) a file that is not ONNX, has no ``armnet``
+metadata, declares an unknown specification or layout, or whose graph does not have the declared shapes.
+
+Predictors implement :class:`armnet.arms.Predictor`, called by :func:`armnet.arms.solve_arms` for right arms in
+the torso frame (left arms mirrored by the caller)::
+
+    predictor.predict_elbow(hand_pos (N,3) m, hand_rot (N,3,3), measurements, *, stream="right", t=None)
+        -> elbow (N,3) m, the predicted elbow before IK correction (the shoulder is ``measurements.shoulder``)
+    predictor.reset()    # forget temporal state of every stream (a new take, a new user, a reconnect)
+    predictor.name       # short label for reports
+    predictor.temporal   # True if predictions depend on earlier calls
+
+A temporal model keeps a separate history per ``stream`` (one per arm). ``t`` are the frame times in seconds of
+the N consecutive frames (oldest first); without them frames are taken to be ``frame_rate_hz`` apart (from the
+metadata; 30 Hz = a FASTRAK's 120 Hz shared by four sensors). Times that go backwards start that stream afresh.
+
+:class:`HeuristicPredictor` is the no-network fallback (weaker, see its docstring); :class:`FixedDirectionPredictor`
+is the "IK with a fixed elbow direction" baseline.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from armnet import features as feats
+
+METADATA_KEY = "armnet"
+FORMAT = "armnet-arm-model"
+FORMAT_VERSION = 1
+DEFAULT_MODEL = "default_model.onnx"
+HEURISTIC = "heuristic"
+
+
+class ModelFileError(ValueError):
+    """A model file that armnet cannot use, with the reason in the message."""
+
+
+def default_model_path() -> Path:
+    """The shipped default model inside the package (``armnet/data/default_model.onnx``)."""
+    return Path(str(resources.files("armnet") / "data" / DEFAULT_MODEL))
+
+
+# --------------------------------------------------------------------------------------------- arm specifications
+def _armspec():
+    from armnet import armspec
+
+    return armspec
+
+
+def get_spec(name: str, version: int):
+    """The :class:`armnet.armspec.ArmSpec` a model declares; ModelFileError if armnet does not know it."""
+    try:
+        return _armspec().get_spec(name, version)
+    except (KeyError, ValueError) as exc:
+        raise ModelFileError(str(exc)) from None
+
+
+def spec_output_size(name: str, version: int) -> int:
+    """Number of network outputs of a named arm specification."""
+    return int(get_spec(name, version).n_outputs)
+
+
+# ----------------------------------------------------------------------------------------------------- metadata
+def validate_metadata(meta: dict) -> dict:
+    """Check an ``armnet`` metadata dict and return it with the layout parameters filled in."""
+    if not isinstance(meta, dict):
+        raise ModelFileError("armnet metadata must be a JSON object")
+    if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
+        raise ModelFileError(f"armnet metadata format {meta.get('format')!r} v{meta.get('format_version')!r} "
+                             f"is not {FORMAT!r} v{FORMAT_VERSION}")
+    for key in ("arm_spec", "features", "input", "output"):
+        if not isinstance(meta.get(key), dict):
+            raise ModelFileError(f"armnet metadata lacks {key!r}")
+    spec, layout = meta["arm_spec"], meta["features"]
+    try:
+        n_out = spec_output_size(str(spec["name"]), int(spec["version"]))
+        params = feats.check_layout(str(layout["name"]), int(layout["version"]), layout.get("params"))
+        n_in = feats.input_size(str(layout["name"]), int(layout["version"]), params)
+        in_size, out_size = int(meta["input"]["size"]), int(meta["output"]["size"])
+        str(meta["input"]["name"]), str(meta["output"]["name"])
+    except ModelFileError:
+        raise
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelFileError(f"armnet metadata is incomplete or wrong: {exc}") from None
+    if in_size != n_in:
+        raise ModelFileError(f"metadata input size {in_size} does not match layout {layout['name']} ({n_in})")
+    if out_size != n_out:
+        raise ModelFileError(f"metadata output size {out_size} does not match spec {spec['name']} ({n_out})")
+    meta = dict(meta)
+    meta["features"] = dict(layout, params=params)
+    meta.setdefault("frame_rate_hz", 30.0)
+    return meta
+
+
+def _open_session(path: Path):
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    opts.log_severity_level = 3
+    try:
+        return ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own types (InvalidProtobuf, Fail, ...)
+        raise ModelFileError(f"{path}: not a loadable ONNX model ({type(exc).__name__}: {exc})") from None
+
+
+def _check_graph(session, meta: dict, path: Path) -> None:
+    ins, outs = session.get_inputs(), session.get_outputs()
+    if len(ins) != 1 or ins[0].name != meta["input"]["name"]:
+        raise ModelFileError(f"{path}: graph inputs {[i.name for i in ins]} are not [{meta['input']['name']!r}]")
+    if not outs or outs[0].name != meta["output"]["name"]:
+        raise ModelFileError(f"{path}: graph output {[o.name for o in outs]} is not {meta['output']['name']!r}")
+    for what, node, size in (("input", ins[0], meta["input"]["size"]), ("output", outs[0], meta["output"]["size"])):
+        shape = list(node.shape)
+        if len(shape) != 2 or shape[1] != size:
+            raise ModelFileError(f"{path}: graph {what} shape {shape} is not [N, {size}] as the metadata declares")
+        if node.type != "tensor(float)":
+            raise ModelFileError(f"{path}: graph {what} type {node.type} is not float32")
+
+
+def read_metadata(path) -> dict:
+    """The validated ``armnet`` metadata of a model file (ModelFileError when missing or wrong)."""
+    return load_onnx(path)[1]
+
+
+def load_onnx(path):
+    """Open a model file: (onnxruntime session, validated metadata)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such model file")
+    session = _open_session(path)
+    raw = session.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
+    if raw is None:
+        raise ModelFileError(f"{path}: ONNX file without {METADATA_KEY!r} metadata; armnet needs a model that "
+                             "declares its arm specification, input layout and normalisation")
+    try:
+        meta = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise ModelFileError(f"{path}: {METADATA_KEY!r} metadata is not JSON ({exc})") from None
+    try:
+        meta = validate_metadata(meta)
+    except ModelFileError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None
+    _check_graph(session, meta, path)
+    return session, meta
+
+
+# --------------------------------------------------------------------------------------------------- predictors
+class OnnxPredictor:
+    """A network from a model file; keeps the recent frames of each stream when its input layout is temporal."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.session, self.meta = load_onnx(self.path)
+        layout = self.meta["features"]
+        self._layout = (layout["name"], int(layout["version"]), layout["params"])
+        self.spec = get_spec(self.meta["arm_spec"]["name"], int(self.meta["arm_spec"]["version"]))
+        self._in, self._out = self.meta["input"]["name"], self.meta["output"]["name"]
+        self.history_s = feats.history_s(*self._layout)
+        self.temporal = self.history_s > 0
+        self.frame_rate_hz = float(self.meta["frame_rate_hz"])
+        self.name = str(self.meta.get("name", self.path.stem))
+        self.reset()
+
+    def reset(self) -> None:
+        self._history: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def run(self, x: np.ndarray) -> np.ndarray:
+        """Raw network outputs (N,K) for inputs (N,D)."""
+        return self.session.run([self._out], {self._in: np.ascontiguousarray(x, np.float32)})[0]
+
+    def inputs(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None) -> np.ndarray:
+        """The network inputs (N,D) for these frames, updating the stream's history."""
+        if not self.temporal:
+            return feats.encode(*self._layout, hand_pos, hand_rot, measurements)
+        n = len(hand_pos)
+        past_t, past_pos, past_rot = self._history.get(stream, (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3))))
+        if t is None:
+            start = past_t[-1] + 1.0 / self.frame_rate_hz if len(past_t) else 0.0
+            t = start + np.arange(n) / self.frame_rate_hz
+        t = np.asarray(t, float).reshape(-1)
+        if len(t) != n:
+            raise ValueError(f"{len(t)} frame times for {n} frames")
+        if len(past_t) and t[0] <= past_t[-1]:
+            past_t, past_pos, past_rot = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3))
+        all_t = np.concatenate([past_t, t])
+        all_pos = np.concatenate([past_pos, hand_pos])
+        all_rot = np.concatenate([past_rot, hand_rot])
+        x = feats.encode(*self._layout, all_pos, all_rot, measurements, all_t)[-n:]
+        keep = all_t >= all_t[-1] - self.history_s - 2.0 / self.frame_rate_hz
+        keep[-2:] = True
+        self._history[stream] = (all_t[keep], all_pos[keep], all_rot[keep])
+        return x
+
+    def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None) -> np.ndarray:
+        hand_pos = np.asarray(hand_pos, float).reshape(-1, 3)
+        hand_rot = np.asarray(hand_rot, float).reshape(-1, 3, 3)
+        if len(hand_pos) == 0:
+            return np.zeros((0, 3))
+        y = self.run(self.inputs(hand_pos, hand_rot, measurements, stream=stream, t=t))
+        return np.asarray(self.spec.decode(y.astype(float), hand_pos, measurements), float)
+
+
+class FixedDirectionPredictor:
+    """IK with a fixed elbow direction: the predicted upper arm always points along ``direction`` (torso frame,
+    right arm); :func:`armnet.ik.ik_correct` then bends it so the hand lands on its sensor. A baseline."""
+
+    temporal = False
+
+    def __init__(self, direction=(0.0, -1.0, 0.0), name: str = "fixed-direction"):
+        d = np.asarray(direction, float).reshape(3)
+        self.direction = d / np.linalg.norm(d)
+        self.name = name
+
+    def reset(self) -> None:
+        pass
+
+    def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None) -> np.ndarray:
+        n = len(np.asarray(hand_pos).reshape(-1, 3))
+        return np.repeat((measurements.shoulder + measurements.upper_arm_m * self.direction)[None], n, 0)
+
+
+class HeuristicPredictor:
+    """The no-network fallback, an elbow-placement rule of the kind VR IK rigs use. WEAKER than the shipped
+    network (see docs/training.md for measured errors); use it only when no model file is available.
+
+    Rule: the forearm follows the hand. In the anatomical hand frame the forearm runs from the wrist along the
+    hand's +Y axis, and a wrist rarely bends far, so the elbow is guessed at ``wrist + l_la * dir`` with ``dir``
+    the hand's +Y axis pulled ``down_weight`` towards straight down and ``out_weight`` outwards (elbows hang and
+    flare slightly away from the body). IK correction then keeps that bend plane and fixes the angle."""
+
+    temporal = False
+    name = "heuristic"
+
+    def __init__(self, down_weight: float = 0.35, out_weight: float = 0.15):
+        self.bias = np.array([-out_weight, -down_weight, 0.0])
+
+    def reset(self) -> None:
+        pass
+
+    def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None) -> np.ndarray:
+        hand_pos = np.asarray(hand_pos, float).reshape(-1, 3)
+        forearm_dir = np.asarray(hand_rot, float).reshape(-1, 3, 3)[:, :, 1] + self.bias
+        forearm_dir /= np.maximum(np.linalg.norm(forearm_dir, axis=1, keepdims=True), 1e-9)
+        return hand_pos + measurements.forearm_m * forearm_dir
+
+
+def load_predictor(path=None):
+    """A predictor for ``path``: a model file, ``"heuristic"`` for the no-network fallback, or ``None`` for the
+    shipped default model."""
+    if path is None:
+        path = default_model_path()
+    if str(path) == HEURISTIC:
+        return HeuristicPredictor()
+    return OnnxPredictor(path)
