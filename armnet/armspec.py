@@ -20,8 +20,9 @@ Decisions where the thesis is ambiguous (2.5.1, 4.2.3, 5.3.1), tested in tests/t
   3-D shoulder).
 * ``thesis-gathered`` v1 (the data as first gathered, 4.2.3 and figure 4.4: origin at the shoulder, yaw from Z):
   ``d = unit(E - S)``, pitch as above, yaw the angle from +Z towards the right side (-X) about -Y. Figure 2.16's
-  example, an arm held straight out to the side, is (pitch -90°, yaw 90°) here. Its yaw wraps at -Z (elbow
-  straight back), which a right arm does cross: the cause of experiment 1's error peaks (5.3).
+  example, an arm held straight out to the side, is (pitch -90°, yaw 90°) here. Mapped into [0°, 360°) its yaw
+  wraps at +Z (the upper arm straight forward), which a reaching right arm crosses often: the cause of
+  experiment 1's error peaks (5.3).
 * ``swivel`` v1 (ours, wrap-free): the elbow's swivel angle about the shoulder->hand axis, encoded (cos, sin).
   Zero swivel is the direction of ``SWIVEL_REFERENCE`` (left, down, back: a shoulder->hand axis a right arm
   never points along) projected onto the plane normal to the axis; positive is right-handed about the axis.
