@@ -23,3 +23,35 @@ bench: venv
 
 clean:
 	rm -rf $(VENV) $(VENV)-bpy* dist out
+
+# --- Blender: bpy (Blender as a Python module) venvs, the extension zip(s), tests under each Blender ---
+# Two venvs, one per supported Blender line; each has numpy<2 (Blender ships numpy 1.26), pyserial, onnxruntime,
+# pytest and armnet (editable, --no-deps). Never onnx or torch there: they break `import bpy`.
+BPY_PY ?= python3.11
+BPY_VERSIONS := 45 50
+BPY_SPEC_45 := bpy==4.5.*
+BPY_SPEC_50 := bpy==5.0.*
+BPY_DEPS := "numpy<2" "pyserial>=3.5" "onnxruntime>=1.17" "pytest>=8"
+BPY_VENVS := $(foreach v,$(BPY_VERSIONS),$(VENV)-bpy$(v))
+
+.PHONY: bpy-envs extension test-blender demo-blender
+
+bpy-envs: $(foreach v,$(BPY_VENVS),$(v)/.installed)
+$(VENV)-bpy%/.installed: pyproject.toml
+	$(BPY_PY) -m venv $(VENV)-bpy$*
+	$(VENV)-bpy$*/bin/pip install -q "$(BPY_SPEC_$*)" $(BPY_DEPS)
+	$(VENV)-bpy$*/bin/pip install -q --no-deps -e .
+	$(VENV)-bpy$*/bin/python -c "import bpy, numpy, onnxruntime, serial; print('bpy', bpy.app.version_string, 'numpy', numpy.__version__)"
+	touch $@
+
+# dist/armnet-<version>-<platform>.zip for every platform, validated by Blender's own extension validator.
+extension: bpy-envs
+	$(VENV)-bpy45/bin/python tools/build_extension.py
+
+# The Blender tests install the linux-x64 zip into a throwaway Blender user folder under each Blender.
+test-blender: extension
+	@for v in $(BPY_VENVS); do echo "# tests/blender under $$v"; $$v/bin/python -m pytest -q tests/blender || exit 1; done
+
+# The Blender half of the main job (the lead's `demo` calls this script): writes out/demo.blend.
+demo-blender: extension
+	$(VENV)-bpy45/bin/python tools/demo_blender.py --out out
