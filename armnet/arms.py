@@ -21,10 +21,11 @@ class Predictor(Protocol):
 
     ``predict_elbow`` takes right-arm hands in the torso frame (left arms arrive mirrored) and returns the
     predicted elbow (N,3) before IK. ``stream`` names the arm ("right"/"left") so temporal models keep their
-    history apart; ``reset()`` forgets all history (a new take, a reconnect)."""
+    history apart; ``t`` (N,) seconds are the frames' times, which temporal models need (None: evenly spaced at
+    the model's rate, or no history); ``reset()`` forgets all history (a new take, a reconnect)."""
 
     def predict_elbow(self, hand_pos: np.ndarray, hand_rot: np.ndarray, measurements: Measurements, *,
-                      stream: str) -> np.ndarray: ...
+                      stream: str, t: np.ndarray | None = None) -> np.ndarray: ...
 
     def reset(self) -> None: ...
 
@@ -81,14 +82,15 @@ def mirror_arm(arm: ArmPoses) -> ArmPoses:
 
 
 def solve_arms(parts: dict[str, Poses], measurements: Measurements, predictor: Predictor,
-               sides=SIDES, ik: bool = True) -> dict[str, ArmPoses]:
-    """Both arms (torso frame) from torso-frame parts that include ``right_hand``/``left_hand``."""
+               sides=SIDES, ik: bool = True, t: np.ndarray | None = None) -> dict[str, ArmPoses]:
+    """Both arms (torso frame) from torso-frame parts that include ``right_hand``/``left_hand``; ``t`` (N,)
+    seconds for temporal models."""
     arms = {}
     for side in sides:
         if f"{side}_hand" not in parts:
             continue
         hand = canonical_hand(parts, side)
-        pred = predictor.predict_elbow(hand.pos, hand.rot, measurements, stream=side)
+        pred = predictor.predict_elbow(hand.pos, hand.rot, measurements, stream=side, t=t)
         arm = solve_arm(hand, measurements, pred, ik=ik)
         arms[side] = arm if side == "right" else mirror_arm(arm)
     return arms

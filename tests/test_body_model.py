@@ -130,7 +130,7 @@ def test_mirroring_twice_is_identity(seed):
 class ConstantDirection:
     """A predictor that always puts the elbow straight below the shoulder (for pipeline tests)."""
 
-    def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream):
+    def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream, t=None):
         return np.broadcast_to(measurements.shoulder + [0, -measurements.upper_arm_m, 0], hand_pos.shape).copy()
 
     def reset(self):
