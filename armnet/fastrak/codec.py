@@ -99,7 +99,7 @@ class Layout:
         object.__setattr__(self, "terminated", bool(items) and items[-1] in (*SPACE_ITEMS, *CRLF_ITEMS))
         object.__setattr__(self, "_struct", self._build_struct() if self.binary else None)
         object.__setattr__(self, "_regex", None if self.binary else self._build_regex())
-        self._build_plan()
+        self._build_decoder()
 
     @staticmethod
     def code_of(item: int) -> int | None:
@@ -170,85 +170,73 @@ class Layout:
         end = start + self.length
         if end > len(buf) or buf[start] != 0x30 or not 0x31 <= buf[start + 1] <= 0x34:
             return None
+        return self._decoder(buf, start, end, arrival_s)
+
+    def _build_decoder(self) -> None:
+        """Generate this layout's decoder as straight-line code (several times faster than a generic loop).
+
+        ASCII: the layout's regex pins every field's width and form; then each field is one ``float``.
+        Binary: ``struct`` unpacks the record; literal space / CR LF items and the stylus bytes are checked.
+        Both then apply the plausibility checks that reject damaged records (see ``_checks_code``)."""
+        lines = ["def decode(buf, start, end, arrival_s):"]
+        values = []
         if self.binary:
-            return self._decode_binary(buf, start, arrival_s)
-        m = self._regex.fullmatch(buf, start, end)
-        if m is None:
-            return None
-        g = m.groups()
-        values = {code: tuple(map(float, g[a:b])) for code, a, b in self._plan}
-        if self._checks and not _plausible(values, self._checks):
-            return None
-        return Record(g[0][0] - 0x30, chr(g[1][0]), values, arrival_s)
-
-    def _decode_binary(self, buf: bytes | bytearray, start: int, arrival_s: float) -> Record | None:
-        if not _is_status_byte(buf[start + 2]):
-            return None
-        fields = self._struct.unpack_from(buf, start)
-        for k, lit in self._literals:
-            if fields[k] != lit:
-                return None
-        nums = [fields[k] for k in self._numeric]
-        for k in self._stylus_fields:
-            if fields[k] not in (b" 0", b" 1"):
-                return None
-            nums.append(float(fields[k][1] - 0x30))
-        values = {code: tuple(nums[a:b]) for code, a, b in self._plan}
-        if not _plausible(values, self._checks):
-            return None
-        return Record(buf[start + 1] - 0x30, chr(buf[start + 2]), values, arrival_s)
-
-    def _build_plan(self) -> None:
-        """Where each reported quantity sits in the list of decoded numbers, and which literals to check."""
-        plan, checks, literals, numeric, stylus = [], [], [], [], []
-        a, k = 0, 1  # a: index into decoded numbers; k: index into struct fields (binary)
-        stylus_codes = []
-        for i in self.items:
-            if i in SPACE_ITEMS or i in CRLF_ITEMS:
-                literals.append((k, b" " if i in SPACE_ITEMS else b"\r\n"))
-                k += 1
-            elif i in STYLUS_ITEMS:
-                if self.binary:
-                    stylus.append(k)
-                    stylus_codes.append(16)
+            lines += ["    if not _is_status_byte(buf[start + 2]):", "        return None",
+                      "    f = unpack_from(buf, start)"]
+            k = 1
+            for i in self.items:
+                if i in SPACE_ITEMS or i in CRLF_ITEMS:
+                    lit = b" " if i in SPACE_ITEMS else b"\r\n"
+                    lines += [f"    if f[{k}] != {lit!r}:", "        return None"]
+                    k += 1
+                elif i in STYLUS_ITEMS:
+                    lines += [f"    if f[{k}] != b' 0' and f[{k}] != b' 1':", "        return None"]
+                    values.append((16, f"(float(f[{k}][1] - 48),)"))
                     k += 1
                 else:
-                    plan.append((16, a, a + 1))
-                    a += 1
-            else:
-                code, n, _ = _VALUE_ITEMS[i]
-                plan.append((code, a, a + n))
-                numeric.extend(range(k, k + n))
-                if code in _BOUNDS:
-                    checks.append((code, _BOUNDS[code]))
-                a += n
-                k += n
-        if self.binary:  # stylus numbers are appended after all floats
-            for code in stylus_codes:
-                plan.append((code, a, a + 1))
-                a += 1
-        else:  # ASCII: regex groups 0 and 1 are station and status; the format already bounds every number
-            plan = [(code, a + 2, b + 2) for code, a, b in plan]
-            checks = [(code, bound) for code, bound in checks if code in (4, 11)]
-        for name, val in (("_plan", tuple(plan)), ("_checks", tuple(checks)), ("_literals", tuple(literals)),
-                          ("_numeric", tuple(numeric)), ("_stylus_fields", tuple(stylus))):
-            object.__setattr__(self, name, val)
+                    code, n, _ = _VALUE_ITEMS[i]
+                    values.append((code, f"f[{k}:{k + n}]"))
+                    k += n
+            station, status = "buf[start + 1] - 48", "chr(buf[start + 2])"
+        else:
+            lines += ["    m = fullmatch(buf, start, end)", "    if m is None:", "        return None",
+                      "    g = m.groups()"]
+            k = 2
+            for i in self.items:
+                if i in STYLUS_ITEMS:
+                    values.append((16, f"(float(g[{k}]),)"))
+                    k += 1
+                elif i in _VALUE_ITEMS:
+                    code, n, _ = _VALUE_ITEMS[i]
+                    values.append((code, "(" + ", ".join(f"float(g[{k + j}])" for j in range(n)) + ",)"))
+                    k += n
+            station, status = "g[0][0] - 48", "chr(g[1][0])"
+        for code, expr in values:
+            lines.append(f"    v{code} = {expr}")
+        lines += self._checks_code([code for code, _ in values])
+        items = ", ".join(f"{code}: v{code}" for code, _ in values)
+        lines.append(f"    return Record({station}, {status}, {{{items}}}, arrival_s)")
+        env = {"Record": Record, "_is_status_byte": _is_status_byte, "float": float, "chr": chr,
+               "unpack_from": self._struct.unpack_from if self.binary else None,
+               "fullmatch": None if self.binary else self._regex.fullmatch}
+        exec("\n".join(lines), env)  # noqa: S102 - source built above from fixed templates only
+        object.__setattr__(self, "_decoder", env["decode"])
 
-
-def _plausible(values: dict[int, tuple[float, ...]], checks: tuple[tuple[int, float], ...]) -> bool:
-    """Finite, in range, elevation within +-90 deg, quaternion of unit norm: rejects damaged binary records."""
-    for code, bound in checks:
-        v = values[code]
-        for x in v:
-            if not -bound <= x <= bound:  # also false for NaN
-                return False
-        if code == 11:
-            q0, q1, q2, q3 = v
-            if not -_QUATERNION_NORM_TOL < q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3 - 1.0 < _QUATERNION_NORM_TOL:
-                return False
-        elif code == 4 and not -_ELEVATION_MAX <= v[1] <= _ELEVATION_MAX:
-            return False
-    return True
+    def _checks_code(self, codes: list[int]) -> list[str]:
+        """Plausibility checks: values within ``_BOUNDS`` (binary only: ASCII widths already bound them; the
+        comparisons are false for NaN), elevation within +-90 deg, quaternion of unit norm (both formats)."""
+        out = []
+        for code in codes:
+            if self.binary and code in _BOUNDS:
+                b = _BOUNDS[code]
+                out += [f"    for x in v{code}:", f"        if not -{b} <= x <= {b}:", "            return None"]
+            if code == 4:
+                out += [f"    if not -{_ELEVATION_MAX} <= v4[1] <= {_ELEVATION_MAX}:", "        return None"]
+            if code == 11:
+                t = _QUATERNION_NORM_TOL
+                out += ["    q0, q1, q2, q3 = v11",
+                        f"    if not -{t} < q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3 - 1.0 < {t}:", "        return None"]
+        return out
 
 
 # --- readback records ---------------------------------------------------------------------------------------------
