@@ -1,0 +1,230 @@
+"""From motion to patterns (thesis 4.3): arms in the torso frame, cleaning, augmentation, sets, arrays.
+
+One arm of one take is an :class:`Arm`: consecutive frames of a right arm (left arms mirrored, 2.5.3) in the torso
+frame with its true elbow, the shoulder a calibration would give (fixed in the torso frame) and the measurements.
+Models see arms only through :func:`armnet.features.encode` and :mod:`armnet.armspec`, the run-time code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from armnet import features as feats
+from armnet import ik
+from armnet.body import Measurements
+from armnet.poses import BodyMotion, Poses
+
+
+@dataclass
+class Arm:
+    """One right arm (or mirrored left arm) over N consecutive frames, torso frame, metres and seconds."""
+
+    t: np.ndarray                # (N,) s
+    hand_pos: np.ndarray         # (N,3) wrist
+    hand_rot: np.ndarray         # (N,3,3) anatomical hand frame
+    elbow: np.ndarray            # (N,3) true elbow
+    shoulder: np.ndarray         # (3,) the calibrated (fixed) shoulder
+    measurements: Measurements
+    labels: dict = field(default_factory=dict)  # performer, group, task, run, side, source, ...
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def subset(self, index) -> "Arm":
+        return replace(self, t=self.t[index], hand_pos=self.hand_pos[index], hand_rot=self.hand_rot[index],
+                       elbow=self.elbow[index])
+
+
+def arms_from_motion(motion: BodyMotion, labels: dict | None = None, sides=("right", "left")) -> list[Arm]:
+    """The arms of a BodyMotion in its torso frame; left arms mirrored into right arms.
+
+    Measurements are what a tape measure would give: median upper-arm and forearm lengths; the shoulder is its
+    mean position in the torso frame (the clavicle's motion is invisible to the sensors and stays as error)."""
+    arms = []
+    for side in sides:
+        hand = Poses(motion.wrist[side], motion.hand[side].rot).relative_to(motion.torso)
+        elbow = Poses(motion.elbow[side], motion.hand[side].rot).relative_to(motion.torso).pos
+        shoulder = Poses(motion.shoulder[side], motion.hand[side].rot).relative_to(motion.torso).pos
+        pos, rot = hand.pos, hand.rot
+        if side == "left":
+            pos, rot = ik.mirror_points(pos), ik.mirror_rotations(rot)
+            elbow, shoulder = ik.mirror_points(elbow), ik.mirror_points(shoulder)
+        s = shoulder.mean(axis=0)
+        m = Measurements(
+            shoulder_half_width_m=float(max(-s[0], 0.01)),
+            upper_arm_m=float(np.median(np.linalg.norm(motion.elbow[side] - motion.shoulder[side], axis=1))),
+            forearm_m=float(np.median(np.linalg.norm(motion.wrist[side] - motion.elbow[side], axis=1))),
+            right_shoulder_m=tuple(float(v) for v in s),
+        )
+        arms.append(Arm(np.asarray(motion.t, float), pos, rot, elbow, s, m, dict(labels or {}, side=side)))
+    return arms
+
+
+# ------------------------------------------------------------------------------------------------- cleaning 4.3
+@dataclass
+class CleanReport:
+    """How many frames each cleaning rule removed (thesis 4.3.2, 4.3.3)."""
+
+    kept: int = 0
+    duplicates: int = 0
+    out_of_range: int = 0
+    impossible_lengths: int = 0
+    not_finite: int = 0
+
+    def add(self, other: "CleanReport") -> None:
+        for k in vars(self):
+            setattr(self, k, getattr(self, k) + getattr(other, k))
+
+    def as_dict(self) -> dict:
+        return dict(vars(self))
+
+
+def clean_mask(arm: Arm, max_range_m: float = 3.0, length_tol: float = 0.15) -> tuple[np.ndarray, CleanReport]:
+    """Frames to keep: drop exact repeats of the previous hand pose (a frozen sensor, 4.3.2), non-finite values,
+    hands further than ``max_range_m`` from the torso (out of range, 4.3.3) and frames whose true arm is
+    impossible for the measurements (elbow-shoulder or wrist-elbow distance off by more than ``length_tol``
+    relative; the shoulder and elbow must also be at most ``l_ua + l_la`` apart from the hand)."""
+    n = len(arm)
+    rep = CleanReport()
+    finite = np.isfinite(arm.hand_pos).all(1) & np.isfinite(arm.hand_rot).all((1, 2)) & np.isfinite(arm.elbow).all(1)
+    dup = np.zeros(n, bool)
+    if n > 1:
+        same = (arm.hand_pos[1:] == arm.hand_pos[:-1]).all(1) & (arm.hand_rot[1:] == arm.hand_rot[:-1]).all((1, 2))
+        dup[1:] = same
+    far = np.linalg.norm(np.nan_to_num(arm.hand_pos), axis=1) > max_range_m
+    m = arm.measurements
+    ua = np.linalg.norm(arm.elbow - arm.shoulder, axis=1)
+    la = np.linalg.norm(arm.hand_pos - arm.elbow, axis=1)
+    sh = np.linalg.norm(arm.hand_pos - arm.shoulder, axis=1)
+    bad_len = ((np.abs(ua - m.upper_arm_m) > length_tol * m.upper_arm_m * 2)
+               | (np.abs(la - m.forearm_m) > length_tol * m.forearm_m)
+               | (sh > (m.upper_arm_m + m.forearm_m) * (1 + length_tol)))
+    rep.not_finite = int((~finite).sum())
+    rep.duplicates = int((dup & finite).sum())
+    rep.out_of_range = int((far & finite & ~dup).sum())
+    rep.impossible_lengths = int((bad_len & finite & ~dup & ~far).sum())
+    keep = finite & ~dup & ~far & ~bad_len
+    rep.kept = int(keep.sum())
+    return keep, rep
+
+
+def clean(arm: Arm) -> tuple[Arm, CleanReport]:
+    """The arm without duplicate and anomalous frames (times kept, so velocities stay right)."""
+    keep, rep = clean_mask(arm)
+    return arm.subset(keep), rep
+
+
+# --------------------------------------------------------------------------------------------- augmentation
+def rescale_arm(arm: Arm, upper_arm_m: float, forearm_m: float, shoulder_scale: float = 1.0) -> Arm:
+    """The same joint angles on an arm of other proportions: the shoulder moves by ``shoulder_scale`` in the torso
+    frame, the upper arm and forearm keep their directions at the new lengths, the hand keeps its rotation."""
+    s_new = arm.shoulder * shoulder_scale
+    d_ua = arm.elbow - arm.shoulder  # directions from the fixed shoulder the sensors see
+    d_la = arm.hand_pos - arm.elbow
+    elbow = s_new + d_ua * (upper_arm_m / arm.measurements.upper_arm_m)
+    hand = elbow + d_la * (forearm_m / arm.measurements.forearm_m)
+    m = Measurements(float(max(-s_new[0], 0.01)), float(upper_arm_m), float(forearm_m), tuple(float(v) for v in s_new))
+    return replace(arm, hand_pos=hand, elbow=elbow, shoulder=s_new, measurements=m,
+                   labels=dict(arm.labels, rescaled=True))
+
+
+def augment_proportions(arms: list[Arm], copies: int, rng: np.random.Generator, spread: float = 0.12) -> list[Arm]:
+    """``copies`` extra versions of each arm with upper arm, forearm and shoulder width scaled independently by
+    factors in ``1 +- spread`` (body proportions the data does not have)."""
+    out = []
+    for arm in arms:
+        for _ in range(copies):
+            f_ua, f_la, f_s = 1 + rng.uniform(-spread, spread, 3)
+            out.append(rescale_arm(arm, arm.measurements.upper_arm_m * f_ua, arm.measurements.forearm_m * f_la, f_s))
+    return out
+
+
+def add_sensor_noise(arm: Arm, rng: np.random.Generator, pos_sd_m: float = 0.003, rot_sd_rad: float = 0.01,
+                     offset_sd_m: float = 0.01) -> Arm:
+    """Sensor noise and placement error on the hand only (the elbow target stays true): white noise per frame plus
+    one constant offset per take (a sensor strapped on slightly differently)."""
+    from armnet.rotations import axis_angle_matrix
+
+    n = len(arm)
+    pos = arm.hand_pos + rng.normal(0, pos_sd_m, (n, 3)) + rng.normal(0, offset_sd_m, 3)
+    axis = rng.normal(size=(n, 3))
+    noise = axis_angle_matrix(axis, rng.normal(0, rot_sd_rad, n))
+    fixed = axis_angle_matrix(rng.normal(size=3), rng.normal(0, rot_sd_rad * 3))
+    return replace(arm, hand_pos=pos, hand_rot=arm.hand_rot @ noise @ fixed, labels=dict(arm.labels, noisy=True))
+
+
+# ----------------------------------------------------------------------------------------------------- sets
+def cut_to(arms: list[Arm], n_frames: int, rng: np.random.Generator) -> list[Arm]:
+    """Cut a multi-user/multi-task set down to about ``n_frames`` (4.2.3 'cut down in size'): every arm keeps the
+    same share of its frames, as one contiguous stretch at a random place (so velocities stay meaningful)."""
+    total = sum(len(a) for a in arms)
+    if total <= n_frames:
+        return arms
+    share = n_frames / total
+    out = []
+    for a in arms:
+        k = max(int(round(len(a) * share)), 2)
+        start = int(rng.integers(0, len(a) - k + 1))
+        out.append(a.subset(slice(start, start + k)))
+    return out
+
+
+@dataclass
+class Patterns:
+    """Training patterns: inputs ``x`` (N,D) float32, targets ``y`` (N,K) float32, loss weights ``w`` (N,) and the
+    ``block`` (N,) each pattern belongs to (about one second of one arm) for leakage-free splits."""
+
+    x: np.ndarray
+    y: np.ndarray
+    w: np.ndarray
+    block: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    def take(self, index) -> "Patterns":
+        return Patterns(self.x[index], self.y[index], self.w[index], self.block[index])
+
+    @staticmethod
+    def concat(parts: list["Patterns"]) -> "Patterns":
+        return Patterns(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("x", "y", "w", "block")))
+
+
+def arm_patterns(arm: Arm, layout: tuple[str, int, dict], spec, block_s: float = 1.0, block_base: int = 0) -> Patterns:
+    """Inputs through :func:`armnet.features.encode` (the run-time code) and targets through the arm
+    specification's ``encode`` for every frame of one arm. Swivel-type targets are weighted by the IK circle's
+    radius (a swivel error of δ moves the elbow by about radius·δ), thesis targets equally (SSE, 3.5)."""
+    x = feats.encode(*layout, arm.hand_pos, arm.hand_rot, arm.measurements, arm.t)
+    y = np.asarray(spec.encode(arm.elbow, arm.hand_pos, arm.measurements), np.float32)
+    if spec.name == "swivel":
+        m = arm.measurements
+        w = ik.ik_circle(m.shoulder, arm.hand_pos, m.upper_arm_m, m.forearm_m).radius / m.upper_arm_m
+    else:
+        w = np.ones(len(arm))
+    block = block_base + np.floor((arm.t - arm.t[0]) / block_s).astype(np.int64)
+    return Patterns(x.astype(np.float32), y, w.astype(np.float32), block)
+
+
+def patterns(arms: list[Arm], layout: tuple[str, int, dict], spec) -> Patterns:
+    """All patterns of several arms, blocks numbered apart per arm."""
+    return Patterns.concat([arm_patterns(a, layout, spec, block_base=i * 1_000_000) for i, a in enumerate(arms)])
+
+
+def split_train_val(p: Patterns, val_share: float, rng: np.random.Generator) -> tuple[Patterns, Patterns]:
+    """The thesis's 90/10 training/validation split (``val_share`` 0.1) with no shared patterns: whole one-second
+    blocks go to validation, so near-identical neighbouring frames do not straddle the two sets."""
+    blocks = np.unique(p.block)
+    val_blocks = blocks[rng.random(len(blocks)) < val_share]
+    is_val = np.isin(p.block, val_blocks)
+    return p.take(~is_val), p.take(is_val)
+
+
+def shuffled(p: Patterns, rng: np.random.Generator) -> Patterns:
+    """Randomised order (4.3.5)."""
+    return p.take(rng.permutation(len(p)))
+
+
+def n_frames(arms: list[Arm]) -> int:
+    return int(sum(len(a) for a in arms))

@@ -1,0 +1,53 @@
+"""The networks: the thesis's sigmoid MLP (chapter 3, appendix B) and the modern per-frame arm MLP.
+
+Both map ``(N, D)`` float32 inputs to ``(N, K)`` outputs and export to ONNX as a plain feed-forward graph.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class ThesisMLP(nn.Module):
+    """A 6xHxHx2 (or 6xHx2) multi-layered perceptron of sigmoid units (3.1.2), weights and biases initialised
+    uniformly in [-0.5, 0.5] (appendix B). Outputs are in (0, 1) like the thesis's normalised pitch and yaw."""
+
+    def __init__(self, n_in: int = 6, hidden=(8, 8), n_out: int = 2):
+        super().__init__()
+        sizes = [n_in, *[h for h in hidden if h > 0], n_out]
+        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+        for layer in self.layers:
+            nn.init.uniform_(layer.weight, -0.5, 0.5)
+            nn.init.uniform_(layer.bias, -0.5, 0.5)
+        self.shape = "x".join(str(s) for s in [n_in, *hidden, n_out])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for layer in self.layers:
+            x = torch.sigmoid(layer(x))
+        return x
+
+
+class ArmMLP(nn.Module):
+    """The modern model: inputs standardised inside the network (mean/std from the training set, so the ONNX file
+    carries its own normalisation), SiLU hidden layers, linear outputs (e.g. the swivel's cos and sin)."""
+
+    def __init__(self, n_in: int, hidden=(128, 128), n_out: int = 2):
+        super().__init__()
+        self.register_buffer("x_mean", torch.zeros(n_in))
+        self.register_buffer("x_std", torch.ones(n_in))
+        sizes = [n_in, *hidden]
+        layers: list[nn.Module] = []
+        for a, b in zip(sizes[:-1], sizes[1:]):
+            layers += [nn.Linear(a, b), nn.SiLU()]
+        layers.append(nn.Linear(sizes[-1], n_out))
+        self.net = nn.Sequential(*layers)
+        self.shape = "x".join(str(s) for s in [n_in, *hidden, n_out])
+
+    def set_normalisation(self, x: torch.Tensor) -> None:
+        """Input mean and standard deviation from training inputs (N, D)."""
+        self.x_mean.copy_(x.mean(0))
+        self.x_std.copy_(x.std(0).clamp_min(1e-6))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net((x - self.x_mean) / self.x_std)
