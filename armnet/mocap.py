@@ -76,8 +76,7 @@ def body_motion_from_bvh(motion: BvhMotion, rig: RigMap | str | Path | None = No
                          skip_frames: int | None = None) -> BodyMotion:
     """BodyMotion (BVH world axes, metres) from a parsed BVH; ``skip_frames`` overrides the rig's.
 
-    ``meta``: ``frames`` (kept BVH frame indices), ``rig``, ``unit_m``, ``path``, ``labels``, ``measurements``
-    (shoulder half width, upper arm, forearm in metres: medians over frames of the joint distances).
+    ``meta``: ``frames`` (kept BVH frame indices), ``rig``, ``unit_m``, ``path``, ``frame_time_s``, ``labels``.
     """
     rig = rig_for(motion, rig)
     skip = rig.skip_frames if skip_frames is None else skip_frames
@@ -93,15 +92,8 @@ def body_motion_from_bvh(motion: BvhMotion, rig: RigMap | str | Path | None = No
     hand = {s: Poses(wrist[s], rot[:, j(f"{s}_hand")] @ consts.hand[s]) for s in SIDES}
     torso = Poses(0.5 * (shoulder["left"] + shoulder["right"]), rot[:, j("chest")] @ consts.chest)
     head = Poses(pos[:, j("head")], rot[:, j("head")] @ consts.head)
-    dist = lambda a, b: float(np.median(np.linalg.norm(a - b, axis=-1)))  # noqa: E731
-    measurements = {
-        "shoulder_half_width_m": 0.5 * dist(shoulder["left"], shoulder["right"]),
-        "upper_arm_m": 0.5 * (dist(shoulder["left"], elbow["left"]) + dist(shoulder["right"], elbow["right"])),
-        "forearm_m": 0.5 * (dist(elbow["left"], wrist["left"]) + dist(elbow["right"], wrist["right"])),
-    }
     meta = {"path": motion.path, "rig": rig.name, "unit_m": rig.unit_m, "frames": frames,
-            "frame_time_s": motion.frame_time_s, "labels": labels_from_name(motion.path).to_dict(),
-            "measurements": measurements}
+            "frame_time_s": motion.frame_time_s, "labels": labels_from_name(motion.path).to_dict()}
     return BodyMotion(frames * motion.frame_time_s, torso, head, shoulder, elbow, wrist, hand, meta)
 
 
