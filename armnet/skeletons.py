@@ -12,12 +12,14 @@ gives ``thumb_axis``: the direction from the palm's little-finger edge to its th
 frame.
 
 Anatomical frames (the same on every rig, so a sensor pose means the same on every skeleton): X to the subject's
-left, Y up, Z forward when the subject stands with arms hanging, palms against the thighs, thumbs forward.
+left, Y up, Z forward when the subject stands in the anatomical position: arms hanging, palms facing forward,
+thumbs pointing away from the body (as ``armnet.ik.forearm_frame`` assumes).
 
 - chest/torso: Y from the chest joint toward the neck, X from the right shoulder toward the left (orthonormalised);
 - head: Y from the neck toward the head, X as the chest's;
 - hand: Y from the fingers toward the wrist (along the rest pose's hand, or forearm when there are no fingers),
-  Z toward the thumb edge of the palm, X = Y x Z (the right palm faces +X, the left palm -X).
+  X toward the thumb edge of the palm on the left hand and away from it on the right (orthonormalised), Z = X x Y
+  out of the palm.
 
 These are computed once from the rest pose (every rotation zero, so each bone's global rotation there is the
 identity): ``C = anatomical_rest``, and per frame ``anatomical = bone_global_rot @ C``.
@@ -236,5 +238,4 @@ def _hand_rest_frame(motion: BvhMotion, rig: RigMap, side: str, rest: np.ndarray
         thumb_dir = at("thumb") - wrist
     else:
         thumb_dir = np.asarray(rig.thumb_axis[side], dtype=float)  # rest global rotation is the identity
-    z = normalize(thumb_dir - np.dot(thumb_dir, normalize(y)) * normalize(y))
-    return frame_from_axes(y, np.cross(y, z))
+    return frame_from_axes(y, thumb_dir if side == "left" else -thumb_dir)
