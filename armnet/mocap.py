@@ -76,7 +76,8 @@ def body_motion_from_bvh(motion: BvhMotion, rig: RigMap | str | Path | None = No
                          skip_frames: int | None = None) -> BodyMotion:
     """BodyMotion (BVH world axes, metres) from a parsed BVH; ``skip_frames`` overrides the rig's.
 
-    ``meta``: ``frames`` (kept BVH frame indices), ``rig``, ``unit_m``, ``path``, ``frame_time_s``, ``labels``.
+    ``meta``: ``frames`` (kept BVH frame indices), ``rig``, ``unit_m``, ``path``, ``frame_time_s``, ``labels``,
+    ``up`` (the BVH convention's +Y).
     """
     rig = rig_for(motion, rig)
     skip = rig.skip_frames if skip_frames is None else skip_frames
@@ -92,7 +93,7 @@ def body_motion_from_bvh(motion: BvhMotion, rig: RigMap | str | Path | None = No
     hand = {s: Poses(wrist[s], rot[:, j(f"{s}_hand")] @ consts.hand[s]) for s in SIDES}
     torso = Poses(0.5 * (shoulder["left"] + shoulder["right"]), rot[:, j("chest")] @ consts.chest)
     head = Poses(pos[:, j("head")], rot[:, j("head")] @ consts.head)
-    meta = {"path": motion.path, "rig": rig.name, "unit_m": rig.unit_m, "frames": frames,
+    meta = {"path": motion.path, "up": np.array([0.0, 1.0, 0.0]), "rig": rig.name, "unit_m": rig.unit_m, "frames": frames,
             "frame_time_s": motion.frame_time_s, "labels": labels_from_name(motion.path).to_dict()}
     return BodyMotion(frames * motion.frame_time_s, torso, head, shoulder, elbow, wrist, hand, meta)
 

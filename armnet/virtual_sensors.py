@@ -16,12 +16,14 @@ mounting error, identity without imperfections), the inverse of ``armnet.body.pa
 
 Transmitter placement (decision): behind the subject, ``transmitter_m`` = 0.5 m behind and 0.3 m below the
 initial point between the shoulders, its +X along the subject's initial horizontal heading, +Z down. The subject
-is then in the FASTRAK's default +X hemisphere. "Up" is the motion's mean torso Y axis (BVH worlds are Y up).
+is then in the FASTRAK's default +X hemisphere. "Up" is ``motion.meta["up"]`` (BVH: +Y), else the motion's mean
+torso Y axis.
 
 Imperfections (:class:`Imperfections`, all optional): white noise of the FASTRAK manual's static accuracy
 (0.08 cm RMS per position axis, 0.15 deg RMS per orientation axis); a smooth, fixed position distortion of the
 room bounded by the thesis's +-2 cm in-room accuracy; re-attachment error (the calibration's offsets and axes
-differ from the true mounting, the measurements from the true proportions); sampling at 120/N Hz for N stations.
+differ from the true mounting, the measurements from the true proportions); sampling at 120/N Hz for N stations
+(or ``rate_hz``), all stations sampled at the same instants.
 """
 
 from __future__ import annotations
@@ -83,6 +85,7 @@ class Imperfections:
     measurement_error_m: float = 0.005
     upright_calibration: bool = False
     resample: bool = True
+    rate_hz: float | None = None  # sampling rate when resampling; None: the FASTRAK's 120 Hz / stations
 
     @classmethod
     def none(cls) -> "Imperfections":
@@ -141,7 +144,7 @@ def part_poses_of(motion: BodyMotion, part: str, placement: Placement) -> Poses:
 
 def transmitter_pose(motion: BodyMotion, placement: Placement) -> Poses:
     """The transmitter in the world (see the module docstring): columns X forward, Y right, Z down."""
-    up = normalize(motion.torso.rot[:, :, 1].mean(axis=0))
+    up = normalize(np.asarray(motion.meta.get("up", motion.torso.rot[:, :, 1].mean(axis=0)), dtype=float))
     fwd = motion.torso.rot[0, :, 2]
     fwd = fwd - np.dot(fwd, up) * up
     if np.linalg.norm(fwd) < 1e-6:
@@ -185,7 +188,7 @@ def sensor_track(motion: BodyMotion, placement: Placement | None = None, imperfe
         raise ValueError(f"no station for parts {sorted(missing)}")
     true_m = measurements or measurements_from_motion(motion)
     if imp.resample:
-        dt = len(stations) / FASTRAK_RATE_HZ
+        dt = 1.0 / imp.rate_hz if imp.rate_hz else len(stations) / FASTRAK_RATE_HZ
         motion = resample_motion(motion, np.arange(motion.t[0], motion.t[-1] + 1e-9, dt))
     tx = transmitter_pose(motion, placement)
     distortion = _distortion_field(rng, imp)

@@ -1,0 +1,84 @@
+"""``armnet predict``: the live pipeline over a BVH file (virtual sensors -> network -> IK), elbows as CSV.
+
+The CSV has the header ``frame,left_x,left_y,left_z,right_x,right_y,right_z`` and one row per kept BVH motion
+frame (0-based BVH frame numbers; a rig's skipped frames, e.g. the CMU Daz T-pose and blend frames 0-7, are
+absent), elbows in metres in the BVH's own world axes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from armnet.arms import solve_arms
+from armnet.body import part_poses, torso_frame
+from armnet.mocap import load_bvh_body_motion
+from armnet.poses import BodyMotion
+from armnet.rotations import apply
+from armnet.virtual_sensors import sensor_track
+
+HEADER = ("frame", "left_x", "left_y", "left_z", "right_x", "right_y", "right_z")
+SENSOR_PARTS = ("torso", "right_hand", "left_hand")
+
+
+class _Timed:
+    """Hands a predictor the frame times ``t`` (s), which ``solve_arms`` does not pass on."""
+
+    def __init__(self, predictor, t: np.ndarray) -> None:
+        self.predictor, self.t = predictor, t
+
+    def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None):
+        return self.predictor.predict_elbow(hand_pos, hand_rot, measurements, stream=stream, t=self.t)
+
+    def reset(self) -> None:
+        self.predictor.reset()
+
+
+def load_default_predictor(model: str | None):
+    """``armnet.model.load_predictor``: the given model file, or the shipped default (its fallback when none)."""
+    from armnet.model import HeuristicPredictor, default_model_path, load_predictor
+
+    if model is None and not default_model_path().exists():
+        return HeuristicPredictor()
+    return load_predictor(model)
+
+
+def predict_elbows(motion: BodyMotion, predictor) -> dict[str, np.ndarray]:
+    """Predicted elbows (N,3) per side in the motion's world frame, through perfect virtual sensors."""
+    cap = sensor_track(motion, parts=SENSOR_PARTS)
+    parts = part_poses(cap.track.stations, cap.calibration)
+    predictor.reset()
+    arms = solve_arms(torso_frame(parts), cap.calibration.measurements, _Timed(predictor, cap.track.t))
+    torso = parts["torso"]
+    return {side: cap.points_to_world(apply(torso.rot, arm.elbow) + torso.pos) for side, arm in arms.items()}
+
+
+def write_csv(path: str | Path, frames: np.ndarray, elbows: dict[str, np.ndarray]) -> None:
+    """Write the elbow CSV (see the module docstring)."""
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(HEADER)
+        for i, frame in enumerate(frames):
+            w.writerow([int(frame)] + [f"{v:.6f}" for side in ("left", "right") for v in elbows[side][i]])
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--bvh", required=True, help="BVH file to animate through virtual sensors")
+    parser.add_argument("--out", required=True, help="CSV to write: frame,left_x,...,right_z (metres)")
+    parser.add_argument("--model", default=None,
+                        help="model file (.onnx) or 'heuristic'; default the shipped default model")
+    parser.add_argument("--rig", default=None,
+                        help="skeleton preset name or rig mapping JSON; default: detected from joint names")
+    parser.add_argument("--skip-frames", type=int, default=None, help="leading frames to drop (default: rig's)")
+
+
+def run(args: argparse.Namespace) -> int:
+    motion = load_bvh_body_motion(args.bvh, args.rig, args.skip_frames)
+    predictor = load_default_predictor(args.model)
+    elbows = predict_elbows(motion, predictor)
+    write_csv(args.out, motion.meta["frames"], elbows)
+    print(f"{args.out}: {len(motion)} frames, predictor {getattr(predictor, 'name', type(predictor).__name__)}")
+    return 0
