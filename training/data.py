@@ -208,8 +208,10 @@ def arm_patterns(arm: Arm, layout: tuple[str, int, dict], spec, block_s: float =
 
 
 def patterns(arms: list[Arm], layout: tuple[str, int, dict], spec) -> Patterns:
-    """All patterns of several arms, blocks numbered apart per arm."""
-    return Patterns.concat([arm_patterns(a, layout, spec, block_base=i * 1_000_000) for i, a in enumerate(arms)])
+    """All patterns of several arms, blocks numbered apart per arm. Augmented copies carry their original's
+    ``labels["origin"]`` and get its block numbers, so they land on the same side of a training/validation split."""
+    return Patterns.concat([arm_patterns(a, layout, spec, block_base=int(a.labels.get("origin", i)) * 1_000_000)
+                            for i, a in enumerate(arms)])
 
 
 def split_train_val(p: Patterns, val_share: float, rng: np.random.Generator) -> tuple[Patterns, Patterns]:
