@@ -1,0 +1,244 @@
+"""FASTRAK host driver over pyserial: open, quiet, reset, status, station discovery, configuration, streaming.
+
+Sequence (protocol notes 5.5, after VRPN, Vrui and VR Juggler): ``c`` + ``^Q`` and an input flush for a known
+quiet state; optional ``^Y`` with its self-test wait; ``S`` to check the link; ``l1`` to find the active
+stations; per station ``O`` (output list) and ``H`` (hemisphere); ``U``/``u``; ``F``/``f``; then ``C`` or ``P``.
+8N1 with no hardware or software flow control (binary floats contain 0x11/0x13).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import serial
+
+from .codec import (
+    CommandError, Readback, Record, StreamParser, SystemStatus, parse_active_stations, parse_error,
+    parse_output_list, parse_status,
+)
+
+DEFAULT_ITEMS = (2, 11, 1)  # position, quaternion, CR LF: strong framing and an unambiguous rotation
+COMMAND_GAP_S = 0.05        # VRPN leaves 50 ms between configuration commands
+RESET_WAIT_S = 10.0         # ^Y self-test of a real FASTRAK (InterSense units need about 20 s)
+
+
+class FastrakError(Exception):
+    """The device did not answer as a FASTRAK should (no status record, command error, link lost)."""
+
+
+@dataclass
+class DeviceSetup:
+    """What the host configured (or found) on the device."""
+
+    stations: list[int]
+    items: dict[int, tuple[int, ...]]
+    units: str
+    binary: bool
+    status: SystemStatus | None = None
+    hemisphere: tuple[float, float, float] | None = None
+    errors: list[str] = field(default_factory=list)
+
+
+class FastrakClient:
+    """One open FASTRAK link. ``port`` is any pyserial URL or device path (``/dev/ttyUSB0``, ``/dev/pts/7``,
+    ``rfc2217://host:port``...). Methods that wait take a timeout and raise FastrakError on silence; data
+    records that arrive while waiting for a readback are kept for :meth:`read`."""
+
+    def __init__(self, port: str, baud: int = 115200, *, read_timeout_s: float = 0.02,
+                 command_gap_s: float = COMMAND_GAP_S) -> None:
+        self.port = port
+        self.command_gap_s = command_gap_s
+        self.serial = serial.serial_for_url(port, baudrate=baud, bytesize=8, parity="N", stopbits=1,
+                                            timeout=read_timeout_s, xonxoff=False, rtscts=False, dsrdtr=False)
+        self.parser = StreamParser()
+        self._pending: list[Record | Readback] = []
+        self.units = "inches"
+        self.stations: list[int] = []
+
+    # --- raw I/O ----------------------------------------------------------------------------------------------
+    def send(self, command: str | bytes, gap_s: float | None = None) -> None:
+        """Send one command; a multi-character command gets its CR. Waits ``gap_s`` (default: command gap)."""
+        data = command.encode("ascii") if isinstance(command, str) else command
+        if len(data) > 1 and not data.endswith(b"\r"):
+            data += b"\r"
+        self.serial.write(data)
+        self.serial.flush()
+        time.sleep(self.command_gap_s if gap_s is None else gap_s)
+
+    def read(self, max_wait_s: float | None = None) -> list[Record | Readback]:
+        """Records and readbacks that are complete now (waiting up to the read timeout for the first bytes).
+
+        Each is stamped with the host time its last byte was read. Raises serial.SerialException if the link
+        is gone (unplugged, device closed)."""
+        out, self._pending = self._pending, []
+        if max_wait_s is not None:
+            self.serial.timeout = max_wait_s
+        data = self.serial.read(max(1, self.serial.in_waiting))
+        now = time.time()
+        if data:
+            out += self.parser.feed(data, now)
+        else:
+            out += self.parser.flush_idle(now)
+        return out
+
+    def read_records(self, timeout_s: float) -> list[Record]:
+        """Data records arriving within ``timeout_s`` (readbacks are dropped)."""
+        end = time.monotonic() + timeout_s
+        out: list[Record] = []
+        while time.monotonic() < end:
+            out += [r for r in self.read() if isinstance(r, Record)]
+        return out
+
+    def wait_readback(self, kind: str, timeout_s: float = 1.0) -> Readback:
+        """The next readback of ``kind``; an error record raises FastrakError; data records are kept."""
+        end = time.monotonic() + timeout_s
+        kept: list[Record | Readback] = []
+        try:
+            while time.monotonic() < end:
+                for item in self.read():
+                    if isinstance(item, Readback) and item.kind == kind:
+                        return item
+                    if isinstance(item, Readback) and item.kind == "E":
+                        err = _describe_error(item)
+                        raise FastrakError(f"device rejected a command: {err}")
+                    kept.append(item)
+        finally:
+            self._pending = kept + self._pending
+        raise FastrakError(f"no '{kind}' record from {self.port} within {timeout_s:.1f} s")
+
+    def query(self, command: str, kind: str, timeout_s: float = 1.0) -> Readback:
+        self.send(command, gap_s=0.0)
+        return self.wait_readback(kind, timeout_s)
+
+    # --- device operations ------------------------------------------------------------------------------------
+    def quiet(self, settle_s: float = 0.1) -> None:
+        """Known quiet state without a reset: stop continuous output, resume if suspended, drop what came."""
+        self.send(b"c", gap_s=0.0)
+        self.send(b"\x11", gap_s=settle_s)
+        self.serial.reset_input_buffer()
+        self.parser.reset()
+        self._pending.clear()
+
+    def break_query(self) -> None:
+        """A lone CR ends any half-sent command (VRPN's first escalation step)."""
+        self.send(b"\r")
+
+    def reset(self, wait_s: float = RESET_WAIT_S) -> None:
+        """``^Y``: re-initialise as at power-up, then wait out the self-test without sending anything."""
+        self.send(b"\x19", gap_s=wait_s)
+        self.serial.reset_input_buffer()
+        self.parser.reset()
+        self._pending.clear()
+
+    def status(self, timeout_s: float = 1.0) -> SystemStatus:
+        """``S`` -> the system status; checks the link is a FASTRAK answering."""
+        st = parse_status(self.query("S", "S", timeout_s))
+        self.units = st.units
+        self.parser.set_binary(st.binary)
+        return st
+
+    def active_stations(self, timeout_s: float = 1.0) -> list[int]:
+        """``l1`` -> stations switched on (physically connected at power-up unless changed with ``l``)."""
+        self.stations = parse_active_stations(self.query("l1", "l", timeout_s))
+        return self.stations
+
+    def set_active(self, station: int, on: bool) -> None:
+        self.send(f"l{station},{int(on)}")
+
+    def output_list(self, station: int, timeout_s: float = 1.0) -> tuple[int, ...]:
+        items = parse_output_list(self.query(f"O{station}", "O", timeout_s))
+        self.parser.set_layout(station, items)
+        return items
+
+    def set_output_list(self, station: int, items: Sequence[int]) -> None:
+        self.parser.set_layout(station, items)  # validates the list before anything is sent
+        self.send(f"O{station}," + ",".join(str(int(i)) for i in items))
+
+    def set_hemisphere(self, station: int, vector: Sequence[float]) -> None:
+        """Hemisphere zenith vector, e.g. (0, 0, 1) for a transmitter above the subject; (0, 0, 0) tracks."""
+        self.send(f"H{station}," + ",".join(f"{float(v):g}" for v in vector))
+
+    def set_units(self, units: str) -> None:
+        if units not in ("inches", "cm"):
+            raise ValueError(f"units must be 'inches' or 'cm', not {units!r}")
+        self.send("U" if units == "inches" else "u")
+        self.units = units
+
+    def set_binary(self, binary: bool) -> None:
+        self.send("f" if binary else "F")
+        self.parser.set_binary(binary)
+
+    def start_continuous(self) -> None:
+        self.send(b"C", gap_s=0.0)
+
+    def stop_continuous(self) -> None:
+        self.send(b"c", gap_s=0.0)
+
+    def poll(self) -> None:
+        """``P``: one record per active station comes back."""
+        self.serial.write(b"P")
+
+    def configure(self, *, items: Sequence[int] | None = DEFAULT_ITEMS, units: str = "inches",
+                  binary: bool = False, hemisphere: Sequence[float] | None = None,
+                  stations: Sequence[int] | None = None, reset_wait_s: float | None = None) -> DeviceSetup:
+        """The whole init: quiet (or ^Y and wait), status check, station discovery, per-station output list
+        (``items=None`` keeps and reads back the device's lists) and hemisphere, units, ASCII/binary."""
+        if reset_wait_s is not None:
+            self.reset(reset_wait_s)
+        self.quiet()
+        self.send("F")  # readbacks are ASCII anyway; start from a known format
+        self.parser.set_binary(False)
+        st = self.status()
+        active = self.active_stations()
+        if stations is not None:
+            for s in range(1, 5):
+                want = s in stations
+                if want != (s in active):
+                    self.set_active(s, want)
+            active = self.active_stations()
+            if set(active) != set(stations):
+                raise FastrakError(f"asked for stations {sorted(stations)}, device has {active} active")
+        if not active:
+            raise FastrakError("the device reports no active stations (no receiver connected?)")
+        lists = {}
+        for s in active:
+            if items is None:
+                lists[s] = self.output_list(s)
+            else:
+                self.set_output_list(s, items)
+                lists[s] = tuple(items)
+            if hemisphere is not None:
+                self.set_hemisphere(s, hemisphere)
+        self.set_units(units)
+        self.set_binary(binary)
+        return DeviceSetup(active, lists, units, binary, st, None if hemisphere is None else tuple(hemisphere))
+
+    def close(self) -> None:
+        """Stop continuous output (best effort) and close the port."""
+        try:
+            if self.serial.is_open:
+                self.serial.write(b"c")
+                self.serial.flush()
+        except (serial.SerialException, OSError):
+            pass
+        finally:
+            try:
+                self.serial.close()
+            except (serial.SerialException, OSError):
+                pass
+
+    def __enter__(self) -> "FastrakClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _describe_error(rb: Readback) -> str:
+    try:
+        err: CommandError = parse_error(rb)
+        return f"{err.command!r} error code {err.code}"
+    except ValueError:
+        return rb.text

@@ -1,0 +1,608 @@
+"""A virtual FASTRAK on a pseudo-terminal, driven by a SensorTrack.
+
+The host opens :attr:`Emulator.path` (``/dev/pts/N``, or a stable symlink) with any serial library. The emulator
+runs one thread that reads commands and writes records: the real command set with the device's defaults and
+readback formats (manual OPM00PI002-G; project protocol notes sections 2-3 and 7), continuous output of one
+station per 8.33 ms cycle (120 Hz / active stations), ``P`` polling, ASCII or binary, and whole records skipped
+when the simulated baud rate cannot carry them (manual E-2). Decisions on unconfirmed points are noted inline
+as ``[U]``. Faults (:mod:`armnet.fastrak.faults`) are injected on schedule or by :meth:`Emulator.inject`.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import queue
+import random
+import select
+import threading
+import time
+import tty
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from armnet.poses import SensorTrack
+
+from .codec import DEFAULT_OUTPUT_LIST, SUPPORTED_ITEMS, Layout, encode_readback
+from .faults import Fault
+from .sensor_poses import track_to_record_values
+
+CYCLE_HZ = 120.0
+SINGLE_CHAR_COMMANDS = frozenset(b"CcDdFfPSUuW")
+CONTROL_COMMANDS = {0x0B: "save", 0x11: "resume", 0x13: "suspend", 0x19: "reinit"}
+BUFFERED_COMMANDS = frozenset(b"ABbeGHIlNOoQRrTVvXxy")
+MAX_COMMAND_LEN = 254
+OUT_BUFFER_CAP = 8192  # bytes waiting for the host; beyond this new records are lost, as on a real line
+VERSION = "1.1.7"
+SYSTEM_ID = " Polhemus Fastrak 3"  # real unit's X string (protocol notes 2.2)
+FILTER_MACROS = {2: (1.0, 1.0, 1.0, 1.0), 3: (0.2, 0.2, 0.8, 0.95), 4: (0.2, 0.2, 0.8, 0.95),
+                 5: (0.05, 0.05, 0.8, 0.95)}  # [U] only "none" and "medium" values are documented
+
+
+@dataclass
+class StationConfig:
+    active: bool = True
+    items: tuple[int, ...] = DEFAULT_OUTPUT_LIST
+    hemisphere: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    hemisphere_tracking: bool = False
+    alignment: tuple[float, ...] = (0.0, 0.0, 0.0, 200.0, 0.0, 0.0, 0.0, 200.0, 0.0)
+    boresight_ref: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    increment: float = 0.0
+    tip_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    angular_envelope: tuple[float, ...] = (180.0, 90.0, 180.0, -180.0, -90.0, -180.0)
+    position_envelope: tuple[float, ...] = (78.74, 78.74, 78.74, -78.74, -78.74, -78.74)  # inches
+    mounting: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass
+class DeviceConfig:
+    """What ``^K`` saves and ``^Y`` restores; ``W`` resets it to these factory values."""
+
+    stations: dict[int, StationConfig] = field(default_factory=lambda: {s: StationConfig() for s in range(1, 5)})
+    binary: bool = False
+    centimetres: bool = False
+    compensation: bool = False
+    sync_mode: int = 0
+    attitude_filter: tuple[float, ...] = (0.2, 0.2, 0.8, 0.95)
+    position_filter: tuple[float, ...] = (0.2, 0.2, 0.8, 0.95)
+    system_id: str = SYSTEM_ID
+    button_mode: int = 1
+
+
+@dataclass
+class EmulatorStats:
+    cycles: int = 0
+    records_sent: int = 0
+    skipped_for_baud: int = 0   # solutions discarded because the line was still busy (manual E-2)
+    lost_unread: int = 0        # records dropped because the host was not reading
+    commands: int = 0
+    errors: int = 0
+    reconnects: int = 0
+
+
+class CommandError(Exception):
+    def __init__(self, code: int, field_no: int = 0) -> None:
+        super().__init__(code)
+        self.code, self.field_no = code, field_no
+
+
+def _numbers(fields: list[str], count: int) -> list[float | None]:
+    """Up to ``count`` float fields; ``None`` for omitted ones (keep the current value)."""
+    out: list[float | None] = []
+    for i in range(count):
+        f = fields[i].replace(" ", "") if i < len(fields) else ""
+        if f == "":
+            out.append(None)
+            continue
+        try:
+            out.append(float(f))
+        except ValueError:
+            raise CommandError(-2, i + 1) from None
+    if len(fields) > count:
+        raise CommandError(-3, count + 1)
+    return out
+
+
+def _merge(current: tuple[float, ...], new: list[float | None]) -> tuple[float, ...]:
+    return tuple(c if n is None else n for c, n in zip(current, new))
+
+
+class Emulator:
+    """A FASTRAK on a pty. ``track`` gives each station's ground-truth pose over time (looped when ``loop``).
+
+    ``connected``: receivers plugged in (default: the track's stations); ``baud``: the line rate whose
+    throughput limits output; ``busy_s``: the ``^Y`` / power-up self-test time (10 s real, small in tests);
+    ``link``: optional symlink kept pointing at the current pty (it changes when a cable is replugged)."""
+
+    def __init__(self, track: SensorTrack, *, connected=None, baud: int = 115200, busy_s: float = 10.0,
+                 faults: list[Fault] = (), link: str | None = None, loop: bool = True, seed: int = 0,
+                 power_on_busy: bool = False) -> None:
+        self.track = track
+        self.connected = set(connected if connected is not None else track.stations)
+        if not self.connected or not self.connected <= {1, 2, 3, 4}:
+            raise ValueError(f"connected receivers must be among 1..4, got {sorted(self.connected)}")
+        missing = self.connected - set(track.stations)
+        if missing:
+            raise ValueError(f"the motion has no poses for station(s) {sorted(missing)}")
+        self.baud = baud
+        self.busy_s = busy_s
+        self.link = link
+        self.loop = loop
+        self.stats = EmulatorStats()
+        self._faults = sorted(faults, key=lambda f: f.at_s)
+        self._rng = random.Random(seed)
+        self._inches = {s: v for s, v in track_to_record_values(track, "inches").items() if s in self.connected}
+        self._t = np.asarray(track.t, float)
+        self._duration = float(self._t[-1] - self._t[0]) + (float(self._t[1] - self._t[0]) if len(self._t) > 1 else 0.0)
+        self._layouts: dict[tuple, Layout] = {}
+        self._injected: queue.Queue[Fault] = queue.Queue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._master = self._slave = -1
+        self.path = ""
+        # device state
+        self.factory = DeviceConfig()
+        for s, sc in self.factory.stations.items():
+            sc.active = s in self.connected
+        self.saved = copy.deepcopy(self.factory)
+        self.cfg = copy.deepcopy(self.saved)
+        self.continuous = False
+        self.suspended = False
+        self._present = set(self.connected)      # receivers currently responding
+        self._busy_until = 0.0
+        self._power_on_busy = power_on_busy
+        self._unplugged_until = 0.0
+        self._status_until = {"x": 0.0, "y": 0.0}
+        self._truncate_next = False
+        self._out = bytearray()
+        self._cmd = bytearray()
+        self._line_free_at = 0.0
+        self._cycle_index = 0
+        self._t0 = 0.0
+
+    # --- lifecycle --------------------------------------------------------------------------------------------
+    def start(self) -> str:
+        """Open the pty, start the device thread; returns the path a host should open."""
+        self._open_pty()
+        self._t0 = time.monotonic()
+        if self._power_on_busy:
+            self._busy_until = self._t0 + self.busy_s
+        self._thread = threading.Thread(target=self._run, name="fastrak-emulator", daemon=True)
+        self._thread.start()
+        return self.path
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._close_pty()
+        if self.link and os.path.islink(self.link):
+            os.unlink(self.link)
+
+    def __enter__(self) -> "Emulator":
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def inject(self, kind: str, arg: float | None = None) -> None:
+        """Inject a fault now (thread-safe)."""
+        self._injected.put(Fault(kind, 0.0, arg))
+
+    @property
+    def elapsed_s(self) -> float:
+        return time.monotonic() - self._t0
+
+    def _open_pty(self) -> None:
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no line editing before the host configures the port
+        os.set_blocking(self._master, False)
+        slave_name = os.ttyname(self._slave)
+        if self.link:
+            tmp = f"{self.link}.{os.getpid()}.tmp"
+            if os.path.lexists(tmp):
+                os.unlink(tmp)
+            os.symlink(slave_name, tmp)
+            os.replace(tmp, self.link)
+            self.path = self.link
+        else:
+            self.path = slave_name
+        self.slave_name = slave_name
+
+    def _close_pty(self) -> None:
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._master = self._slave = -1
+
+    # --- main loop --------------------------------------------------------------------------------------------
+    def _run(self) -> None:
+        period = 1.0 / CYCLE_HZ
+        next_cycle = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            self._apply_due_faults(now)
+            if self._master < 0:  # unplugged
+                if now >= self._unplugged_until:
+                    self._open_pty()
+                    self.stats.reconnects += 1
+                else:
+                    time.sleep(min(0.01, self._unplugged_until - now))
+                    continue
+            wait = max(0.0, min(next_cycle - now, 0.05))
+            try:
+                readable, writable, _ = select.select([self._master], [self._master] if self._out else [], [], wait)
+                if readable:
+                    data = os.read(self._master, 4096)
+                    self._handle_input(data, time.monotonic())
+                if self._out and (writable or not readable):
+                    self._flush_out()
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError:  # the host side vanished in a way a pty reports as an error; keep the device alive
+                time.sleep(0.01)
+            now = time.monotonic()
+            if now - next_cycle > 0.25:  # stalled (e.g. a long GC pause): the device simply missed those cycles
+                next_cycle = now
+            while now >= next_cycle:
+                self._cycle(next_cycle)
+                next_cycle += period
+
+    def _flush_out(self) -> None:
+        try:
+            n = os.write(self._master, self._out)
+            del self._out[:n]
+        except BlockingIOError:
+            pass
+
+    def _send(self, data: bytes) -> None:
+        if self._master < 0:
+            return  # cable pulled: output goes nowhere
+        if len(self._out) + len(data) > OUT_BUFFER_CAP:
+            self.stats.lost_unread += 1
+            return
+        self._out += data
+        self._flush_out()
+
+    def _busy(self, now: float) -> bool:
+        if self._busy_until and now >= self._busy_until:
+            self._finish_reinit()
+        return now < self._busy_until
+
+    # --- output -----------------------------------------------------------------------------------------------
+    def _active(self) -> list[int]:
+        return [s for s, sc in self.cfg.stations.items() if sc.active]
+
+    def _cycle(self, t: float) -> None:
+        """One 8.33 ms solution cycle: solve the next active station and send it if the line is free."""
+        self.stats.cycles += 1
+        if self._busy(t) or not self.continuous or self.suspended:
+            return
+        active = self._active()
+        if not active:
+            return
+        station = active[self._cycle_index % len(active)]
+        self._cycle_index += 1
+        if t < self._line_free_at:
+            self.stats.skipped_for_baud += 1
+            return
+        self._emit(station, t)
+
+    def _emit(self, station: int, t: float) -> None:
+        if station not in self._present:
+            return  # receiver not responding: nothing for its slot
+        data = self._record(station, t)
+        if self._truncate_next:
+            self._truncate_next = False
+            data = data[:self._rng.randrange(1, len(data))]
+        self._line_free_at = max(t, self._line_free_at) + len(data) * 10.0 / self.baud
+        self.stats.records_sent += 1
+        self._send(data)
+
+    def _poll(self, now: float) -> None:
+        """``P``: one record per active station, in station order, at once."""
+        for s in self._active():
+            self._emit(s, now)
+
+    def _sample_index(self, t: float) -> int:
+        mt = t - self._t0
+        if self.loop and self._duration > 0:
+            mt %= self._duration
+        return self.track.index_at(self._t[0] + mt)
+
+    def _record(self, station: int, t: float) -> bytes:
+        sc = self.cfg.stations[station]
+        v = self._inches[station]
+        i = self._sample_index(t)
+        scale = 2.54 if self.cfg.centimetres else 1.0
+        pos = v[2][i] * scale
+        h = np.asarray(sc.hemisphere)
+        if not sc.hemisphere_tracking and float(pos @ h) < 0:
+            pos = -pos  # the device cannot tell hemispheres apart (manual p.51): it reports the mirror image
+        euler = v[4][i]
+        values = {2: tuple(pos.tolist()), 4: tuple(euler.tolist()), 5: tuple(v[5][i].tolist()),
+                  6: tuple(v[6][i].tolist()), 7: tuple(v[7][i].tolist()), 11: tuple(v[11][i].tolist()),
+                  16: (float(v[16][i][0]),)}
+        values[3] = (0.0, 0.0, 0.0)  # [U] relative motion: reported as zero
+        return self._layout(sc.items).encode(station, self._status(sc, pos / scale, euler, t), values)
+
+    def _status(self, sc: StationConfig, pos_inches: np.ndarray, euler: np.ndarray, t: float) -> str:
+        if t < self._status_until["x"]:
+            return "x"
+        if t < self._status_until["y"]:
+            return "y"
+        hi, lo = np.array(sc.position_envelope[:3]), np.array(sc.position_envelope[3:])
+        if np.any(pos_inches > hi) or np.any(pos_inches < lo):
+            return "x"
+        ahi, alo = np.array(sc.angular_envelope[:3]), np.array(sc.angular_envelope[3:])
+        if np.any(euler > ahi) or np.any(euler < alo):
+            return "y"
+        return " "
+
+    def _layout(self, items: tuple[int, ...]) -> Layout:
+        key = (items, self.cfg.binary)
+        if key not in self._layouts:
+            self._layouts[key] = Layout(items, self.cfg.binary)
+        return self._layouts[key]
+
+    # --- input ------------------------------------------------------------------------------------------------
+    def _handle_input(self, data: bytes, now: float) -> None:
+        for b in data:
+            if self._busy(now):
+                continue  # [U] self-test: input ignored
+            if b in CONTROL_COMMANDS:
+                self._cmd.clear()
+                self._control(CONTROL_COMMANDS[b], now)
+            elif self._cmd:
+                if b in (0x0D, 0x0A):
+                    line = self._cmd.decode("latin-1")
+                    self._cmd.clear()
+                    self._run_buffered(line)
+                elif len(self._cmd) >= MAX_COMMAND_LEN:
+                    self._error(self._cmd.decode("latin-1"), -5, 0)
+                    self._cmd.clear()
+                else:
+                    self._cmd.append(b)
+            elif b in (0x0D, 0x0A, 0x20):
+                continue  # a stray CR breaks out of nothing (VRPN sends one); LF after CR is ignored
+            elif b in SINGLE_CHAR_COMMANDS:
+                self.stats.commands += 1
+                self._single(chr(b), now)
+            elif b in BUFFERED_COMMANDS:
+                self._cmd.append(b)
+            else:
+                self._error(chr(b) if 0x20 <= b < 0x7F else f"\\x{b:02x}", -99, 0)  # [U] non-FASTRAK letters
+
+    def _control(self, what: str, now: float) -> None:
+        self.stats.commands += 1
+        if what == "save":
+            self.saved = copy.deepcopy(self.cfg)
+        elif what == "resume":
+            self.suspended = False
+        elif what == "suspend":
+            self.suspended = True
+        elif what == "reinit":
+            self._start_reinit(now, self.busy_s)
+
+    def _start_reinit(self, now: float, busy_s: float) -> None:
+        self._busy_until = now + max(busy_s, 1e-6)
+        self.continuous = False
+        self.suspended = False
+        self._out.clear()
+        self._cmd.clear()
+
+    def _finish_reinit(self) -> None:
+        """End of the self-test: saved configuration back, active stations = receivers connected now."""
+        self._busy_until = 0.0
+        self.cfg = copy.deepcopy(self.saved)
+        for s, sc in self.cfg.stations.items():
+            sc.active = s in self._present
+        self._line_free_at = 0.0
+
+    def _single(self, c: str, now: float) -> None:
+        cfg = self.cfg
+        if c == "C":
+            if not self.continuous:
+                self._cycle_index = 0  # output starts with the first active station (manual p.90)
+            self.continuous = True
+        elif c == "c":
+            self.continuous = False
+        elif c in "Dd":
+            cfg.compensation = c == "D"
+        elif c in "Ff":
+            cfg.binary = c == "f"
+        elif c in "Uu":
+            cfg.centimetres = c == "u"
+        elif c == "P":
+            self._poll(now)  # [U] in continuous mode too: one extra cycle
+        elif c == "S":
+            self._send(self._status_record())
+        elif c == "W":
+            self.cfg = copy.deepcopy(self.factory)
+
+    def _status_record(self) -> bytes:
+        cfg = self.cfg
+        flags = 0x3F0 | cfg.binary | cfg.centimetres << 1 | cfg.compensation << 2 | self.continuous << 3
+        active = self._active()
+        smap = sum(1 << (s - 1) for s in active)
+        text = f"{flags:03X}   " + " F3" + f"{smap:X}" + "  " + f"{VERSION:<6}" + f"{cfg.system_id:<32.32}"
+        return encode_readback("S", active[0] if active else 1, text)
+
+    def _error(self, command: str, code: int, field_no: int, station: int = 1) -> None:
+        self.stats.errors += 1
+        text = f"*ERROR*{command}*ERROR* EC {code}*PS{field_no:<3d}*FL{field_no:<2d}*ST{station - 1}"
+        self._send(encode_readback("E", None, text))
+
+    def _run_buffered(self, line: str) -> None:
+        self.stats.commands += 1
+        letter, rest = line[0], line[1:]
+        fields = rest.split(",") if rest else []
+        try:
+            if letter in "vxXyTo":
+                self._global_command(letter, rest, fields)
+            else:
+                self._station_command(letter, fields)
+        except CommandError as err:
+            st = fields[0].strip() if fields else "1"
+            self._error(line, err.code, err.field_no, int(st) if st in ("1", "2", "3", "4") else 1)
+
+    def _station(self, fields: list[str]) -> int:
+        if not fields or fields[0].strip() == "":
+            raise CommandError(-1, 0)
+        try:
+            st = int(fields[0])
+        except ValueError:
+            raise CommandError(-2, 0) from None
+        if not 1 <= st <= 4:
+            raise CommandError(-3, 0)
+        return st
+
+    def _station_command(self, letter: str, fields: list[str]) -> None:
+        st = self._station(fields)
+        sc = self.cfg.stations[st]
+        args = fields[1:]
+        query = not args
+        f2, f3 = "%7.2f", "%7.3f"
+
+        def readback(fmt: str, values) -> None:
+            self._send(encode_readback(letter, st, "".join(fmt % x for x in values)))
+
+        if letter == "O":
+            if query:
+                self._send(encode_readback("O", st, "".join(f"{i:2d}" for i in sc.items)))
+                return
+            try:
+                items = tuple(int(a) for a in args if a.strip() != "")
+            except ValueError:
+                raise CommandError(-2, 1) from None
+            if not items or any(i not in SUPPORTED_ITEMS for i in items):
+                raise CommandError(-3, 1)
+            try:
+                Layout(items, False)
+            except ValueError:
+                raise CommandError(-3, 1) from None
+            sc.items = items
+        elif letter == "l":
+            if query:
+                self._send(encode_readback("l", st, "".join(
+                    "1" if self.cfg.stations[s].active else "0" for s in range(1, 5))))
+                return
+            state = args[0].strip()
+            if state not in ("0", "1"):
+                raise CommandError(-3, 1)
+            sc.active = state == "1"
+        elif letter == "H":
+            if query:
+                readback(f3, sc.hemisphere)
+                return
+            h = _merge(sc.hemisphere, _numbers(args, 3))
+            if h == (0.0, 0.0, 0.0):
+                sc.hemisphere_tracking = True
+            else:
+                sc.hemisphere, sc.hemisphere_tracking = h, False
+        elif letter == "A":
+            if query:
+                readback(f2, sc.alignment)
+            else:
+                sc.alignment = _merge(sc.alignment, _numbers(args, 9))
+        elif letter == "G":
+            if query:
+                readback(f2, sc.boresight_ref)
+            else:
+                sc.boresight_ref = _merge(sc.boresight_ref, _numbers(args, 3))
+        elif letter == "I":
+            if query:
+                readback(f2, (sc.increment,))
+            else:
+                sc.increment = _merge((sc.increment,), _numbers(args, 1))[0]
+        elif letter == "N":
+            if query:
+                readback(f3, sc.tip_offset)
+            else:
+                sc.tip_offset = _merge(sc.tip_offset, _numbers(args, 3))
+        elif letter == "Q":
+            if query:
+                readback("%8.3f ", sc.angular_envelope)
+            else:
+                sc.angular_envelope = _merge(sc.angular_envelope, _numbers(args, 6))
+        elif letter == "V":
+            if query:
+                readback("%8.3f", sc.position_envelope)
+            else:
+                sc.position_envelope = _merge(sc.position_envelope, _numbers(args, 6))
+        elif letter == "r":
+            if query:
+                readback("%8.3f", sc.mounting)
+            else:
+                sc.mounting = _merge(sc.mounting, _numbers(args, 3))
+        elif letter == "R":
+            sc.alignment = StationConfig().alignment
+        elif letter == "e":
+            mode = _numbers(args, 1)[0]
+            if mode not in (0.0, 1.0):
+                raise CommandError(-3, 1)
+            self.cfg.button_mode = int(mode)
+        # B and b (boresight on/off) are accepted; [U] boresight and alignment are stored but not applied
+
+    def _global_command(self, letter: str, rest: str, fields: list[str]) -> None:
+        cfg = self.cfg
+        if letter in "vx":
+            attr = "attitude_filter" if letter == "v" else "position_filter"
+            if not rest:
+                self._send(encode_readback(letter, None, "".join(" %6.3f" % x for x in getattr(cfg, attr))))
+            elif "," not in rest:
+                macro = _numbers([rest], 1)[0]
+                if macro not in FILTER_MACROS:
+                    raise CommandError(-3, 1)
+                cfg.attitude_filter = cfg.position_filter = FILTER_MACROS[int(macro)]  # a macro sets both
+            else:
+                setattr(cfg, attr, _merge(getattr(cfg, attr), _numbers(fields, 4)))
+        elif letter == "X":
+            if rest:
+                cfg.system_id = rest[:32]
+            else:
+                self._send(encode_readback("X", None, f"{cfg.system_id:<32.32}"))
+        elif letter == "y":
+            if not rest:
+                self._send(encode_readback("y", None, str(cfg.sync_mode)))
+            elif rest.strip() in ("0", "1", "2"):
+                cfg.sync_mode = int(rest)
+            else:
+                raise CommandError(-3, 1)
+        elif letter == "T":
+            self._send(encode_readback("T", None, "  0"))  # [U] no BIT errors to report
+        elif letter == "o":
+            rates = {"24": 2400, "48": 4800, "96": 9600, "192": 19200, "384": 38400, "576": 57600, "1152": 115200}
+            if not fields or fields[0].strip() not in rates:
+                raise CommandError(-3, 1)
+            self.baud = rates[fields[0].strip()]
+
+    # --- faults -----------------------------------------------------------------------------------------------
+    def _apply_due_faults(self, now: float) -> None:
+        while self._faults and now - self._t0 >= self._faults[0].at_s:
+            self._apply_fault(self._faults.pop(0), now)
+        while not self._injected.empty():
+            self._apply_fault(self._injected.get_nowait(), now)
+
+    def _apply_fault(self, f: Fault, now: float) -> None:
+        if f.kind == "garbage":
+            n = int(f.arg or 64)
+            self._send(bytes(self._rng.randrange(256) for _ in range(n)))
+        elif f.kind == "truncate":
+            self._truncate_next = True
+        elif f.kind == "dropout":
+            station = int(f.arg) if f.arg else max(self._active() or [1])
+            self._present.discard(station)
+        elif f.kind == "cable":
+            self._close_pty()
+            self._out.clear()
+            self._unplugged_until = now + (1.0 if f.arg is None else f.arg)
+        elif f.kind in ("x", "y"):
+            self._status_until[f.kind] = now + (1.0 if f.arg is None else f.arg)
+        elif f.kind == "busy":
+            self._start_reinit(now, self.busy_s if f.arg is None else f.arg)
