@@ -1,0 +1,54 @@
+"""``armnet emulate``: a virtual FASTRAK on a pseudo-terminal until Ctrl-C (or ``--seconds``)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from .emulator import Emulator
+from .faults import FAULT_KINDS, parse_faults
+from .motion_source import load_motion
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--motion", help="a .take directory, a .bvh file, or a task: rand, rot, highrot "
+                                         "(default: rand, procedural)")
+    parser.add_argument("--stations", type=int, default=4, choices=(1, 2, 3, 4),
+                        help="receivers connected (stations 1..N; default 4)")
+    parser.add_argument("--format", choices=("ascii", "binary"), default="ascii",
+                        help="output format at power-up (hosts switch it with F/f; default ascii)")
+    parser.add_argument("--units", choices=("inches", "cm"), default="inches", help="units at power-up")
+    parser.add_argument("--faults", default="", help="fault schedule kind@seconds[:arg],... kinds: "
+                                                     + ", ".join(FAULT_KINDS))
+    parser.add_argument("--baud", type=int, default=115200, help="line rate that limits throughput (default 115200)")
+    parser.add_argument("--busy-s", type=float, default=10.0, help="^Y self-test time in seconds (default 10)")
+    parser.add_argument("--link", help="also keep this symlink pointing at the pty (survives a replug)")
+    parser.add_argument("--seconds", type=float, help="stop after this many seconds")
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def run(args: argparse.Namespace) -> int:
+    track = load_motion(args.motion, seed=args.seed)
+    missing = [s for s in range(1, args.stations + 1) if s not in track.stations]
+    if missing:
+        raise ValueError(f"the motion has no station(s) {missing}")
+    emu = Emulator(track, connected=range(1, args.stations + 1), baud=args.baud, busy_s=args.busy_s,
+                   faults=parse_faults(args.faults), link=args.link, seed=args.seed)
+    emu.factory.binary = emu.saved.binary = emu.cfg.binary = args.format == "binary"
+    emu.factory.centimetres = emu.saved.centimetres = emu.cfg.centimetres = args.units == "cm"
+    path = emu.start()
+    print(path, flush=True)
+    print(f"FASTRAK emulator: {args.stations} station(s), {len(track)} samples, {args.baud} baud; Ctrl-C stops",
+          file=sys.stderr, flush=True)
+    try:
+        end = time.monotonic() + args.seconds if args.seconds else float("inf")
+        while time.monotonic() < end:
+            time.sleep(min(0.2, max(0.0, end - time.monotonic())))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.stop()
+        s = emu.stats
+        print(f"sent {s.records_sent} records, {s.commands} commands, {s.errors} command errors", file=sys.stderr)
+    return 0

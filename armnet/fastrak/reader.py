@@ -1,0 +1,222 @@
+"""A background-thread FASTRAK reader that never blocks its consumer.
+
+The thread owns the serial port: it connects and configures the device (:class:`FastrakClient`), streams
+(continuous ``C``, or ``P`` polls at ``poll_hz``), parses, and publishes
+
+- the latest complete frame (one record of every active station from one output cycle), and
+- every record, stamped on arrival, in a queue for recorders.
+
+A watchdog (as VRPN's 2 s serial watchdog) reports when no complete frame came for ``watchdog_s`` and
+reconnects with escalating resets: reopen + ``c``; then a lone CR first; then ``^Y`` and its self-test wait.
+The escalation level drops back to zero after the next complete frame. Records already received are never
+discarded by a reconnect.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import serial
+
+from .client import DEFAULT_ITEMS, RESET_WAIT_S, DeviceSetup, FastrakClient, FastrakError
+from .codec import Record
+
+MAX_QUEUED_RECORDS = 1_000_000  # about 2.3 h at 120 records/s; older records are dropped (and counted) beyond
+
+
+@dataclass(frozen=True)
+class ReaderStats:
+    """A snapshot: ``rate_hz`` complete frames per second (last 2 s), record and fault counters."""
+
+    connected: bool
+    rate_hz: float
+    frames: int
+    records: int
+    damaged: int       # damaged record candidates plus bytes that belonged to no record
+    dropped: int       # records dropped from a full queue (nobody draining it)
+    reconnects: int
+    stations: tuple[int, ...]
+    units: str
+    last_error: str
+
+
+class FastrakReader:
+    """Reads a FASTRAK (or the emulator) on a background thread. Consumer calls never block:
+    :meth:`latest_frame`, :meth:`drain_records`, :attr:`stats`, :meth:`close`.
+
+    ``mode``: ``"continuous"`` or ``"polled"``. ``items``/``units``/``binary``/``hemisphere``/``stations`` are
+    sent to the device at every (re)connect (see :meth:`FastrakClient.configure`). ``reset_wait_s`` is the ^Y
+    self-test wait used at the third escalation level (and at the first connect if ``reset_first``)."""
+
+    def __init__(self, port: str, *, baud: int = 115200, mode: str = "continuous", poll_hz: float = 60.0,
+                 items: Sequence[int] | None = DEFAULT_ITEMS, units: str = "inches", binary: bool = False,
+                 hemisphere: Sequence[float] | None = None, stations: Sequence[int] | None = None,
+                 watchdog_s: float = 2.0, reset_wait_s: float = RESET_WAIT_S, reset_first: bool = False,
+                 retry_delay_s: float = 0.5, command_gap_s: float = 0.05, start: bool = True) -> None:
+        if mode not in ("continuous", "polled"):
+            raise ValueError(f"mode must be 'continuous' or 'polled', not {mode!r}")
+        self.port, self.baud, self.mode, self.poll_hz = port, baud, mode, poll_hz
+        self._config = dict(items=items, units=units, binary=binary, hemisphere=hemisphere, stations=stations)
+        self.watchdog_s, self.reset_wait_s, self.retry_delay_s = watchdog_s, reset_wait_s, retry_delay_s
+        self.command_gap_s = command_gap_s
+        self._reset_first = reset_first
+        self._records: collections.deque[Record] = collections.deque()
+        self._latest: dict[int, Record] | None = None
+        self._stop = threading.Event()
+        self._lock = threading.Lock()  # guards only the small counters below, never held across I/O
+        self._connected = False
+        self._frames = 0
+        self._record_count = 0
+        self._damaged = 0
+        self._dropped = 0
+        self._reconnects = 0
+        self._last_error = ""
+        self._setup: DeviceSetup | None = None
+        self._frame_times: collections.deque[float] = collections.deque(maxlen=1024)
+        self._thread = threading.Thread(target=self._run, name="fastrak-reader", daemon=True)
+        if start:
+            self._thread.start()
+
+    # --- consumer side (never blocks) --------------------------------------------------------------------------
+    def start(self) -> None:
+        if not self._thread.is_alive():
+            self._thread.start()
+
+    def latest_frame(self) -> dict[int, Record] | None:
+        """The newest complete frame (station -> Record), or None before the first one."""
+        return self._latest
+
+    def drain_records(self) -> list[Record]:
+        """Every record received since the last call, in arrival order."""
+        out = []
+        popleft = self._records.popleft
+        try:
+            while True:
+                out.append(popleft())
+        except IndexError:
+            return out
+
+    @property
+    def units(self) -> str:
+        return self._config["units"]
+
+    @property
+    def setup(self) -> DeviceSetup | None:
+        return self._setup
+
+    @property
+    def stats(self) -> ReaderStats:
+        now = time.monotonic()
+        with self._lock:
+            recent = [t for t in self._frame_times if now - t <= 2.0]
+            rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
+            setup = self._setup
+            return ReaderStats(self._connected, rate, self._frames, self._record_count, self._damaged,
+                               self._dropped, self._reconnects, tuple(setup.stations) if setup else (),
+                               self.units, self._last_error)
+
+    def close(self, timeout_s: float = 3.0) -> None:
+        """Stop the thread and close the port (waits at most ``timeout_s``)."""
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout_s)
+
+    def __enter__(self) -> "FastrakReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- reader thread ----------------------------------------------------------------------------------------
+    def _error(self, message: str) -> None:
+        with self._lock:
+            self._last_error = message
+
+    def _run(self) -> None:
+        level = 2 if self._reset_first else 0
+        first = True
+        while not self._stop.is_set():
+            client = None
+            try:
+                client = self._connect(level)
+                if not first:
+                    with self._lock:
+                        self._reconnects += 1
+                first = False
+                got_frame = self._stream(client)
+                level = 0 if got_frame else min(level + 1, 2)
+            except (serial.SerialException, OSError, FastrakError, ValueError) as exc:
+                self._error(f"{type(exc).__name__}: {exc}")
+                level = min(level + 1, 2)
+                self._stop.wait(self.retry_delay_s)
+            finally:
+                with self._lock:
+                    self._connected = False
+                if client is not None:
+                    client.close()
+
+    def _connect(self, level: int) -> FastrakClient:
+        client = FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s)
+        try:
+            if level >= 1:
+                client.break_query()
+            self._setup = client.configure(**self._config, reset_wait_s=self.reset_wait_s if level >= 2 else None)
+            if self.mode == "continuous":
+                client.start_continuous()
+        except BaseException:
+            client.close()
+            raise
+        with self._lock:
+            self._connected = True
+        return client
+
+    def _stream(self, client: FastrakClient) -> bool:
+        """Read until stopped or the watchdog fires; True if at least one complete frame came."""
+        stations = tuple(self._setup.stations)
+        frame: dict[int, Record] = {}
+        last_station = 0
+        got_frame = False
+        last_frame_at = time.monotonic()
+        poll_period = 1.0 / self.poll_hz
+        next_poll = time.monotonic()
+        parser = client.parser
+        seen = (parser.counts.damaged, parser.counts.skipped_bytes)
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if self.mode == "polled" and now >= next_poll:
+                client.poll()
+                next_poll = max(next_poll + poll_period, now)
+            items = client.read(max_wait_s=min(0.02, poll_period) if self.mode == "polled" else 0.02)
+            for rec in items:
+                if not isinstance(rec, Record):
+                    continue
+                if len(self._records) >= MAX_QUEUED_RECORDS:
+                    self._records.popleft()
+                    with self._lock:
+                        self._dropped += 1
+                self._records.append(rec)
+                if rec.station <= last_station:
+                    frame = {}  # a new output cycle began
+                last_station = rec.station
+                frame[rec.station] = rec
+                if rec.station == stations[-1] and all(s in frame for s in stations):
+                    self._latest = frame
+                    frame = {}
+                    got_frame = True
+                    last_frame_at = time.monotonic()
+                    with self._lock:
+                        self._frames += 1
+                        self._frame_times.append(last_frame_at)
+            counts = parser.counts
+            with self._lock:
+                self._record_count += sum(isinstance(r, Record) for r in items)
+                self._damaged += counts.damaged + counts.skipped_bytes - seen[0] - seen[1]
+            seen = (counts.damaged, counts.skipped_bytes)
+            if time.monotonic() - last_frame_at > self.watchdog_s:
+                self._error(f"no complete frame for {self.watchdog_s:.1f} s; reconnecting")
+                return got_frame
+        return got_frame

@@ -1,0 +1,92 @@
+"""``armnet record``: record a take from a FASTRAK or the emulator, without Blender."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .reader import FastrakReader
+
+DEFAULT_PARTS = ("torso", "head", "right_hand", "left_hand")  # stations 1..4 (armnet.virtual_sensors)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--port", required=True, help="serial device or pyserial URL (e.g. /dev/ttyUSB0, /dev/pts/3)")
+    parser.add_argument("--out", required=True, help="take directory to create, NAME.take (NAME = user-task-run)")
+    parser.add_argument("--name", help="take name <user>-<task>-<run> (default: from --out)")
+    parser.add_argument("--seconds", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    parser.add_argument("--baud", type=int, default=115200)
+    parser.add_argument("--mode", choices=("continuous", "polled"), default="continuous")
+    parser.add_argument("--format", choices=("ascii", "binary"), default="binary")
+    parser.add_argument("--units", choices=("inches", "cm"), default="cm")
+    parser.add_argument("--items", default="2,4,11,16,1", help="output list for every station (default 2,4,11,16,1)")
+    parser.add_argument("--hemisphere", default=None, help="hemisphere vector x,y,z, e.g. 1,0,0 (default: device's)")
+    parser.add_argument("--parts", default=",".join(DEFAULT_PARTS),
+                        help="body part of station 1,2,3,4 (default torso,head,right_hand,left_hand)")
+    parser.add_argument("--reset", action="store_true", help="send ^Y and wait out the self-test first")
+    parser.add_argument("--reset-wait-s", type=float, default=10.0)
+    parser.add_argument("--notes", default="")
+
+
+def _floats(text: str | None, n: int, what: str) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"{what} {text!r}: expected {n} comma-separated numbers") from None
+    if len(values) != n:
+        raise ValueError(f"{what} {text!r}: expected {n} numbers")
+    return values
+
+
+def run(args: argparse.Namespace) -> int:
+    from armnet.takes import TakeLabels, TakeWriter
+
+    out = Path(args.out)
+    labels = TakeLabels.from_name(args.name or out.name, notes=args.notes)
+    items = tuple(int(x) for x in args.items.split(","))
+    parts = args.parts.split(",")
+    reader = FastrakReader(args.port, baud=args.baud, mode=args.mode, items=items, units=args.units,
+                           binary=args.format == "binary", hemisphere=_floats(args.hemisphere, 3, "--hemisphere"),
+                           reset_first=args.reset, reset_wait_s=args.reset_wait_s)
+    try:
+        setup = _wait_for_setup(reader, timeout_s=args.reset_wait_s + 10.0)
+        stations = {s: parts[s - 1] if s <= len(parts) else f"station{s}" for s in setup.stations}
+        writer = TakeWriter(out, labels=labels, stations=stations, units=args.units,
+                            output_list={s: list(items) for s in setup.stations}, source=f"fastrak:{args.port}")
+        print(f"recording {labels.name} from {args.port}: stations {setup.stations}; Ctrl-C stops", file=sys.stderr)
+        try:
+            end = time.monotonic() + args.seconds if args.seconds else float("inf")
+            last_report = time.monotonic()
+            while time.monotonic() < end:
+                time.sleep(0.1)
+                writer.append(reader.drain_records())
+                if time.monotonic() - last_report >= 5.0:
+                    s = reader.stats
+                    print(f"  {writer.rows_written} records, {s.rate_hz:.1f} frames/s, {s.damaged} damaged"
+                          + (f", last error: {s.last_error}" if s.last_error else ""), file=sys.stderr)
+                    last_report = time.monotonic()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            reader.close()
+            writer.append(reader.drain_records())
+            writer.close()
+        s = reader.stats
+        print(f"wrote {writer.rows_written} records to {out} ({s.reconnects} reconnects, {s.damaged} damaged bytes)",
+              file=sys.stderr)
+    finally:
+        reader.close()
+    return 0
+
+
+def _wait_for_setup(reader: FastrakReader, timeout_s: float):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if reader.setup is not None:
+            return reader.setup
+        time.sleep(0.05)
+    raise OSError(f"no FASTRAK answered on {reader.port}: {reader.stats.last_error or 'no reply'}")
