@@ -4,7 +4,10 @@
 under a folder with labels parsed from their names (see the mocap folder's README):
 
 - Bandai Namco ``dataset-<1|2>_<content>_<style>_<NNN>.bvh``; performer groups are the styles that share a hips
-  offset (one actor each): dataset-2 {active, elderly, exhausted} and {masculine, normal}; all dataset-1 styles.
+  offset (one actor each): dataset-2 {active, elderly, exhausted} -> ``bandai2A``, {masculine, normal} ->
+  ``bandai2B``; the styled dataset-1 takes (active, childish, ..., tired) -> ``bandai1``. The dataset-1
+  ``normal`` takes (call, punch, slash, respond) have other hips offsets (three different ones) and are kept
+  apart as ``bandai1n``.
 - CMU ``<subject>_<trial>.bvh``; one performer per subject.
 Hold out whole performer groups, not frames, when measuring generalisation to new people.
 """
@@ -59,7 +62,10 @@ def labels_from_name(path: str | Path) -> MocapLabels:
     m = _BANDAI.match(stem)
     if m:
         style = m["style"]
-        group = "1" if m["set"] == "1" else "2" + _BANDAI2_GROUPS.get(style, style)
+        if m["set"] == "1":
+            group = "1n" if style == "normal" else "1"
+        else:
+            group = "2" + _BANDAI2_GROUPS.get(style, style)
         return MocapLabels("bandai", f"bandai{group}", style, m["content"], int(m["take"]))
     m = _CMU.match(stem)
     if m:

@@ -16,7 +16,8 @@ left, Y up, Z forward when the subject stands in the anatomical position: arms h
 thumbs pointing away from the body (as ``armnet.ik.forearm_frame`` assumes).
 
 - chest/torso: Y from the chest joint toward the neck, X from the right shoulder toward the left (orthonormalised);
-- head: Y from the neck toward the head, X as the chest's;
+- head: Y from the neck toward the head, X as the chest's (so the rest pose must hold the head in line with the
+  neck and chest: true when the neck and head bones share the chest's local axes, as in every preset);
 - hand: Y from the fingers toward the wrist (along the rest pose's hand, or forearm when there are no fingers),
   X toward the thumb edge of the palm on the left hand and away from it on the right (orthonormalised), Z = X x Y
   out of the palm.
