@@ -10,6 +10,7 @@ as ``[U]``. Faults (:mod:`armnet.fastrak.faults`) are injected on schedule or by
 
 from __future__ import annotations
 
+import collections
 import copy
 import os
 import queue
@@ -130,6 +131,8 @@ class Emulator:
         self.link = link
         self.loop = loop
         self.stats = EmulatorStats()
+        #: (monotonic time, station, bytes, intact) of every data record put on the line, newest last
+        self.sent_log: collections.deque[tuple[float, int, bytes, bool]] = collections.deque(maxlen=200_000)
         self._faults = sorted(faults, key=lambda f: f.at_s)
         self._rng = random.Random(seed)
         self._inches = {s: v for s, v in track_to_record_values(track, "inches").items() if s in self.connected}
@@ -297,9 +300,12 @@ class Emulator:
         if station not in self._present:
             return  # receiver not responding: nothing for its slot
         data = self._record(station, t)
+        intact = not self._truncate_next
         if self._truncate_next:
             self._truncate_next = False
             data = data[:self._rng.randrange(1, len(data))]
+        if self._master >= 0 and len(self._out) + len(data) <= OUT_BUFFER_CAP:
+            self.sent_log.append((time.monotonic(), station, data, intact))
         self._line_free_at = max(t, self._line_free_at) + len(data) * 10.0 / self.baud
         self.stats.records_sent += 1
         self._send(data)
@@ -466,7 +472,7 @@ class Emulator:
         st = self._station(fields)
         sc = self.cfg.stations[st]
         args = fields[1:]
-        query = not args
+        query = not any(a.strip() for a in args)  # "N1," (Vrui) asks as "N1" does
         f2, f3 = "%7.2f", "%7.3f"
 
         def readback(fmt: str, values) -> None:

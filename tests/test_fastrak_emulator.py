@@ -1,0 +1,312 @@
+"""The emulator against the manual's byte formats and against other hosts' init/sync/read paths, over a real
+pty with plain pyserial on the host side."""
+
+from __future__ import annotations
+
+import struct
+import time
+
+import numpy as np
+import pytest
+
+from armnet.fastrak.codec import Layout, StreamParser, parse_error, parse_status
+from armnet.poses import Poses, SensorTrack
+from conftest_fastrak import (
+    command, nearest_sample_error, open_port, read_exactly, read_line, running_emulator, small_track,
+)
+
+ID32 = b" Polhemus Fastrak 3".ljust(32)
+
+
+def test_status_and_readbacks_have_the_real_units_bytes():
+    with running_emulator(connected=(1, 2)) as emu, open_port(emu.path) as port:
+        command(port, b"u")
+        port.write(b"S")
+        assert read_exactly(port, 55) == b"21S3F2    F33  1.1.7 " + ID32 + b"\r\n"  # real unit, protocol notes 2.2
+        expected = {
+            b"O1\r": b"21O 2 4 1\r\n",
+            b"l1\r": b"21l1100\r\n",
+            b"H1\r": b"21H  1.000  0.000  0.000\r\n",
+            b"v\r": b"2 v  0.200  0.200  0.800  0.950\r\n",
+            b"x\r": b"2 x  0.200  0.200  0.800  0.950\r\n",
+            b"y\r": b"2 y0\r\n",
+            b"X\r": b"2 X" + ID32 + b"\r\n",
+            b"G2\r": b"22G   0.00   0.00   0.00\r\n",
+            b"I1\r": b"21I   0.00\r\n",
+        }
+        for cmd, reply in expected.items():
+            port.write(cmd)
+            assert read_line(port) == reply, cmd
+        lengths = {b"A1\r": 68, b"Q1\r": 59, b"V1\r": 53, b"r1\r": 29}
+        for cmd, n in lengths.items():
+            port.write(cmd)
+            line = read_line(port)
+            assert len(line) == n and line[:3] == b"21" + cmd[:1], cmd
+
+
+def test_settings_change_and_read_back():
+    with running_emulator(connected=(1,)) as emu, open_port(emu.path) as port:
+        for cmd in (b"O1,2,11,16,1\r", b"H1,0,0,1\r", b"l2,1\r", b"x0.2,0.2,0.8,0.8\r", b"y1\r", b"f", b"C"):
+            command(port, cmd, 0.01)
+        command(port, b"c", 0.05)
+        port.reset_input_buffer()
+        for cmd, reply in {b"O1\r": b"21O 21116 1\r\n", b"H1\r": b"21H  0.000  0.000  1.000\r\n",
+                           b"l1\r": b"21l1100\r\n", b"x\r": b"2 x  0.200  0.200  0.800  0.800\r\n",
+                           b"y\r": b"2 y1\r\n"}.items():
+            port.write(cmd)
+            assert read_line(port) == reply, cmd
+        port.write(b"S")
+        status = parse_status(StreamParser().feed(read_exactly(port, 55))[0])
+        assert status.binary and not status.continuous and status.units == "inches"
+
+
+def test_bad_commands_get_error_records_and_the_device_carries_on():
+    with running_emulator(connected=(1,)) as emu, open_port(emu.path) as port:
+        port.write(b"t")  # VRPN's InterSense toggle: not a FASTRAK command
+        err = parse_error(StreamParser().feed(read_line(port))[0])
+        assert err.code == -99 and err.command == "t"
+        port.write(b"O1,2,99\r")
+        err = parse_error(StreamParser().feed(read_line(port))[0])
+        assert err.code == -3 and err.command == "O1,2,99"
+        port.write(b"H1,a,0,0\r")
+        assert parse_error(StreamParser().feed(read_line(port))[0]).code == -2
+        port.write(b"O1\r")
+        assert read_line(port) == b"21O 2 4 1\r\n"
+
+
+def test_reinit_is_silent_while_busy_then_restores_the_saved_setup():
+    with running_emulator(connected=(1,), busy_s=0.5) as emu, open_port(emu.path, timeout_s=0.05) as port:
+        command(port, b"u")
+        command(port, b"\x0b")  # ^K: save (cm)
+        command(port, b"f")
+        command(port, b"C")
+        command(port, b"\x19", 0.0)  # ^Y
+        time.sleep(0.05)
+        port.reset_input_buffer()
+        port.write(b"S")  # ignored during the self-test
+        assert read_exactly(port, 55, timeout_s=0.3) == b""
+        time.sleep(0.3)
+        port.write(b"S")
+        status = parse_status(StreamParser().feed(read_exactly(port, 55))[0])
+        assert status.units == "cm" and not status.binary and not status.continuous
+        assert port.read(100) == b""  # continuous output did not come back by itself
+
+
+def test_polled_default_records_are_47_bytes_in_station_order_and_match_the_motion():
+    track = small_track((1, 2, 3))
+    with running_emulator(track) as emu, open_port(emu.path) as port:
+        port.write(b"P")
+        data = read_exactly(port, 3 * 47)
+        recs = [Layout((2, 4, 1), False).decode(data, 47 * k) for k in range(3)]
+        assert [r.station for r in recs] == [1, 2, 3]
+        for r in recs:
+            pos = np.array(r.values[2]) * 0.0254
+            from armnet.rotations import matrix_from_euler_deg
+            err_p, err_r = nearest_sample_error(track, r.station, pos, matrix_from_euler_deg(*r.values[4]))
+            assert err_p < 0.0003 and err_r < 0.001
+
+
+def test_hemisphere_mirrors_positions_on_the_wrong_side():
+    t = np.arange(0.0, 2.0, 1 / 120)
+    behind = SensorTrack(t, {1: Poses(np.tile([-0.5, 0.2, 0.3], (len(t), 1)), np.tile(np.eye(3), (len(t), 1, 1)))})
+    with running_emulator(behind) as emu, open_port(emu.path) as port:
+        layout = Layout((2, 4, 1), False)
+        port.write(b"P")
+        assert layout.decode(read_exactly(port, 47)).values[2] == pytest.approx((19.69, -7.87, -11.81), abs=0.01)
+        command(port, b"H1,-1,0,0\r")
+        port.write(b"P")
+        assert layout.decode(read_exactly(port, 47)).values[2] == pytest.approx((-19.69, 7.87, 11.81), abs=0.01)
+
+
+def test_envelopes_set_status_letters():
+    with running_emulator(small_track((1,))) as emu, open_port(emu.path) as port:
+        layout = Layout((2, 4, 1), False)
+        port.write(b"P")
+        assert layout.decode(read_exactly(port, 47)).status == " "
+        command(port, b"V1,5,5,5,-5,-5,-5\r")  # a 5-inch box: the receiver (> 12 in away) is outside
+        port.write(b"P")
+        assert layout.decode(read_exactly(port, 47)).status == "x"
+        command(port, b"V1,100,100,100,-100,-100,-100\r")
+        command(port, b"Q1,1,1,1,-1,-1,-1\r")
+        port.write(b"P")
+        assert layout.decode(read_exactly(port, 47)).status == "y"
+
+
+def test_low_baud_rate_discards_whole_solutions():
+    # 47-byte records at 9600 baud take 49 ms: only every 6th 8.33 ms cycle finds the line free (about 20 Hz)
+    with running_emulator(small_track((1,)), baud=9600) as emu, open_port(emu.path, timeout_s=0.05) as port:
+        command(port, b"C", 0.0)
+        t0 = time.monotonic()
+        data = b""
+        while time.monotonic() - t0 < 1.5:
+            data += port.read(4096)
+        port.write(b"c")
+    recs = StreamParser().feed(data)
+    assert 24 <= len(recs) <= 36 and emu.stats.skipped_for_baud > 100
+    assert len(data) == 47 * len(recs)  # whole records only
+
+
+# --- other hosts' paths (protocol notes 5.1-5.4), each reproduced byte for byte at the wire ----------------------
+
+def _vrpn_reset_and_start(port, stations, stylus: bool) -> None:
+    """vrpn_Tracker_Fastrak::reset() at its first escalation levels, minus the long sleeps."""
+    command(port, b"\r")
+    command(port, b"c", 0.1)
+    port.reset_input_buffer()
+    port.write(b"S")
+    status = read_exactly(port, 55)
+    assert len(status) in (54, 55) and status[:1] == b"2" and status[-1:] == b"\n"
+    for i in stations:
+        command(port, f"O{i},2,11{',16' if stylus else ''},0\r".encode())
+    if stylus:
+        command(port, b"e1,0\r")
+    command(port, b"x0.2,0.2,0.8,0.8\r")
+    command(port, b"v0.2,0.2,0.8,0.8\r")
+    port.reset_input_buffer()
+    command(port, b"f", 0.01)
+    command(port, b"C", 0.0)
+
+
+def _vrpn_get_reports(port, n_reports: int, stylus: bool) -> list[tuple[int, tuple, tuple, int | None]]:
+    """vrpn_Tracker_Fastrak::get_report(): sync on '0', station byte, length 32 (+2 stylus), check byte 3 and
+    the trailing space, decode little-endian floats; flush and resync on any failure."""
+    length = 32 + (2 if stylus else 0)
+    reports, failures = [], 0
+    while len(reports) < n_reports and failures < 50:
+        b = port.read(1)
+        if b != b"0":
+            failures += 1
+            continue
+        rest = read_exactly(port, length - 1)
+        buf = b + rest
+        if len(buf) != length or buf[1:2] not in b"1234" or not (buf[2:3] == b" " or buf[2:3].isalpha()) \
+                or buf[-1:] != b" ":
+            port.reset_input_buffer()
+            failures += 1
+            continue
+        pos = struct.unpack("<3f", buf[3:15])
+        quat = struct.unpack("<4f", buf[15:31])
+        button = buf[32] - ord("0") if stylus else None
+        reports.append((buf[1] - ord("0"), pos, quat, button))
+    return reports
+
+
+@pytest.mark.parametrize("stylus", [False, True])
+def test_vrpn_fastrak_driver_path(stylus):
+    track = small_track((1, 2))
+    with running_emulator(track) as emu, open_port(emu.path, timeout_s=0.2) as port:
+        _vrpn_reset_and_start(port, (1, 2), stylus)
+        reports = _vrpn_get_reports(port, 40, stylus)
+        command(port, b"c")
+    assert len(reports) == 40
+    assert {r[0] for r in reports} == {1, 2}
+    from armnet.rotations import matrix_from_quaternion
+    for station, pos, quat, button in reports:
+        err_p, err_r = nearest_sample_error(track, station, np.array(pos) * 0.0254, matrix_from_quaternion(quat))
+        assert err_p < 1e-5 and err_r < 1e-4
+        if stylus:
+            assert button in (0, 1)
+
+
+def test_vrui_polhemus_fastrak_path():
+    """Vrui: S with a 2+station+S match, per-station l/R/b/H/O with CR LF, tip-offset readback in ASCII,
+    then binary Euler records found by the previous record's CR LF."""
+    track = small_track((1, 2))
+    with running_emulator(track) as emu, open_port(emu.path, timeout_s=0.2) as port:
+        command(port, b"c")
+        port.reset_input_buffer()
+        port.write(b"S")
+        line = read_line(port)
+        assert line[:1] == b"2" and line[1:2] in b"1234" and line[2:3] == b"S"
+        for i in (1, 2):
+            for cmd in (f"l{i},1", f"R{i}", f"b{i}", f"H{i},1.0,0.0,0.0", f"O{i},2,4,16,1"):
+                command(port, f"{cmd}\r\n".encode(), 0.01)
+        command(port, b"e1,0\r\n")
+        command(port, b"F")
+        port.reset_input_buffer()
+        port.write(b"N1,\r\n")
+        assert read_line(port)[:3] == b"21N"
+        for c in (b"d", b"U", b"f", b"C"):
+            command(port, c, 0.01)
+        data = read_exactly(port, 31 * 40, timeout_s=1.5)
+        command(port, b"c")
+    # Vrui's sync: CR LF, '0', station, status; then 3+3 floats and (station 1) the 2 stylus bytes
+    starts = [i + 2 for i in range(len(data) - 2) if data[i:i + 2] == b"\r\n" and data[i + 2:i + 3] == b"0"]
+    from armnet.rotations import matrix_from_euler_deg
+    checked = 0
+    for s in starts:
+        rec = data[s:s + 31]
+        if len(rec) < 31:
+            break
+        station = rec[1] - ord("0")
+        x = struct.unpack("<6f", rec[3:27])
+        assert rec[27:28] == b" " and rec[28:29] in b"01" and rec[29:31] == b"\r\n"
+        err_p, err_r = nearest_sample_error(track, station, np.array(x[:3]) * 0.0254, matrix_from_euler_deg(*x[3:]))
+        assert err_p < 1e-5 and err_r < 1e-4
+        checked += 1
+    assert checked >= 30
+
+
+def test_vr_juggler_polled_binary_path():
+    track = small_track((1, 2))
+    with running_emulator(track) as emu, open_port(emu.path) as port:
+        for c in (b"c", b"f"):
+            command(port, c)
+        port.reset_input_buffer()
+        port.write(b"S")
+        s = read_exactly(port, 55)
+        assert s[0:1] == b"2" and s[2:3] == b"S" and s[15:20] == b"1.1.7"
+        command(port, b"O1,2,11,1\r")
+        command(port, b"O2,2,11,1\r")
+        port.write(b"l1\r")
+        states = read_exactly(port, 9)[3:7]
+        assert states == b"1100"
+        for _ in range(5):
+            port.write(b"P")
+            data = read_exactly(port, 2 * 33)
+            for k, station in enumerate((1, 2)):
+                rec = data[33 * k:33 * (k + 1)]
+                assert rec[:3] == f"{station}".join(["0", " "]).encode() and rec[-2:] == b"\r\n"
+                pos, quat = struct.unpack("<3f", rec[3:15]), struct.unpack("<4f", rec[15:31])
+                from armnet.rotations import matrix_from_quaternion
+                assert nearest_sample_error(track, station, np.array(pos) * 0.0254, matrix_from_quaternion(quat))[0] < 1e-5
+
+
+def test_georgia_tech_daemon_path_with_lf_terminators():
+    track = small_track((1,))
+    with running_emulator(track) as emu, open_port(emu.path) as port:
+        command(port, b"P\n")
+        port.reset_input_buffer()
+        for c in (b"O1,52,61,50\n", b"u\n", b"f\n", b"C\n"):
+            command(port, c, 0.01)
+        port.reset_input_buffer()
+        got = 0
+        while got < 20:  # skip to '0', check station and ' ', 7 floats, trailing ' '
+            if port.read(1) != b"0":
+                continue
+            rest = read_exactly(port, 31)
+            assert rest[0:1] == b"1" and rest[1:2] == b" " and rest[-1:] == b" "
+            vals = struct.unpack("<7f", rest[2:30])
+            pos_m = np.array(vals[:3]) / 100.0
+            from armnet.rotations import matrix_from_quaternion
+            assert nearest_sample_error(track, 1, pos_m, matrix_from_quaternion(vals[3:]))[0] < 1e-5
+            got += 1
+        command(port, b"c")
+
+
+def test_covise_polled_ascii_path():
+    track = small_track((1, 2))
+    with running_emulator(track) as emu, open_port(emu.path) as port:
+        for c in (b"\n", b"c", b"u", b"F", b"e1,0\r\n"):
+            command(port, c, 0.01)
+        for i in (1, 2):
+            for c in (f"R{i}", f"O{i},2,11,16,1", f"H{i},1,0,0", f"l{i},1"):
+                command(port, f"{c}\r\n".encode(), 0.01)
+        port.reset_input_buffer()
+        port.write(b"P")
+        data = read_exactly(port, 2 * 56)
+        for k in range(2):
+            buf = data[56 * k:56 * (k + 1)]
+            assert buf[:1] == b"0" and buf[-1:] == b"\n"
+        recs = StreamParser(layouts={1: (2, 11, 16, 1), 2: (2, 11, 16, 1)}).feed(data)
+        assert [r.station for r in recs] == [1, 2] and recs[0].values[16] in ((0.0,), (1.0,))
