@@ -23,7 +23,7 @@ from training import data
 from training.data import Arm, CleanReport
 from training.export import export, metadata
 from training.nets import ArmMLP, ThesisMLP
-from training.train import History, TrainConfig, fit
+from training.train import History, TrainConfig, fit, set_seed
 
 
 @dataclass
@@ -122,6 +122,7 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
         train_p = data.Patterns.concat([p_main] + ([data.patterns(extra, kind.layout, spec)] if extra else []))
         val_p = data.patterns(val_arms, kind.layout, spec)
     train_p = data.shuffled(train_p, rng)
+    set_seed(seed)  # the initial weights too
     net = make_net(kind)
     cfg = replace(kind.config, seed=seed, progress=progress)
     hist = fit(net, train_p, val_p, cfg, weighted=spec.name == "swivel", desc=desc)

@@ -1,0 +1,105 @@
+"""``python -m training <command>``: train, train-default, evaluate, experiments."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+def _mocap(args) -> str:
+    d = args.mocap or os.environ.get("ARMNET_MOCAP_DIR")
+    if not d:
+        raise SystemExit("training: give --mocap DIR (or set ARMNET_MOCAP_DIR)")
+    return d
+
+
+def cmd_train(args) -> int:
+    from training import evaluate, pipeline
+    from training.train import plot_curves
+    from armnet.model import OnnxPredictor
+
+    kind = pipeline.get_kind(args.kind, tuple(args.hidden) if args.hidden else None,
+                             **({"max_epochs": args.epochs} if args.epochs else {}))
+    arms = pipeline.load_mocap_arms(_mocap(args), exclude=tuple(args.exclude))
+    net, hist, summary = pipeline.train_kind(kind, arms, seed=args.seed,
+                                             augment={"proportions": args.aug_proportions, "noise": args.aug_noise})
+    out = Path(args.out)
+    pipeline.export_kind(net, kind, out, out.stem, arms, summary)
+    plot_curves(hist, out.with_suffix(".curves.png"), f"{args.kind} {summary['shape']}")
+    result = dict(summary)
+    if args.exclude:
+        test = pipeline.load_mocap_arms(_mocap(args), performers=tuple(args.exclude))
+        result["errors_held_out"] = evaluate.summary(evaluate.run(OnnxPredictor(out), test))
+    print(json.dumps(result, indent=1))
+    return 0
+
+
+def cmd_train_default(args) -> int:
+    from training.default_model import train_default
+
+    report = train_default(_mocap(args), Path(args.out) if args.out else None, Path(args.report_dir))
+    print(json.dumps({"errors_held_out": report["errors_held_out"], "training": report["training"]}, indent=1))
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from armnet.model import load_predictor
+    from training import evaluate, pipeline
+
+    predictor = load_predictor(args.model)
+    arms = pipeline.load_mocap_arms(_mocap(args), performers=tuple(args.performers) if args.performers else None)
+    print(json.dumps(evaluate.summary(evaluate.run(predictor, arms)), indent=1))
+    return 0
+
+
+def cmd_experiments(args) -> int:
+    from training import experiments
+
+    experiments.main(args)
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m training", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    t = sub.add_parser("train", help="train one model kind on a mocap folder and export it")
+    t.add_argument("--kind", default="window", choices=["thesis", "frame", "window"])
+    t.add_argument("--mocap")
+    t.add_argument("--exclude", nargs="*", default=[], help="performer groups held out (and measured on)")
+    t.add_argument("--hidden", nargs="*", type=int)
+    t.add_argument("--epochs", type=int)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--aug-proportions", type=int, default=0)
+    t.add_argument("--aug-noise", type=int, default=0)
+    t.add_argument("--out", default="out/training/model.onnx")
+    t.set_defaults(run=cmd_train)
+
+    d = sub.add_parser("train-default", help="reproduce the shipped default model (armnet/data/default_model.onnx)")
+    d.add_argument("--mocap")
+    d.add_argument("--out", help="default: the package's armnet/data/default_model.onnx")
+    d.add_argument("--report-dir", default="out/training/default")
+    d.set_defaults(run=cmd_train_default)
+
+    e = sub.add_parser("evaluate", help="elbow error of a model file (or 'heuristic') on mocap performers")
+    e.add_argument("--model")
+    e.add_argument("--mocap")
+    e.add_argument("--performers", nargs="*")
+    e.set_defaults(run=cmd_evaluate)
+
+    x = sub.add_parser("experiments", help="the thesis's experiments 1-3 on a take collection")
+    x.add_argument("--source", default="procedural", choices=["procedural", "mocap"])
+    x.add_argument("--mocap")
+    x.add_argument("--out", default="out/training/experiments")
+    x.add_argument("--quick", action="store_true", help="fewer epochs and structures (smoke run)")
+    x.set_defaults(run=cmd_experiments)
+
+    args = p.parse_args(argv)
+    return int(args.run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""The shipped default model: one recipe, one command (``python -m training train-default --mocap DIR``).
+
+Trained on the mocap folder's BVH files (through :mod:`armnet.mocap`) minus whole held-out performer groups, then
+measured on those groups, which it never saw; the measured errors go into the file's metadata and a JSON report.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from armnet import model as armodel
+
+from training import evaluate, pipeline
+from training.data import CleanReport
+from training.train import plot_curves
+
+KIND = "window"
+HELD_OUT = ("bandai2B", "cmu14")   # one Bandai actor (styles masculine, normal) and one CMU subject
+AUGMENT = {"proportions": 2, "noise": 1}
+SEED = 0
+NAME = "armnet-default-window-v1"
+
+
+def train_default(mocap_dir, out: Path | None = None, report_dir: Path = Path("out/training/default"),
+                  held_out=HELD_OUT, seed: int = SEED, progress: bool = True) -> dict:
+    """Train, export and measure the default model; returns the report (also written next to the model)."""
+    out = Path(out) if out else armodel.default_model_path()
+    report_dir = Path(report_dir)
+    t0 = time.time()
+    clean = CleanReport()
+    train_arms = pipeline.load_mocap_arms(mocap_dir, exclude=held_out, report=clean)
+    test_arms = {g: pipeline.load_mocap_arms(mocap_dir, performers=(g,)) for g in held_out}
+    if not train_arms:
+        raise ValueError(f"{mocap_dir}: no BVH files to train on")
+    kind = pipeline.get_kind(KIND)
+    net, hist, summary = pipeline.train_kind(kind, train_arms, seed=seed, augment=AUGMENT, progress=progress,
+                                             desc="default model")
+    performers = sorted({a.labels["performer"] for a in train_arms})
+    training = dict(summary, kind=KIND, description=kind.description, performers=performers,
+                    files=len({a.labels["file"] for a in train_arms}), frames_per_arm=sum(len(a) for a in train_arms) // 2,
+                    arms="right + mirrored left", held_out=list(held_out), cleaning=clean.as_dict(),
+                    command="python -m training train-default --mocap <mocap dir>")
+    # measure on the held-out groups through the exported file (the run-time path)
+    tmp = report_dir / "candidate.onnx"
+    pipeline.export_kind(net, kind, tmp, NAME, train_arms, training)
+    predictor = armodel.OnnxPredictor(tmp)
+    errors = {}
+    for group, arms in test_arms.items():
+        res = evaluate.run(predictor, arms)
+        errors[group] = evaluate.summary(res)
+        if res:
+            evaluate.plot_arm(res[0], report_dir / f"held_out_{group}.png", f"default model on {res[0].arm.labels['take']}"
+                              f" ({res[0].arm.labels['side']} arm, never seen)")
+    path = pipeline.export_kind(net, kind, out, NAME, train_arms, training, errors)
+    plot_curves(hist, report_dir / "curves.png", f"default model {summary['shape']}",
+                "mean loss per pattern (radius-weighted swivel SSE/2)")
+    report = {"model": out.name, "name": NAME, "training": training, "errors_held_out": errors,
+              "history": hist.as_dict(), "seconds_total": round(time.time() - t0, 1)}
+    path.with_suffix(".json").write_text(json.dumps(report, indent=1, sort_keys=True))
+    tmp.unlink(missing_ok=True)
+    return report
