@@ -245,3 +245,83 @@ def test_foreign_and_truncated_files_name_the_file(tmp_path):
         open_take(p)
     os.remove(p / "end.json")
     assert len(open_take(p)) == 0  # a take killed before its first flush is empty, not an error
+
+
+# ------------------------------------------------------------------------------------------- collections
+
+from armnet.take_sets import TakeCollection, parse_set_name  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def collection(tmp_path_factory):
+    root = tmp_path_factory.mktemp("takes")
+    for user in "ABC":
+        for task in ("rand", "rot"):
+            for run in (1, 2, 3):
+                with TakeWriter(root / f"session1/{user}-{task}-{run}.take",
+                                labels=TakeLabels(user, task, run, session=1), stations=STATIONS) as w:
+                    w.append([make_record(i) for i in range(4)])
+    with TakeWriter(root / "session2/H-highrot-1.take", labels=TakeLabels("H", "highrot", 1, session=2),
+                    stations=STATIONS) as w:
+        w.append([make_record(0)])
+    (root / "notes.txt").write_text("not a take")
+    return TakeCollection(root)
+
+
+def test_parse_set_names():
+    s = parse_set_name("A-both-1,2,3")
+    assert (s.users, s.tasks, s.runs) == (("A",), ("rand", "rot"), (1, 2, 3))
+    assert parse_set_name("A-rand-1-2-3").runs == (1, 2, 3)
+    assert parse_set_name("all-rot-1,2").users == "all"
+    assert parse_set_name("?-highrot-4").users == "?"
+    assert parse_set_name("A,B-rot").runs is None
+    assert parse_set_name("?-both-1,2").for_user("B").name == "B-both-1,2"
+    for bad in ("rot", "A-dance-1", "A-rot-x", "-rot-1", "A-rot-1,y"):
+        with pytest.raises(ValueError, match="set name"):
+            parse_set_name(bad)
+
+
+def test_select_like_the_thesis(collection):
+    assert len(collection) == 19 and collection.users == ["A", "B", "C", "H"]
+    assert collection.select("A-rot-1,2").names == ["A-rot-1", "A-rot-2"]
+    assert collection.select("D-rand-2" if False else "C-rand-2").names == ["C-rand-2"]
+    both = collection.select("A-both-1,2,3")
+    assert both.names == [f"A-{t}-{r}" for t in ("rand", "rot") for r in (1, 2, 3)]
+    assert both.cut_fraction == 0.5
+    allrand = collection.select("all-rand-1,2")
+    assert allrand.names == [f"{u}-rand-{r}" for u in "ABC" for r in (1, 2)]
+    assert allrand.cut_fraction == pytest.approx(1 / 3)
+    assert collection.select("all-highrot", session=2).names == ["H-highrot-1"]
+    each = collection.select_each("?-rot-3")
+    assert sorted(each) == ["A", "B", "C"] and each["B"].names == ["B-rot-3"]
+    assert [t.name for t in collection.select("B-rot-3").open()] == ["B-rot-3"]
+
+
+def test_select_errors(collection):
+    with pytest.raises(TakeError, match="no takes in set 'A-rot-7'"):
+        collection.select("A-rot-7")
+    with pytest.raises(TakeError, match="no takes for user"):
+        collection.select("A,Z-rot-1")
+    with pytest.raises(ValueError, match="select_each"):
+        collection.select("?-rot-1")
+
+
+def test_cut_to_single_user_size(collection):
+    sel = collection.select("all-rand-1,2")
+    counts = {name: 300 + 30 * i for i, name in enumerate(sel.names)}
+    cut = sel.cut_indices(counts, seed=4)
+    single = sum(counts[n] for n in sel.names if n.startswith("C-"))
+    total = sum(len(v) for v in cut.values())
+    assert abs(total - sum(counts.values()) / 3) <= len(sel)  # one user's worth on average
+    assert abs(total - single) < 0.25 * single
+    for name, idx in cut.items():
+        assert len(np.unique(idx)) == len(idx) and idx.max() < counts[name]
+    assert all(np.array_equal(cut[n], sel.cut_indices(counts, seed=4)[n]) for n in cut)
+
+
+def test_collection_names_a_bad_take(tmp_path):
+    write_take(tmp_path / "B-rot-3.take", 2)
+    (tmp_path / "X-rot-1.take").mkdir()
+    (tmp_path / "X-rot-1.take" / "header.json").write_text("{}")
+    with pytest.raises(TakeError, match=r"X-rot-1\.take/header\.json: schema None"):
+        TakeCollection(tmp_path)
