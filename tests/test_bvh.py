@@ -330,3 +330,23 @@ def test_performer_groups_share_a_hips_offset():
     singles = [next(iter(offsets[g])) for g in ("bandai1", "bandai2A", "bandai2B")]
     assert len(set(singles)) == 3
     assert not offsets["bandai1n"] & set(singles)
+
+
+def test_hanging_palms_face_the_body_on_both_skeleton_families():
+    """The same anatomical hand frame on both rigs: a relaxed hanging hand's palm (+Z) faces the thigh (some
+    styles hang their hands otherwise, so per rig family the typical file)."""
+    facing: dict[str, list[float]] = {}
+    for f in mocap_files(mocap_dir()):
+        if f.labels.source == "bandai" and f.labels.take != 1:
+            continue
+        m = load_bvh_body_motion(f.path)
+        for side, medial in (("right", 1.0), ("left", -1.0)):
+            low = m.shoulder[side][:, 1] - m.wrist[side][:, 1] > 0.42  # wrist well below the shoulder
+            if low.sum() < 5:
+                continue
+            palm = np.einsum("nji,nj->ni", m.torso.rot[low], m.hand[side].rot[low][:, :, 2]).mean(axis=0)
+            facing.setdefault(m.meta["rig"], []).append(medial * palm[0])
+    assert set(facing) == {"bandai", "cmu_daz"}
+    for rig, values in facing.items():
+        assert np.median(values) > 0.6, (rig, values)
+        assert np.mean(np.array(values) > 0.3) > 0.8, (rig, values)
