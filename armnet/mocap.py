@@ -99,9 +99,20 @@ def body_motion_from_bvh(motion: BvhMotion, rig: RigMap | str | Path | None = No
     hand = {s: Poses(wrist[s], rot[:, j(f"{s}_hand")] @ consts.hand[s]) for s in SIDES}
     torso = Poses(0.5 * (shoulder["left"] + shoulder["right"]), rot[:, j("chest")] @ consts.chest)
     head = Poses(pos[:, j("head")], rot[:, j("head")] @ consts.head)
+    _check_proportions(motion, rig, shoulder, elbow, wrist)
     meta = {"path": motion.path, "up": np.array([0.0, 1.0, 0.0]), "rig": rig.name, "unit_m": rig.unit_m, "frames": frames,
             "frame_time_s": motion.frame_time_s, "labels": labels_from_name(motion.path).to_dict()}
     return BodyMotion(frames * motion.frame_time_s, torso, head, shoulder, elbow, wrist, hand, meta)
+
+
+def _check_proportions(motion: BvhMotion, rig: RigMap, shoulder, elbow, wrist) -> None:
+    """A clear error when the arms are not human-sized in metres (usually a wrong ``unit_m``)."""
+    for side in SIDES:
+        for name, a, b in (("upper arm", shoulder, elbow), ("forearm", elbow, wrist)):
+            length = float(np.median(np.linalg.norm(a[side] - b[side], axis=-1)))
+            if not 0.05 <= length <= 1.0:
+                raise ValueError(f"{motion.path}: {side} {name} is {length:.4g} m with rig {rig.name!r} "
+                                 f"(unit_m={rig.unit_m:g}); give the file's unit in a rig mapping JSON")
 
 
 def load_bvh_body_motion(path: str | Path, rig: RigMap | str | Path | None = None,

@@ -158,12 +158,13 @@ PRESETS: dict[str, RigMap] = {
         0.01, 0),
 }
 
-_NAMESPACE = re.compile(r"^mixamorig\d*:")
+_NAMESPACE = re.compile(r"^[^:]*:")
 
 
 def _canonical(name: str) -> str:
-    """Joint names compared without Mixamo's numbered namespaces (``mixamorig1:`` -> ``mixamorig:``)."""
-    return _NAMESPACE.sub("mixamorig:", name)
+    """Joint names compared without namespaces (``mixamorig1:LeftArm``, ``mixamorig:LeftArm`` and ``LeftArm``
+    are one joint); the presets' other joints tell the conventions apart."""
+    return _NAMESPACE.sub("", name)
 
 
 def resolve(rig: RigMap, motion: BvhMotion) -> RigMap:

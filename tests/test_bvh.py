@@ -218,13 +218,14 @@ def test_anatomical_position_is_the_torso_frame():
         np.testing.assert_allclose(hand[:, 1], [-sign, 0, 0], atol=1e-9)
 
 
-@pytest.mark.parametrize("preset", sorted(PRESETS))
-def test_presets_are_detected_by_joint_names(preset):
+@pytest.mark.parametrize("preset, namespace", [(p, None) for p in sorted(PRESETS)] +
+                         [("mixamo", "mixamorig7:"), ("mixamo", "")])
+def test_presets_are_detected_by_joint_names(preset, namespace):
     rig = PRESETS[preset]
     rename = {v: k for k, v in _ROLES.items()}  # synthetic bone -> role
     names = {bone: rig.joint(role) for bone, role in rename.items() if rig.joint(role)}
-    if preset == "mixamo":  # numbered namespaces are the same skeleton
-        names = {k: v.replace("mixamorig:", "mixamorig7:") for k, v in names.items()}
+    if namespace is not None:  # numbered or stripped namespaces are the same skeleton
+        names = {k: v.replace("mixamorig:", namespace) for k, v in names.items()}
     if preset == "cmu_motionbuilder":  # its hand bone and thumb, by name only
         names.update({"L_Index": "LThumb", "L_Pinky": "LeftFingerBase", "R_Index": "RThumb",
                       "R_Pinky": "RightFingerBase"})
@@ -350,3 +351,11 @@ def test_hanging_palms_face_the_body_on_both_skeleton_families():
     for rig, values in facing.items():
         assert np.median(values) > 0.6, (rig, values)
         assert np.mean(np.array(values) > 0.3) > 0.8, (rig, values)
+
+
+def test_wrong_units_are_reported():
+    offsets = {b[0]: np.array(b[2], float) for b in _BONES}
+    local = {b[0]: np.eye(3)[None] for b in _BONES}
+    motion = parse_bvh(_bvh_text(offsets, local, np.zeros((1, 3))), "metres.bvh")
+    with pytest.raises(ValueError, match=r"metres.bvh: left upper arm is 28 m .*unit_m=1"):
+        body_motion_from_bvh(motion, RigMap("m", dict(_ROLES), unit_m=1.0))
