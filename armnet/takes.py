@@ -80,8 +80,19 @@ ITEM_COLUMNS: dict[int, tuple[str, int]] = {
     16: ("stylus", HAS_STYLUS),
     66: ("stylus", HAS_STYLUS),
 }
-FORMAT_ITEMS = (0, 1)
+FORMAT_ITEMS = (0, 1, 50, 51)
+ASCII_CODE = {52: 2, 54: 4, 61: 11, 66: 16}
 UNITS_TO_M = {"cm": 0.01, "in": 0.0254, "m": 1.0}
+UNIT_ALIASES = {"inches": "in", "inch": "in", "centimetres": "cm", "centimeters": "cm", "metres": "m", "meters": "m"}
+DEVICE_UNITS = {"in": "inches", "cm": "cm"}  # take units -> armnet.fastrak.sensor_poses units
+
+
+def take_units(units: str) -> str:
+    """The take spelling (``cm``, ``in``, ``m``) of a length unit; accepts the FASTRAK driver's ``inches``."""
+    u = UNIT_ALIASES.get(units, units)
+    if u not in UNITS_TO_M:
+        raise TakeError(f"units {units!r}: expected one of {sorted(UNITS_TO_M)} (or 'inches')")
+    return u
 
 
 class TakeError(ValueError):
@@ -252,13 +263,17 @@ class TakeWriter:
     def __init__(self, path, *, labels: TakeLabels | Mapping, stations: Mapping[int, str], units: str = "cm",
                  output_list: Mapping[int, list[int]] | list[int] = (2, 4, 1), calibration=None, source: str = "",
                  extra: Mapping | None = None, flush_interval_s: float = 0.5):
-        if units not in UNITS_TO_M:
-            raise TakeError(f"units {units!r}: expected one of {sorted(UNITS_TO_M)}")
+        units = take_units(units)
         if not 0 < flush_interval_s <= 1.0:
             raise TakeError(f"flush_interval_s must be in (0, 1] s, got {flush_interval_s}")
         self.path = Path(path)
         labels = labels if isinstance(labels, TakeLabels) else TakeLabels.from_dict(labels)
         stations = {int(k): str(v) for k, v in stations.items()}
+        cal_stations = getattr(calibration, "stations", None)
+        if isinstance(calibration, Mapping):
+            cal_stations = {int(k): v for k, v in calibration.get("stations", {}).items()} or None
+        if cal_stations is not None and {int(k): str(v) for k, v in cal_stations.items()} != stations:
+            raise TakeError(f"{path}: stations {stations} differ from the calibration's {dict(cal_stations)}")
         self.header = {
             "schema": SCHEMA,
             "version": SCHEMA_VERSION,
@@ -420,6 +435,74 @@ class Take:
                     out[f"{name}_{s}"] = col[:, j]
         return out
 
+    def calibration(self):
+        """The header's calibration as ``armnet.body.Calibration``."""
+        from armnet.body import Calibration
+
+        d = self.header.get("calibration")
+        if d is None:
+            raise TakeError(f"{self.path / HEADER_FILE}: the take has no calibration")
+        try:
+            return Calibration.from_dict(d)
+        except ValueError as exc:
+            raise TakeError(f"{self.path / HEADER_FILE}: {exc}") from None
+
+    def station_poses(self, station: int):
+        """One station's samples: arrival times (N,) seconds and sensor Poses in the transmitter frame, metres
+        (rotation from the quaternion if every row has one, else Euler angles; via
+        ``armnet.fastrak.sensor_poses.values_to_poses``)."""
+        from armnet.fastrak.sensor_poses import values_to_poses
+
+        rows = self.station_rows(station)
+        if not len(rows):
+            raise TakeError(f"{self.path}: no records for station {station}")
+        fields = rows["fields"]
+        values = {}
+        if np.all(fields & HAS_POS):
+            values[2] = rows["pos"] * UNITS_TO_M[self.units] / UNITS_TO_M["cm"]
+        if np.all(fields & HAS_QUAT):
+            values[11] = rows["quat"]
+        elif np.all(fields & HAS_EULER):
+            values[4] = rows["euler_deg"]
+        if not values:
+            raise TakeError(f"{self.path}: station {station} has rows without position or orientation")
+        return rows["arrival_s"].astype(float), values_to_poses(values, "cm")
+
+    def sensor_track(self, stations: Iterable[int] | None = None):
+        """The take as an ``armnet.poses.SensorTrack`` (transmitter frame, metres).
+
+        Time base: the arrival times of the highest station (the last of each continuous-mode cycle); every other
+        station contributes its latest sample at or before each time, as the live path takes the newest complete
+        frame. Times before every station has reported are dropped. Buttons come from item 16 where recorded."""
+        from armnet.poses import Poses, SensorTrack
+
+        wanted = sorted(set(int(s) for s in (stations if stations is not None else np.unique(self.rows["station"]))))
+        if not wanted:
+            raise TakeError(f"{self.path}: no records")
+        per = {s: self.station_poses(s) for s in wanted}
+        t = per[wanted[-1]][0]
+        if np.isnan(t).any():
+            raise TakeError(f"{self.path}: records without arrival times")
+        start = max(ts[0] for ts, _ in per.values())
+        t = t[t >= start]
+        out, buttons = {}, {}
+        for s, (ts, poses) in per.items():
+            i = np.searchsorted(ts, t, side="right") - 1
+            out[s] = Poses(poses.pos[i], poses.rot[i])
+            rows = self.station_rows(s)
+            if np.all(rows["fields"] & HAS_STYLUS):
+                buttons[s] = rows["stylus"][i].astype(int)
+        return SensorTrack(t, out, buttons)
+
+    def body_frames(self, calibration=None):
+        """``(t, parts)``: every calibrated body part in the torso frame (``armnet.body.body_in_torso_frame``) on
+        the ``sensor_track`` time base. ``calibration`` overrides the header's (e.g. re-measured offsets)."""
+        from armnet.body import body_in_torso_frame
+
+        cal = calibration if calibration is not None else self.calibration()
+        track = self.sensor_track([s for s in cal.stations if np.any(self.rows["station"] == s)])
+        return track.t, body_in_torso_frame(track.stations, cal)
+
     def to_records(self) -> list:
         """The rows as ``armnet.fastrak.codec.Record`` objects, item codes as in the header's output lists."""
         from armnet.fastrak.codec import Record
@@ -433,8 +516,8 @@ class Take:
                 if code in FORMAT_ITEMS:
                     continue
                 column, bit = ITEM_COLUMNS[code]
-                if row["fields"] & bit:
-                    values[code] = (float(row["stylus"]),) if column == "stylus" else tuple(
+                if row["fields"] & bit:  # extended/binary codes are reported under their ASCII code, as the codec does
+                    values[ASCII_CODE.get(code, code)] = (float(row["stylus"]),) if column == "stylus" else tuple(
                         float(v) for v in row[column])
             out.append(Record(station=station, status=chr(int(row["status"])), values=values,
                               arrival_s=float(row["arrival_s"])))
@@ -535,3 +618,37 @@ def open_take(path, on_corrupt: str = "raise") -> Take:
         raise TakeError(f"{rpath}: {n} rows, but {END_FILE} says {end.get('rows')}")
     return Take(path, header, rows, complete, dropped_tail_rows=len(torn), dropped_tail_bytes=tail,
                 skipped_rows=[int(i) for i in inner])
+
+
+# ---------------------------------------------------------------------------------------------------- synthesis
+
+
+def write_take_from_track(path, track, calibration, labels: TakeLabels | Mapping, *, units: str = "cm",
+                          stations: Mapping[int, str] | None = None, source: str = "", extra: Mapping | None = None,
+                          codes=(2, 4, 11)) -> Path:
+    """Write a ``SensorTrack`` (BVH through virtual sensors, procedural motion) as a take: one record per sample
+    and station, stamped with ``track.t``, through ``armnet.fastrak.sensor_poses.track_to_records`` (so the values
+    are what a device would report: ``units``, degrees, quaternions). Buttons become item 16 where the track has
+    them. ``stations`` defaults to the calibration's."""
+    from armnet.fastrak.sensor_poses import track_to_records
+
+    units = take_units(units)
+    if units not in DEVICE_UNITS:
+        raise TakeError(f"units {units!r}: a FASTRAK reports 'cm' or 'in'")
+    if stations is None:
+        if calibration is None:
+            raise TakeError("write_take_from_track: give stations= when there is no calibration")
+        stations = calibration.stations if not isinstance(calibration, Mapping) else {
+            int(k): v for k, v in calibration["stations"].items()}
+    missing = sorted(set(track.stations) - set(int(k) for k in stations))
+    if missing:
+        raise TakeError(f"{path}: the track has station(s) {missing} that the station map does not name")
+    output = {}
+    for s in track.stations:
+        output[s] = [*codes, *([16] if s in track.buttons else []), 1]
+    records = track_to_records(track, DEVICE_UNITS[units], tuple(codes))
+    with TakeWriter(path, labels=labels, stations=stations, units=units, output_list=output,
+                    calibration=calibration, source=source, extra=extra) as w:
+        for i in range(0, len(records), 4096):
+            w.append(records[i:i + 4096])
+    return Path(path)

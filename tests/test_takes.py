@@ -9,7 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -17,15 +17,7 @@ import pytest
 from armnet import takes
 from armnet.takes import TakeError, TakeLabels, TakeWriter, open_take
 
-try:
-    from armnet.fastrak.codec import Record
-except ImportError:  # the codec lands in parallel; the same fields
-    @dataclass
-    class Record:
-        station: int
-        status: str
-        values: dict = field(default_factory=dict)
-        arrival_s: float = 0.0
+from armnet.fastrak.codec import Record
 
 STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
 
@@ -67,7 +59,6 @@ def test_round_trip_identical_samples(tmp_path):
 
 
 def test_records_come_back_as_records(tmp_path):
-    pytest.importorskip("armnet.fastrak.codec")
     p = tmp_path / "B-rot-3.take"
     write_take(p, 9)
     back = open_take(p).to_records()
@@ -92,8 +83,15 @@ def test_readable_with_plain_numpy(tmp_path):
 
 def test_stylus_and_device_time(tmp_path):
     p = tmp_path / "A-rand-1.take"
-    rec = Record(station=1, status=" ", values={2: (1.0, 2.0, 3.0), 16: (1.0,)}, arrival_s=5.0)
-    rec.device_s = 4.25
+    @dataclass
+    class TimedRecord:  # a device that stamps its records (InterSense-style); the FASTRAK codec has no such field
+        station: int
+        status: str
+        values: dict
+        arrival_s: float
+        device_s: float
+
+    rec = TimedRecord(station=1, status=" ", values={2: (1.0, 2.0, 3.0), 16: (1.0,)}, arrival_s=5.0, device_s=4.25)
     with TakeWriter(p, labels={"user": "A", "task": "rand", "run": 1}, stations={1: "right_hand"},
                     output_list={1: [2, 16, 1]}) as w:
         w.append([rec])
@@ -123,6 +121,95 @@ def test_take_names_parse():
     for bad in ("B-rot", "B-rot-x", "rot-3", "-rot-3"):
         with pytest.raises(TakeError):
             TakeLabels.from_name(bad)
+
+
+def test_units_spelled_like_the_driver(tmp_path):
+    with TakeWriter(tmp_path / "A-rot-1.take", labels=TakeLabels("A", "rot", 1), stations=STATIONS,
+                    units="inches") as w:
+        w.append([make_record(0)])
+    assert open_take(tmp_path / "A-rot-1.take").units == "in"
+
+
+# ------------------------------------------------------------------------------------------- poses
+
+from armnet.body import THESIS_USERS, Calibration, SensorOffset, body_in_torso_frame  # noqa: E402
+from armnet.poses import Poses, SensorTrack  # noqa: E402
+from armnet.rotations import matrix_from_euler_deg, matrix_from_quaternion  # noqa: E402
+
+
+def random_track(n=50, stations=(1, 2, 3, 4), seed=0, buttons=False):
+    rng = np.random.default_rng(seed)
+    out = {}
+    for s in stations:
+        q = rng.normal(size=(n, 4))
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        out[s] = Poses(rng.uniform(-0.8, 0.8, (n, 3)), matrix_from_quaternion(q))
+    b = {1: (np.arange(n) // 7) % 2} if buttons else {}
+    return SensorTrack(np.arange(n) / 120.0 + 3.0, out, b)
+
+
+def test_sensor_track_from_an_interleaved_stream(tmp_path):
+    """Stations report in turn, each with its own arrival time; frames close on the last station."""
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 40)  # make_record: station i%4+1, arrival 1000 + i/480, list 2,4,11 in cm
+    track = open_take(p).sensor_track()
+    assert sorted(track.stations) == [1, 2, 3, 4] and len(track) == 10
+    np.testing.assert_allclose(track.t, 1000.0 + (np.arange(10) * 4 + 3) / 480.0)
+    for s in (1, 2, 3, 4):
+        idx = np.arange(10) * 4 + s - 1
+        recs = [make_record(i) for i in idx]
+        np.testing.assert_allclose(track.stations[s].pos, 0.01 * np.array([r.values[2] for r in recs]))
+        np.testing.assert_allclose(track.stations[s].rot, matrix_from_quaternion(np.array([r.values[11] for r in recs])),
+                                   atol=1e-12)
+
+
+def test_euler_only_take_uses_angles(tmp_path):
+    p = tmp_path / "A-rot-1.take"
+    rec = Record(station=1, status=" ", values={2: (1.0, 2.0, 3.0), 4: (30.0, -20.0, 10.0)}, arrival_s=0.5)
+    with TakeWriter(p, labels=TakeLabels("A", "rot", 1), stations={1: "torso"}, units="in",
+                    output_list=[2, 4, 1]) as w:
+        w.append([rec])
+    track = open_take(p).sensor_track()
+    np.testing.assert_allclose(track.stations[1].pos[0], np.array([1.0, 2.0, 3.0]) * 0.0254)
+    np.testing.assert_allclose(track.stations[1].rot[0], matrix_from_euler_deg(30.0, -20.0, 10.0), atol=1e-12)
+
+
+def test_write_take_from_track_round_trip(tmp_path):
+    track = random_track(60, buttons=True)
+    cal = Calibration(THESIS_USERS["B"], stations=STATIONS,
+                      offsets={"right_hand": SensorOffset(offset_m=np.array([0.0, -0.05, 0.02]))})
+    p = takes.write_take_from_track(tmp_path / "B-rand-2.take", track, cal, TakeLabels("B", "rand", 2),
+                                    source="test", extra={"seed": 0})
+    take = open_take(p)
+    assert take.complete and len(take) == 240 and take.header["extra"] == {"seed": 0}
+    assert take.output_list(1) == [2, 4, 11, 16, 1] and take.output_list(2) == [2, 4, 11, 1]
+    back = take.sensor_track()
+    np.testing.assert_allclose(back.t, track.t)
+    for s in track.stations:
+        np.testing.assert_allclose(back.stations[s].pos, track.stations[s].pos, atol=1e-12)
+        np.testing.assert_allclose(back.stations[s].rot, track.stations[s].rot, atol=1e-12)
+    np.testing.assert_array_equal(back.buttons[1], track.buttons[1])
+    assert take.calibration().to_dict() == cal.to_dict()
+    t, parts = take.body_frames()
+    want = body_in_torso_frame(track.stations, cal)
+    np.testing.assert_allclose(t, track.t)
+    for part in want:
+        np.testing.assert_allclose(parts[part].pos, want[part].pos, atol=1e-12)
+        np.testing.assert_allclose(parts[part].rot, want[part].rot, atol=1e-12)
+    with pytest.raises(TakeError, match="differ from the calibration"):
+        takes.write_take_from_track(tmp_path / "x.take", track, cal, TakeLabels("B", "rand", 2),
+                                    stations={**STATIONS, 4: "right_upper_arm"})
+    with pytest.raises(TakeError, match=r"station\(s\) \[2, 3, 4\] that the station map does not name"):
+        takes.write_take_from_track(tmp_path / "y.take", track, None, TakeLabels("B", "rand", 2),
+                                    stations={1: "torso"})
+    assert not (tmp_path / "x.take").exists() and not (tmp_path / "y.take").exists()
+
+
+def test_take_without_calibration_says_so(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 8)
+    with pytest.raises(TakeError, match="header.json: the take has no calibration"):
+        open_take(p).body_frames()
 
 
 # ------------------------------------------------------------------------------------------- crash safety
