@@ -81,12 +81,13 @@ class BvhMotion:
         """The (N, k) channel values of joint ``j`` in its channel order."""
         return self.values[:, self._columns[j]]
 
-    def local_rotations(self) -> np.ndarray:
-        """Local rotation matrices (N,J,3,3) from the rotation channels (identity for joints without)."""
+    def local_rotations(self, joints=None) -> np.ndarray:
+        """Local rotation matrices (N,J,3,3) from the rotation channels (identity for joints without); only
+        ``joints`` (indices) are computed when given, the others stay identity."""
         n, nj = self.n_frames, len(self.names)
         rot = np.broadcast_to(np.eye(3), (n, nj, 3, 3)).copy()
-        for j, chans in enumerate(self.channels):
-            vals = self.joint_values(j)
+        for j in range(nj) if joints is None else joints:
+            chans, vals = self.channels[j], self.joint_values(j)
             m = None
             for k, ch in enumerate(chans):
                 if ch in _ROTATIONS:
@@ -106,17 +107,31 @@ class BvhMotion:
                     pos[:, j, _POSITIONS[ch]] = vals[:, k]
         return pos
 
+    def ancestors(self, joints) -> list[int]:
+        """``joints`` and all their ancestors, sorted (parents before children)."""
+        keep = set()
+        for j in joints:
+            while j >= 0 and j not in keep:
+                keep.add(j)
+                j = int(self.parents[j])
+        return sorted(keep)
+
 
 def forward_kinematics(
-    motion: BvhMotion, unit_m: float = 0.01, frames: slice | np.ndarray | None = None
+    motion: BvhMotion, unit_m: float = 0.01, frames: slice | np.ndarray | None = None, joints=None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Global joint positions (N,J,3) in metres and rotations (N,J,3,3) for the chosen frames (default all)."""
+    """Global joint positions (N,J,3) in metres and rotations (N,J,3,3) for the chosen frames (default all).
+
+    With ``joints`` (indices) only those and their ancestors are computed; the other joints are NaN.
+    """
     sub = motion if frames is None else _subset(motion, frames)
-    local_rot = sub.local_rotations()
+    todo = range(len(motion.names)) if joints is None else motion.ancestors(joints)
+    local_rot = sub.local_rotations(todo)
     local_pos = sub.local_positions() * unit_m
-    glob_rot = np.empty_like(local_rot)
-    glob_pos = np.empty_like(local_pos)
-    for j, p in enumerate(motion.parents):
+    glob_rot = np.full_like(local_rot, np.nan)
+    glob_pos = np.full_like(local_pos, np.nan)
+    for j in todo:
+        p = motion.parents[j]
         if p < 0:
             glob_rot[:, j] = local_rot[:, j]
             glob_pos[:, j] = local_pos[:, j]

@@ -90,7 +90,7 @@ def body_motion_from_bvh(motion: BvhMotion, rig: RigMap | str | Path | None = No
     if skip >= motion.n_frames:
         raise ValueError(f"{motion.path}: skipping {skip} frames leaves none of {motion.n_frames}")
     frames = np.arange(skip, motion.n_frames)
-    pos, rot = forward_kinematics(motion, rig.unit_m, frames)
+    pos, rot = forward_kinematics(motion, rig.unit_m, frames, [motion.index(n) for n in rig.joints.values()])
     consts = anatomical_offsets(motion, rig)
     j = lambda role: motion.index(rig.joint(role))  # noqa: E731
     shoulder = {s: pos[:, j(f"{s}_shoulder")] for s in SIDES}
