@@ -274,12 +274,16 @@ def test_labels_from_file_names():
 # ------------------------------------------------------------------------------------------ real mocap
 
 
-def test_every_mocap_file_imports_with_rigid_bones():
-    files = mocap_files(mocap_dir())
-    assert len(files) > 200
+@pytest.fixture(scope="module")
+def all_motions():
+    """Every mocap file with its BodyMotion, loaded once for the tests below."""
+    return [(f, load_bvh_body_motion(f.path)) for f in mocap_files(mocap_dir())]
+
+
+def test_every_mocap_file_imports_with_rigid_bones(all_motions):
+    assert len(all_motions) > 200
     seen_rigs = set()
-    for f in files:
-        m = load_bvh_body_motion(f.path)
+    for f, m in all_motions:
         seen_rigs.add(m.meta["rig"])
         assert m.meta["rig"] == ("bandai" if f.labels.source == "bandai" else "cmu_daz"), f.path
         for side in ("left", "right"):
@@ -310,11 +314,10 @@ def test_cmu_daz_skips_its_t_pose_and_blend_frames():
     assert rel[0] > 0.99 * np.linalg.norm(rel)
 
 
-def test_waving_palms_face_forward_on_bandai():
-    files = [f for f in mocap_files(mocap_dir()) if f.labels.content in ("wave-left-hand", "wave-right-hand")]
-    assert files
-    for f in files:
-        m = load_bvh_body_motion(f.path)
+def test_waving_palms_face_forward_on_bandai(all_motions):
+    waves = [(f, m) for f, m in all_motions if f.labels.content in ("wave-left-hand", "wave-right-hand")]
+    assert waves
+    for f, m in waves:
         side = "left" if "left" in f.labels.content else "right"
         top = np.argmax(m.wrist[side][:, 1] - m.torso.pos[:, 1])
         palm = m.torso.rot[top].T @ m.hand[side].rot[top][:, 2]
@@ -333,14 +336,13 @@ def test_performer_groups_share_a_hips_offset():
     assert not offsets["bandai1n"] & set(singles)
 
 
-def test_hanging_palms_face_the_body_on_both_skeleton_families():
+def test_hanging_palms_face_the_body_on_both_skeleton_families(all_motions):
     """The same anatomical hand frame on both rigs: a relaxed hanging hand's palm (+Z) faces the thigh (some
     styles hang their hands otherwise, so per rig family the typical file)."""
     facing: dict[str, list[float]] = {}
-    for f in mocap_files(mocap_dir()):
+    for f, m in all_motions:
         if f.labels.source == "bandai" and f.labels.take != 1:
             continue
-        m = load_bvh_body_motion(f.path)
         for side, medial in (("right", 1.0), ("left", -1.0)):
             low = m.shoulder[side][:, 1] - m.wrist[side][:, 1] > 0.42  # wrist well below the shoulder
             if low.sum() < 5:
