@@ -1,0 +1,132 @@
+"""Take -> action: every complete frame of a take solved as in the live session (one vectorised call), written
+as quaternion keys grouped by bone, in bulk (``keyframe_points.add`` + ``foreach_set``), at the take's own
+timing mapped onto the scene's frame rate."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from armnet.arms import solve_arms
+from armnet.body import Calibration, part_poses, torso_frame
+from armnet.poses import Poses
+from armnet.rig_pose import continuous_quaternions, stage_anchor, to_stage
+
+from . import compat
+from .session import SessionError
+
+DEVICE_UNITS = {"in": "inches", "cm": "cm"}
+
+
+def frames_from_records(records, stations) -> tuple[np.ndarray, list[dict]]:
+    """Group records into complete frames exactly as the live reader does (one record of every station from one
+    output cycle); a frame's time is its last record's arrival."""
+    stations = tuple(sorted(stations))
+    frames, times = [], []
+    cur: dict = {}
+    last = 0
+    for r in records:
+        if r.station <= last:
+            cur = {}
+        last = r.station
+        cur[r.station] = r
+        if r.station == stations[-1] and all(s in cur for s in stations):
+            frames.append(cur)
+            times.append(r.arrival_s)
+            cur = {}
+    return np.asarray(times, float), frames
+
+
+def anchor_from_header(header: dict) -> Poses | None:
+    a = (header.get("extra") or {}).get("stage_anchor")
+    if not a:
+        return None
+    return Poses(np.asarray(a["pos"], float).reshape(1, 3), np.asarray(a["rot"], float).reshape(1, 3, 3))
+
+
+def solve_take(path, solver, predictor, calibration: Calibration | None = None) -> dict:
+    """All frames of a take through the live path: times (N,), rig pose (N frames)."""
+    from armnet.fastrak.sensor_poses import records_to_poses
+    from armnet.takes import TakeError, open_take
+
+    try:
+        take = open_take(path, on_corrupt="skip")
+    except (TakeError, OSError) as exc:
+        raise SessionError(f"take {Path(path).name}: {exc}") from None
+    if calibration is None:
+        if not take.header.get("calibration"):
+            raise SessionError(f"take {take.name} has no calibration")
+        calibration = Calibration.from_dict(take.header["calibration"])
+    units = DEVICE_UNITS.get(take.units, take.units)
+    stations = [s for s in take.stations if s in calibration.stations]
+    records = [r for r in take.to_records() if r.station in stations]
+    t, frames = frames_from_records(records, stations)
+    if not frames:
+        raise SessionError(f"take {take.name} has no complete frame")
+    flat = [r for f in frames for r in (f[s] for s in sorted(stations))]
+    poses = records_to_poses(flat, units)
+    parts = part_poses(poses, calibration)
+    anchor = anchor_from_header(take.header) or stage_anchor(parts["torso"][:1])
+    predictor.reset()
+    arms = solve_arms(torso_frame(parts), calibration.measurements, predictor, t=t)
+    torso = to_stage(anchor, parts["torso"])
+    head = to_stage(anchor, parts["head"]) if "head" in parts else None
+    rp = solver.solve(torso, head, arms)
+    return {"t": t, "rig": rp, "take": take, "parts": parts, "arms": arms}
+
+
+def scene_frames(scene, t: np.ndarray) -> np.ndarray:
+    fps = scene.render.fps / scene.render.fps_base
+    return scene.frame_start + (t - t[0]) * fps
+
+
+def _interp_linear() -> int:
+    return bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINEAR"].value
+
+
+def write_action(context, arm_obj, bones: list[str], quats: np.ndarray, root: str, root_loc: np.ndarray,
+                 frames: np.ndarray, name: str):
+    """An action on ``arm_obj`` with quaternion keys (N frames) for ``bones`` and location keys for ``root``."""
+    wm = context.window_manager
+    quats = continuous_quaternions(quats, axis=0)
+    action = bpy.data.actions.new(name)
+    action.id_root = 'OBJECT'
+    slot = compat.assign_action(arm_obj, action)
+    bag = compat.channelbag(action, slot)
+    n = len(frames)
+    lin = _interp_linear()
+    interp = np.full(n, lin, dtype=np.int32)
+    co = np.empty((n, 2), dtype=np.float32)
+    co[:, 0] = frames
+    channels = [(b, "rotation_quaternion", quats[:, j, i], i) for j, b in enumerate(bones) for i in range(4)]
+    channels += [(root, "location", root_loc[:, i], i) for i in range(3)]
+    wm.progress_begin(0, len(channels))
+    try:
+        for step, (bone, prop, values, index) in enumerate(channels):
+            pb = arm_obj.pose.bones[bone]
+            if prop == "rotation_quaternion":
+                pb.rotation_mode = 'QUATERNION'
+            fc = compat.new_fcurve(bag, f'pose.bones["{bone}"].{prop}', index, bone)
+            fc.keyframe_points.add(n)
+            co[:, 1] = values
+            fc.keyframe_points.foreach_set("co", co.ravel())
+            fc.keyframe_points.foreach_set("interpolation", interp)
+            fc.update()
+            wm.progress_update(step + 1)
+    finally:
+        wm.progress_end()
+    return action
+
+
+def bake(context, take_path: str, solver, predictor, arm_obj, action_name: str = "") -> dict:
+    out = solve_take(take_path, solver, predictor)
+    rp = out["rig"]
+    frames = scene_frames(context.scene, out["t"])
+    name = action_name or out["take"].name
+    action = write_action(context, arm_obj, rp.bones, rp.quats, solver.mapping["root"], rp.root_location, frames,
+                          name)
+    scene = context.scene
+    scene.frame_end = max(scene.frame_end, int(np.ceil(frames[-1])))
+    return {"action": action, "frames": frames, "rig": rp, "t": out["t"], "take": out["take"]}

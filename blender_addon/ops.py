@@ -1,0 +1,313 @@
+"""Operators (``armnet.*``). Each catches every failure and reports it (status bar, Info, panel): no
+traceback ever reaches the user."""
+
+from __future__ import annotations
+
+import traceback
+
+import bpy
+from bpy.props import EnumProperty, StringProperty
+
+from . import session
+from .session import STATE, SessionError
+
+
+def _guard(op, fn, *args):
+    """Run ``fn``; report SessionError/any failure on ``op`` and the panel. Returns (ok, result)."""
+    try:
+        return True, fn(*args)
+    except SessionError as exc:
+        msg = str(exc)
+    except Exception as exc:  # a bug: still a report, never a crash
+        traceback.print_exc()
+        msg = f"{type(exc).__name__}: {exc}"
+    session.STATE.status = ("ERROR", msg)
+    session.STATE.last_error = msg
+    op.report({'ERROR'}, msg)
+    return False, None
+
+
+class ARMNET_OT_report(bpy.types.Operator):
+    """Show a message in the status bar (used by the timer, which cannot report itself)"""
+    bl_idname = "armnet.report"
+    bl_label = "ArmNet Report"
+    bl_options = {'INTERNAL'}
+
+    level: EnumProperty(items=[(k, k, "") for k in ("INFO", "WARNING", "ERROR")], default="INFO")
+    message: StringProperty()
+
+    def execute(self, context):
+        self.report({self.level}, self.message)
+        return {'FINISHED'}
+
+
+class ARMNET_OT_connect(bpy.types.Operator):
+    """Open the serial port (or start the emulator) and read the tracker in the background"""
+    bl_idname = "armnet.connect"
+    bl_label = "Connect"
+
+    port: StringProperty(name="Port", default="", description="Override the preferences' port")
+
+    def execute(self, context):
+        ok, dev = _guard(self, session.connect, context, self.port or None)
+        if not ok:
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Connecting to {dev.port}")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_disconnect(bpy.types.Operator):
+    """Stop live and recording and close the device"""
+    bl_idname = "armnet.disconnect"
+    bl_label = "Disconnect"
+
+    def execute(self, context):
+        session.disconnect()
+        return {'FINISHED'}
+
+
+class ARMNET_OT_calibrate_upright(bpy.types.Operator):
+    """Sit-upright initialisation: the torso correction from the torso sensor's current orientation"""
+    bl_idname = "armnet.calibrate_upright"
+    bl_label = "Sit Upright"
+
+    def execute(self, context):
+        ok, _ = _guard(self, session.upright_from_device, context.scene.armnet)
+        if not ok:
+            return {'CANCELLED'}
+        self.report({'INFO'}, "Upright orientation taken")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_save_user(bpy.types.Operator):
+    """Save this user's measurements and sensor offsets"""
+    bl_idname = "armnet.save_user"
+    bl_label = "Save User"
+
+    def execute(self, context):
+        ok, path = _guard(self, session.save_user, context.scene.armnet)
+        if not ok:
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Saved {path.name}")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_load_user(bpy.types.Operator):
+    """Load this user's saved measurements and sensor offsets"""
+    bl_idname = "armnet.load_user"
+    bl_label = "Load User"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        ok, path = _guard(self, session.load_user, context.scene.armnet)
+        if not ok:
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Loaded {path.name}")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_detect_bones(bpy.types.Operator):
+    """Find the rig's bones for every role from known naming conventions"""
+    bl_idname = "armnet.detect_bones"
+    bl_label = "Detect Bones"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        from . import rig
+
+        s = context.scene.armnet
+        ok, arm = _guard(self, rig.check_armature, s)
+        if not ok:
+            return {'CANCELLED'}
+        det = rig.detect_into_settings(arm, s)
+        if det.missing:
+            msg = f"{det.label}: rig bones missing for {', '.join(det.missing)}"
+            STATE.status = ("WARNING", msg)
+            self.report({'WARNING'}, msg)
+        else:
+            self.report({'INFO'}, f"Mapped as {det.label}")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_scale_to_user(bpy.types.Operator):
+    """Scale the armature object so its arms are as long as the user's"""
+    bl_idname = "armnet.scale_to_user"
+    bl_label = "Scale Rig to User"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        s = context.scene.armnet
+
+        def run():
+            arm, solver = session.build_solver(s, session.measurements_from_settings(s))
+            k = arm.scale[0] / solver.motion_scale if arm.scale[0] else 1.0
+            arm.scale = (k, k, k)
+            return k
+        ok, k = _guard(self, run)
+        return {'FINISHED'} if ok else {'CANCELLED'}
+
+
+class ARMNET_OT_check_model(bpy.types.Operator):
+    """Load the model and check it against its declared specification"""
+    bl_idname = "armnet.check_model"
+    bl_label = "Check Model"
+
+    def execute(self, context):
+        s = context.scene.armnet
+        ok, label = _guard(self, session.swap_model, s.model_path)
+        if not ok:
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Model OK: {label}")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_live_start(bpy.types.Operator):
+    """Animate the rig live from the tracker (Esc stops)"""
+    bl_idname = "armnet.live_start"
+    bl_label = "Start Live"
+
+    _timer = None
+
+    def execute(self, context):
+        ok, _ = _guard(self, session.start_live, context)
+        if not ok:
+            return {'CANCELLED'}
+        if context.window is None or bpy.app.background:
+            return {'FINISHED'}  # headless: bpy.app.timers drives live_tick
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(session.TIMER_INTERVAL_S, window=context.window)
+        wm.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def invoke(self, context, event):
+        return self.execute(context)
+
+    def modal(self, context, event):
+        if STATE.live is None:
+            self._finish(context)
+            return {'FINISHED'}
+        if event.type == 'ESC' and event.value == 'PRESS':
+            session.stop_live("Live stopped (Esc)")
+            self._finish(context)
+            return {'CANCELLED'}
+        if event.type == 'G' and event.value in {'PRESS', 'RELEASE'} and event.shift is False:
+            context.scene.armnet.grasp = event.value == 'PRESS'
+        if event.type == 'TIMER':
+            session.live_tick(context)
+        return {'PASS_THROUGH'}
+
+    def _finish(self, context):
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
+
+
+class ARMNET_OT_live_stop(bpy.types.Operator):
+    """Stop the live animation (the device stays connected)"""
+    bl_idname = "armnet.live_stop"
+    bl_label = "Stop Live"
+
+    def execute(self, context):
+        session.stop_live("Live stopped")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_build_task(bpy.types.Operator):
+    """Build the thesis task scene for the Record panel's task in front of the rig"""
+    bl_idname = "armnet.build_task"
+    bl_label = "Build Task Scene"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        from . import tasks
+
+        s = context.scene.armnet
+
+        def run():
+            meas = session.measurements_from_settings(s)
+            arm, solver = session.build_solver(s, meas)
+            info = tasks.build_scene(context, s.take_task, meas, solver, arm)
+            STATE.task_runtime = tasks.TaskRuntime(context.scene, STATE)
+            return info
+        ok, info = _guard(self, run)
+        if not ok:
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"{info['task']}: {info['objects']} objects")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_record_start(bpy.types.Operator):
+    """Record every tracker record to a take"""
+    bl_idname = "armnet.record_start"
+    bl_label = "Record"
+
+    def execute(self, context):
+        ok, rec = _guard(self, session.start_recording, context)
+        if not ok:
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Recording {rec.path.name}")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_record_stop(bpy.types.Operator):
+    """Stop recording and close the take"""
+    bl_idname = "armnet.record_stop"
+    bl_label = "Stop Recording"
+
+    def execute(self, context):
+        path = session.stop_recording()
+        if path is not None:
+            context.scene.armnet.bake_take = str(path)
+            self.report({'INFO'}, f"Take {path.name} saved")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_bake(bpy.types.Operator):
+    """Bake a take into an action on the rig"""
+    bl_idname = "armnet.bake"
+    bl_label = "Bake Take"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        from . import bake
+
+        s = context.scene.armnet
+
+        def run():
+            path = bpy.path.abspath(s.bake_take or s.last_take).rstrip("/\\")
+            if not path:
+                raise SessionError("choose a take to bake")
+            from armnet.body import Calibration
+            from armnet.takes import TakeError, read_header
+
+            try:
+                header = read_header(path)
+            except (TakeError, OSError) as exc:
+                raise SessionError(f"take {path}: {exc}") from None
+            if not header.get("calibration"):
+                raise SessionError(f"take {path} has no calibration")
+            meas = Calibration.from_dict(header["calibration"]).measurements
+            arm, solver = session.build_solver(s, meas)
+            predictor, _ = session.load_model(s.model_path)
+            return bake.bake(context, path, solver, predictor, arm, s.bake_action)
+        ok, out = _guard(self, run)
+        if not ok:
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Baked {len(out['frames'])} frames into {out['action'].name}")
+        return {'FINISHED'}
+
+
+classes = (ARMNET_OT_report, ARMNET_OT_connect, ARMNET_OT_disconnect, ARMNET_OT_calibrate_upright,
+           ARMNET_OT_save_user, ARMNET_OT_load_user, ARMNET_OT_detect_bones, ARMNET_OT_scale_to_user,
+           ARMNET_OT_check_model, ARMNET_OT_live_start, ARMNET_OT_live_stop, ARMNET_OT_build_task,
+           ARMNET_OT_record_start, ARMNET_OT_record_stop, ARMNET_OT_bake)
+
+
+def register():
+    for c in classes:
+        bpy.utils.register_class(c)
+
+
+def unregister():
+    for c in reversed(classes):
+        bpy.utils.unregister_class(c)

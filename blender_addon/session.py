@@ -1,0 +1,674 @@
+"""The live session: the device (a FASTRAK or the built-in emulator) read on armnet's background thread, and
+``live_tick`` which, on Blender's main thread, drains the records (into the take when recording) and applies only
+the newest complete frame to the rig. Nothing here blocks: every call into the reader returns at once.
+
+One session at a time, held in :data:`STATE`. Every failure becomes a :class:`SessionError` or a status message
+(:func:`notify`); nothing raises into Blender.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from armnet.arms import sensor_elbows, solve_arms
+from armnet.body import Calibration, Measurements, SensorOffset, part_poses, torso_frame, upright_correction
+from armnet.poses import Poses
+from armnet.rig_pose import RigError, RigSolver, stage_anchor, to_stage
+
+from . import rig as rigmod
+
+EMULATOR = "EMULATOR"
+LIVE_PARTS = ("torso", "head", "right_hand", "left_hand")
+DEFAULT_STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
+TAKE_UNITS = {"inches": "in", "cm": "cm"}
+CONNECT_TIMEOUT_S = 8.0     # no first frame within this: "device not answering"
+LOST_TIMEOUT_S = 3.0        # no new frame for this long during a session: the device is lost, the session ends
+
+
+class SessionError(RuntimeError):
+    """Something the user must fix, worded for the status bar."""
+
+
+@dataclass
+class Device:
+    port: str
+    reader: object
+    units: str
+    calibration: Calibration | None
+    emulator: object | None = None
+    capture: object | None = None          # emulator only: armnet.virtual_sensors.VirtualCapture (ground truth)
+    started: float = field(default_factory=time.monotonic)
+    anchor: Poses | None = None            # the stage frame (torso at rest), shared by live, takes and bake
+    last_frame: object = None
+    last_frame_at: float = 0.0
+    frames_seen: int = 0
+    damaged_reported: int = 0
+
+
+@dataclass
+class Live:
+    predictor: object
+    model_label: str
+    solver: RigSolver
+    writer: rigmod.PoseWriter
+    armature: object
+    camera: object | None
+    anchor: Poses | None = None
+    frames_applied: int = 0
+    tick_ms: list = field(default_factory=list)
+    last: dict = field(default_factory=dict)   # the newest solve: parts, arms, rig pose (for tests, demo, bake)
+
+
+@dataclass
+class Recording:
+    writer: object
+    path: Path
+    rows: int = 0
+    events: list = field(default_factory=list)
+    t0: float = field(default_factory=time.time)
+
+
+@dataclass
+class State:
+    device: Device | None = None
+    live: Live | None = None
+    recording: Recording | None = None
+    status: tuple[str, str] = ("INFO", "Not connected")
+    last_error: str = ""
+    timer_running: bool = False
+    model_cache: dict = field(default_factory=dict)
+    task_runtime: object | None = None
+
+
+STATE = State()
+
+
+# ----------------------------------------------------------------------------------------------------- messages
+def notify(level: str, text: str) -> None:
+    """A message for the status bar and the panels (level INFO, WARNING or ERROR)."""
+    STATE.status = (level, text)
+    if level == "ERROR":
+        STATE.last_error = text
+    print(f"ArmNet {level}: {text}")
+    if not bpy.app.background:
+        try:
+            bpy.ops.armnet.report(level=level, message=text)
+        except Exception:
+            pass
+        _redraw()
+
+
+def _redraw() -> None:
+    try:
+        for window in bpy.context.window_manager.windows:
+            for area in window.screen.areas:
+                if area.type == 'VIEW_3D':
+                    area.tag_redraw()
+    except Exception:
+        pass
+
+
+def prefs(context=None):
+    context = context or bpy.context
+    addon = context.preferences.addons.get(__package__)
+    return addon.preferences if addon else None
+
+
+# ----------------------------------------------------------------------------------------------- calibration
+def measurements_from_settings(s) -> Measurements:
+    try:
+        return Measurements(float(s.shoulder_half_width), float(s.upper_arm), float(s.forearm))
+    except ValueError as exc:
+        raise SessionError(f"user measurements: {exc}") from None
+
+
+def calibration_from_settings(s) -> Calibration:
+    offsets = {}
+    for part in LIVE_PARTS:
+        offsets[part] = SensorOffset(offset_m=np.array(getattr(s, f"offset_{part}"), float))
+    corr = np.array(s.torso_correction, float).reshape(3, 3) if s.calibrated else np.eye(3)
+    stations = {int(getattr(s, f"station_{part}")): part for part in LIVE_PARTS if getattr(s, f"station_{part}") > 0}
+    try:
+        return Calibration(measurements_from_settings(s), stations, offsets, corr)
+    except ValueError as exc:
+        raise SessionError(f"calibration: {exc}") from None
+
+
+def calibration_to_settings(cal: Calibration, s) -> None:
+    m = cal.measurements
+    s.shoulder_half_width, s.upper_arm, s.forearm = m.shoulder_half_width_m, m.upper_arm_m, m.forearm_m
+    for part in LIVE_PARTS:
+        setattr(s, f"offset_{part}", tuple(cal.offset(part).offset_m))
+        station = next((k for k, v in cal.stations.items() if v == part), 0)
+        setattr(s, f"station_{part}", station)
+    s.torso_correction = tuple(np.asarray(cal.torso_correction, float).reshape(9))
+    s.calibrated = True
+
+
+def upright_from_device(s) -> np.ndarray:
+    """Sit-upright initialisation: the torso correction [C] from the newest torso sensor orientation."""
+    dev = STATE.device
+    if dev is None:
+        raise SessionError("connect the device first")
+    frame = dev.reader.latest_frame()
+    if frame is None:
+        raise SessionError("no frame from the device yet")
+    from armnet.fastrak.sensor_poses import records_to_poses
+
+    station = int(s.station_torso)
+    if station not in frame:
+        raise SessionError(f"no torso sensor on station {station}")
+    poses = records_to_poses([frame[station]], dev.units)[station]
+    cal = calibration_from_settings(s)
+    c = upright_correction(poses.rot, cal.offset("torso").axes)
+    s.torso_correction = tuple(c.reshape(9))
+    s.calibrated = True
+    dev.calibration = calibration_from_settings(s)
+    torso = part_poses({station: poses}, dev.calibration).get("torso")
+    if torso is not None:
+        dev.anchor = stage_anchor(torso)
+    return c
+
+
+def users_dir() -> Path:
+    return Path(bpy.utils.extension_path_user(__package__, path="users", create=True))
+
+
+def save_user(s) -> Path:
+    cal = calibration_from_settings(s)
+    name = s.user.strip() or "user"
+    path = users_dir() / f"{name}.json"
+    path.write_text(json.dumps({"user": name, "calibration": cal.to_dict()}, indent=1))
+    return path
+
+
+def load_user(s) -> Path:
+    name = s.user.strip() or "user"
+    path = users_dir() / f"{name}.json"
+    if not path.is_file():
+        raise SessionError(f"no saved calibration for user {name!r}")
+    try:
+        cal = Calibration.from_dict(json.loads(path.read_text())["calibration"])
+    except (ValueError, KeyError, json.JSONDecodeError) as exc:
+        raise SessionError(f"{path.name}: {exc}") from None
+    calibration_to_settings(cal, s)
+    return path
+
+
+# ----------------------------------------------------------------------------------------------------- device
+def connect(context, port: str | None = None, baud: int | None = None) -> Device:
+    """Open the device (or start the emulator) and its background reader; returns at once."""
+    if STATE.device is not None:
+        raise SessionError(f"already connected to {STATE.device.port}")
+    s = context.scene.armnet
+    p = prefs(context)
+    port = port or (p.port_name() if p else EMULATOR)
+    baud = int(baud or (p.baud if p else 115200))
+    from armnet.fastrak.reader import FastrakReader
+
+    emulator = capture = None
+    calibration = None
+    if port == EMULATOR:
+        emulator, capture, path = _start_emulator(s)
+        calibration = capture.calibration
+        calibration_to_settings(calibration, s)
+        reader_port, reset_wait = path, 0.5
+    else:
+        _check_port_free(port)
+        reader_port, reset_wait = port, 10.0
+    reader = FastrakReader(reader_port, baud=baud, units="inches", reset_wait_s=reset_wait, watchdog_s=2.0,
+                           retry_delay_s=0.3)
+    dev = Device(port=port if port != EMULATOR else f"Emulator ({reader_port})", reader=reader, units="inches",
+                 calibration=calibration, emulator=emulator, capture=capture)
+    if capture is not None:  # the emulated subject's rest: the first sample of the motion
+        first = {st: p[:1] for st, p in capture.track.stations.items()}
+        dev.anchor = stage_anchor(part_poses(first, calibration)["torso"])
+    STATE.device = dev
+    STATE.last_error = ""
+    notify("INFO", f"Connecting to {dev.port} at {baud} baud")
+    ensure_timer()
+    return dev
+
+
+def _check_port_free(port: str) -> None:
+    import serial
+
+    try:
+        ser = serial.Serial(port, 9600, timeout=0, exclusive=True)
+    except serial.SerialException as exc:
+        msg = str(exc)
+        if "busy" in msg.lower() or "resource temporarily unavailable" in msg.lower() or "lock" in msg.lower():
+            raise SessionError(f"port {port} is busy (another program has it open)") from None
+        raise SessionError(f"cannot open {port}: {msg}") from None
+    ser.close()
+
+
+def _start_emulator(s):
+    from armnet.fastrak.emulator import Emulator
+    from armnet.fastrak.faults import parse_faults
+    from armnet.motion import task_motion
+    from armnet.poses import SensorTrack
+    from armnet.virtual_sensors import sensor_track
+
+    user = measurements_from_settings(s)
+    try:
+        faults = parse_faults(s.emulator_faults)
+    except ValueError as exc:
+        raise SessionError(f"emulator faults: {exc}") from None
+    motion = task_motion(s.emulator_task, user, seed=int(s.emulator_seed))
+    cap = sensor_track(motion, parts=LIVE_PARTS + ("right_upper_arm", "left_upper_arm"))
+    live = {k: v for k, v in cap.track.stations.items() if k in DEFAULT_STATIONS}
+    emu = Emulator(SensorTrack(cap.track.t, live), busy_s=0.5, faults=faults, seed=int(s.emulator_seed))
+    path = emu.start()
+    return emu, cap, path
+
+
+def disconnect(reason: str = "") -> None:
+    """Stop live and recording, close the reader and the emulator. Never raises."""
+    stop_live()
+    stop_recording()
+    dev = STATE.device
+    STATE.device = None
+    if dev is not None:
+        try:
+            dev.reader.close()
+        except Exception:
+            pass
+        if dev.emulator is not None:
+            try:
+                dev.emulator.stop()
+            except Exception:
+                pass
+        if reason:
+            notify("ERROR" if reason.startswith("!") else "INFO", reason.lstrip("!"))
+        else:
+            notify("INFO", f"Disconnected from {dev.port}")
+
+
+def device_stats() -> dict:
+    dev = STATE.device
+    if dev is None:
+        return {}
+    st = dev.reader.stats
+    return {"connected": st.connected, "rate_hz": st.rate_hz, "frames": st.frames, "records": st.records,
+            "damaged": st.damaged, "dropped": st.dropped, "reconnects": st.reconnects, "last_error": st.last_error,
+            "stations": st.stations}
+
+
+# ------------------------------------------------------------------------------------------------------ model
+def load_model(path: str | None):
+    """(predictor, label) for a model path ('' or None: the preferences' default, else the shipped model)."""
+    from armnet.model import HeuristicPredictor, ModelFileError, default_model_path, load_predictor
+
+    if not path:
+        p = prefs()
+        path = bpy.path.abspath(p.default_model) if p and p.default_model else None
+    else:
+        path = bpy.path.abspath(path)
+    try:
+        if path is None and not default_model_path().exists():
+            return HeuristicPredictor(), "heuristic (no shipped model)"
+        pred = load_predictor(path)
+    except ModelFileError as exc:
+        raise SessionError(f"model rejected: {exc}") from None
+    except (OSError, ValueError) as exc:
+        raise SessionError(f"model {path}: {exc}") from None
+    label = getattr(pred, "name", "model")
+    return pred, label
+
+
+def model_info(path: str | None) -> dict:
+    """The declared specification and training summary of a model file, cached by path and mtime."""
+    from armnet.model import ModelFileError, default_model_path, read_metadata
+
+    p = bpy.path.abspath(path) if path else None
+    if not p:
+        pr = prefs()
+        p = bpy.path.abspath(pr.default_model) if pr and pr.default_model else str(default_model_path())
+    try:
+        key = (p, Path(p).stat().st_mtime)
+    except OSError:
+        return {"path": p, "error": "no such file"}
+    if key in STATE.model_cache:
+        return STATE.model_cache[key]
+    try:
+        meta = read_metadata(p)
+        info = {"path": p, "spec": f"{meta['arm_spec']['name']} v{meta['arm_spec']['version']}",
+                "features": f"{meta['features']['name']} v{meta['features']['version']}",
+                "training": meta.get("training", {}), "errors": meta.get("errors", {}),
+                "name": meta.get("name", Path(p).stem)}
+    except ModelFileError as exc:
+        info = {"path": p, "error": str(exc)}
+    STATE.model_cache[key] = info
+    return info
+
+
+# ------------------------------------------------------------------------------------------------------- live
+def build_solver(settings, measurements: Measurements):
+    arm = rigmod.check_armature(settings)
+    mapping = rigmod.mapping_from_settings(settings)
+    geom = rigmod.geometry(arm)
+    try:
+        solver = RigSolver(geom, mapping, measurements)
+    except RigError as exc:
+        raise SessionError(f"rig {arm.name}: {exc}") from None
+    return arm, solver
+
+
+def ensure_anchor(dev: Device) -> Poses | None:
+    """The stage frame: set at connect (emulator), at the sit-upright initialisation, else from the newest frame."""
+    if dev.anchor is None and dev.calibration is not None:
+        frame = dev.reader.latest_frame()
+        if frame is not None:
+            parts = part_poses(frame_poses(frame, dev.units), dev.calibration)
+            if "torso" in parts:
+                dev.anchor = stage_anchor(parts["torso"])
+    return dev.anchor
+
+
+def start_live(context) -> Live:
+    s = context.scene.armnet
+    dev = STATE.device
+    if dev is None:
+        raise SessionError("connect the device first (Device panel)")
+    if STATE.live is not None:
+        return STATE.live
+    cal = dev.calibration or calibration_from_settings(s)
+    dev.calibration = cal
+    predictor, label = load_model(s.model_path)
+    predictor.reset()
+    arm, solver = build_solver(s, cal.measurements)
+    if s.rig_scaling == 'USER':
+        k = 1.0 / solver.motion_scale
+        arm.scale = (k, k, k)
+    try:
+        writer = rigmod.PoseWriter(arm, [solver.geometry.names[b] for b in solver.driven_bones],
+                                   solver.mapping["root"])
+    except RigError as exc:
+        raise SessionError(str(exc)) from None
+    camera = s.head_camera if (s.drive_camera and s.head_camera is not None) else None
+    STATE.live = Live(predictor, label, solver, writer, arm, camera, anchor=ensure_anchor(dev))
+    s.live_running = True
+    notify("INFO", f"Live on {arm.name} with {label}")
+    ensure_timer()
+    return STATE.live
+
+
+def stop_live(reason: str = "") -> None:
+    live = STATE.live
+    STATE.live = None
+    try:
+        bpy.context.scene.armnet.live_running = False
+    except Exception:
+        pass
+    if live is not None and reason:
+        notify("ERROR" if reason.startswith("!") else "INFO", reason.lstrip("!"))
+
+
+def swap_model(path: str) -> str:
+    """Load another model into the running session; on failure keep the old one and raise SessionError."""
+    predictor, label = load_model(path)
+    if STATE.live is not None:
+        predictor.reset()
+        STATE.live.predictor, STATE.live.model_label = predictor, label
+    return label
+
+
+# -------------------------------------------------------------------------------------------------- recording
+def takes_dir(context=None) -> Path:
+    p = prefs(context)
+    folder = bpy.path.abspath(p.takes_folder) if p and p.takes_folder else ""
+    path = Path(folder) if folder else Path(bpy.utils.extension_path_user(__package__, path="takes", create=True))
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def start_recording(context) -> Recording:
+    from armnet.takes import TakeError, TakeLabels, TakeWriter
+
+    dev = STATE.device
+    if dev is None:
+        raise SessionError("connect the device first (Device panel)")
+    if STATE.recording is not None:
+        return STATE.recording
+    s = context.scene.armnet
+    cal = dev.calibration or calibration_from_settings(s)
+    dev.calibration = cal
+    labels = TakeLabels(s.take_user.strip() or s.user.strip() or "U", s.take_task, int(s.take_run),
+                        int(s.take_session))
+    folder = takes_dir(context)
+    path = folder / f"{labels.name}.take"
+    while path.exists():
+        labels.run += 1
+        path = folder / f"{labels.name}.take"
+    s.take_run = labels.run
+    anchor = ensure_anchor(dev)
+    setup = dev.reader.setup
+    output = {int(k): list(v) for k, v in setup.output_lists.items()} if setup else [2, 11, 1]
+    stations = {k: v for k, v in cal.stations.items() if setup is None or k in setup.stations} or cal.stations
+    try:
+        writer = TakeWriter(path, labels=labels, stations=stations, units=TAKE_UNITS.get(dev.units, "in"),
+                            output_list=output, calibration=cal, source=f"blender:{dev.port}",
+                            extra={"blender": bpy.app.version_string, "task_scene": s.take_task,
+                                   "stage_anchor": None if anchor is None else
+                                   {"pos": anchor.pos[0].tolist(), "rot": anchor.rot[0].tolist()}})
+    except (TakeError, OSError) as exc:
+        raise SessionError(f"cannot start take {path.name}: {exc}") from None
+    dev.reader.drain_records()  # the take starts now
+    STATE.recording = Recording(writer, path)
+    s.recording = True
+    s.last_take = str(path)
+    notify("INFO", f"Recording {path.name}")
+    return STATE.recording
+
+
+def stop_recording() -> Path | None:
+    rec = STATE.recording
+    STATE.recording = None
+    try:
+        bpy.context.scene.armnet.recording = False
+    except Exception:
+        pass
+    if rec is None:
+        return None
+    dev = STATE.device
+    try:
+        if dev is not None:
+            rest = dev.reader.drain_records()
+            if rest:
+                rec.rows = rec.writer.append(rest)
+    except Exception:
+        pass
+    try:
+        rec.writer.close()
+    except Exception as exc:
+        notify("ERROR", f"closing take {rec.path.name}: {exc}")
+    if rec.events:
+        try:
+            Path(str(rec.path) + ".events.json").write_text(json.dumps(rec.events, indent=1))
+        except OSError:
+            pass
+    return rec.path
+
+
+# ------------------------------------------------------------------------------------------------------- tick
+def live_tick(context=None) -> bool:
+    """One step on the main thread: drain records (to the take), apply the newest frame. True if a frame was
+    applied. Ends the session with a status message on any failure; never raises."""
+    context = context or bpy.context
+    dev = STATE.device
+    if dev is None:
+        return False
+    t0 = time.perf_counter()
+    try:
+        records = dev.reader.drain_records()
+        rec = STATE.recording
+        if rec is not None and records:
+            rec.rows = rec.writer.append(records)
+        now = time.monotonic()
+        frame = dev.reader.latest_frame()
+        stats = dev.reader.stats
+        if stats.damaged > dev.damaged_reported:
+            dev.damaged_reported = stats.damaged
+            notify("WARNING", f"{stats.damaged} damaged bytes/records from {dev.port} skipped; stream resynced")
+        if frame is None or frame is dev.last_frame:
+            since = now - (dev.last_frame_at or dev.started)
+            limit = LOST_TIMEOUT_S if dev.frames_seen else CONNECT_TIMEOUT_S
+            if since > limit:
+                what = "stopped answering" if dev.frames_seen else "is not answering"
+                err = f": {stats.last_error}" if stats.last_error else ""
+                taken = ""
+                if STATE.recording is not None:
+                    taken = f"; take {STATE.recording.path.name} kept ({STATE.recording.rows} records)"
+                disconnect(f"!Device {dev.port} {what} (no frame for {since:.1f} s){err}{taken}")
+            return False
+        dev.last_frame, dev.last_frame_at = frame, now
+        dev.frames_seen += 1
+        live = STATE.live
+        if live is None:
+            return False
+        _apply_frame(context, dev, live, frame)
+        live.frames_applied += 1
+        live.tick_ms.append((time.perf_counter() - t0) * 1e3)
+        if len(live.tick_ms) > 2000:
+            del live.tick_ms[:1000]
+        return True
+    except Exception as exc:  # never into Blender: end the session with the reason
+        detail = f"{type(exc).__name__}: {exc}"
+        print(traceback.format_exc())
+        kept = ""
+        if STATE.recording is not None:
+            kept = f"; take {STATE.recording.path.name} kept"
+        stop_live()
+        stop_recording()
+        notify("ERROR", f"Live stopped: {detail}{kept}")
+        return False
+
+
+def frame_poses(frame, units: str) -> dict[int, Poses]:
+    """A complete frame (station -> Record) as one pose per station, metres (fast path for one frame)."""
+    from armnet.fastrak.sensor_poses import metres_per_unit
+    from armnet.rotations import matrix_from_quaternion
+
+    scale = metres_per_unit(units)
+    out = {}
+    for station, r in frame.items():
+        v = r.values
+        pos = np.asarray(v.get(2, (0.0, 0.0, 0.0)), float)[None] * scale
+        if 11 in v:
+            rot = matrix_from_quaternion(np.asarray(v[11], float))[None]
+        else:
+            from armnet.fastrak.sensor_poses import records_to_poses
+
+            out[station] = records_to_poses([r], units)[station]
+            continue
+        out[station] = Poses(pos, rot)
+    return out
+
+
+def solve_frame(dev: Device, live: Live, frame) -> dict:
+    cal = dev.calibration
+    poses = frame_poses(frame, dev.units)
+    parts = part_poses(poses, cal)
+    for part in ("torso", "right_hand", "left_hand"):
+        if part not in parts:
+            raise SessionError(f"no {part} sensor in the frame (stations {sorted(poses)})")
+    if live.anchor is None:
+        live.anchor = dev.anchor = dev.anchor or stage_anchor(parts["torso"])
+    tf = torso_frame(parts)
+    t = np.array([next(iter(frame.values())).arrival_s])
+    arms = solve_arms(tf, cal.measurements, live.predictor, t=t if np.all(np.isfinite(t)) else None)
+    torso = to_stage(live.anchor, parts["torso"])
+    head = to_stage(live.anchor, parts["head"]) if "head" in parts else None
+    rp = live.solver.solve(torso, head, arms)
+    return {"parts": parts, "torso_frame": tf, "arms": arms, "rig": rp, "torso_stage": torso, "head_stage": head}
+
+
+def _apply_frame(context, dev: Device, live: Live, frame) -> None:
+    out = solve_frame(dev, live, frame)
+    rp = out["rig"]
+    live.writer.write(rp.quats[0], rp.root_location[0])
+    live.last = out
+    if live.camera is not None:
+        _place_camera(live, rp)
+    if STATE.task_runtime is not None:
+        STATE.task_runtime.update(live, rp)
+
+
+def _place_camera(live: Live, rp) -> None:
+    from mathutils import Matrix
+
+    k = rp.chain.index(live.solver.mapping["head"])
+    m = rp.pose[0, k].copy()
+    a_head = m[:3, :3] @ live.solver.geometry.rest[live.solver.role_index["head"], :3, :3].T @ live.solver.K
+    cam = np.eye(4)
+    cam[:3, :3] = a_head @ np.diag([-1.0, 1.0, -1.0])   # camera: X right, Y up, looking down -Z
+    eye = m[:3, 3] + a_head @ np.array([0.0, 0.08, 0.08]) * live.solver.motion_scale
+    cam[:3, 3] = eye
+    live.camera.matrix_world = live.armature.matrix_world @ Matrix(cam.tolist())
+
+
+# ------------------------------------------------------------------------------------------------------ timer
+TIMER_INTERVAL_S = 1.0 / 120.0
+
+
+def _timer_fn():
+    if STATE.device is None:
+        STATE.timer_running = False
+        return None
+    live_tick(bpy.context)
+    return TIMER_INTERVAL_S
+
+
+def ensure_timer() -> None:
+    """Drive ``live_tick`` from bpy.app.timers while a device is connected (the modal operator also calls it;
+    a tick only applies frames it has not applied yet)."""
+    if not bpy.app.timers.is_registered(_timer_fn):
+        bpy.app.timers.register(_timer_fn, first_interval=TIMER_INTERVAL_S, persistent=True)
+    STATE.timer_running = True
+
+
+def shutdown(reason: str = "") -> None:
+    """Everything off (file load, add-on disable). Never raises."""
+    try:
+        disconnect(reason)
+    except Exception:
+        pass
+    try:
+        if bpy.app.timers.is_registered(_timer_fn):
+            bpy.app.timers.unregister(_timer_fn)
+    except Exception:
+        pass
+    STATE.timer_running = False
+    STATE.task_runtime = None
+
+
+def ground_truth_elbows(dev: Device, live_out: dict) -> dict[str, np.ndarray] | None:
+    """Emulator only: the elbows (torso frame) of the emulated upper-arm sensors at the frame nearest in the
+    track to the frame just solved (matched on the live sensors' positions)."""
+    cap = dev.capture
+    if cap is None:
+        return None
+    tr = cap.track
+    parts = live_out["parts"]
+    key = []
+    ref = []
+    for station, part in DEFAULT_STATIONS.items():
+        if part in parts and station in tr.stations:
+            cal = cap.calibration
+            key.append(part_poses({station: tr.stations[station]}, cal)[part].pos)
+            ref.append(parts[part].pos[0])
+    if not key:
+        return None
+    d = sum(np.sum((k - r) ** 2, axis=1) for k, r in zip(key, ref))
+    i = int(np.argmin(d))
+    sensors = {s: tr.stations[s][i:i + 1] for s in tr.stations}
+    tf = torso_frame(part_poses(sensors, cap.calibration))
+    return sensor_elbows(tf, cap.calibration.measurements)
