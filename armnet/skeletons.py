@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from armnet.bvh import BvhMotion, rest_positions
-from armnet.rotations import frame_from_axes, normalize
+from armnet.rotations import frame_from_axes
 
 SIDES = ("left", "right")
 CORE_ROLES = ("chest", "neck", "head")

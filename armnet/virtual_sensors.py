@@ -158,7 +158,8 @@ def transmitter_pose(motion: BodyMotion, placement: Placement) -> Poses:
 
 
 def resample_motion(motion: BodyMotion, t: np.ndarray) -> BodyMotion:
-    """``motion`` at times ``t`` (s): positions linear, rotations linear then re-orthonormalised."""
+    """``motion`` at times ``t`` (s): positions linear, rotations linear then re-orthonormalised. The meta's
+    ``frames`` (source frame numbers) no longer apply and are dropped."""
     pos = lambda p: sample_at(motion.t, p, t)  # noqa: E731
     rot = lambda r: orthonormalize(sample_at(motion.t, r.reshape(-1, 9), t).reshape(-1, 3, 3))  # noqa: E731
     poses = lambda p: Poses(pos(p.pos), rot(p.rot))  # noqa: E731
@@ -166,7 +167,7 @@ def resample_motion(motion: BodyMotion, t: np.ndarray) -> BodyMotion:
         np.asarray(t, float), poses(motion.torso), poses(motion.head),
         {s: pos(v) for s, v in motion.shoulder.items()}, {s: pos(v) for s, v in motion.elbow.items()},
         {s: pos(v) for s, v in motion.wrist.items()}, {s: poses(v) for s, v in motion.hand.items()},
-        dict(motion.meta))
+        {k: v for k, v in motion.meta.items() if k != "frames"})
 
 
 def sensor_track(motion: BodyMotion, placement: Placement | None = None, imperfections: Imperfections | None = None,
