@@ -21,6 +21,7 @@ from .codec import (
 
 DEFAULT_ITEMS = (2, 11, 1)  # position, quaternion, CR LF: strong framing and an unambiguous rotation
 COMMAND_GAP_S = 0.05        # VRPN leaves 50 ms between configuration commands
+STREAMING_READBACKS = frozenset("E")  # while streaming only error records are expected besides data
 RESET_WAIT_S = 10.0         # ^Y self-test of a real FASTRAK (InterSense units need about 20 s)
 
 
@@ -52,7 +53,7 @@ class FastrakClient:
         self.command_gap_s = command_gap_s
         self.serial = serial.serial_for_url(port, baudrate=baud, bytesize=8, parity="N", stopbits=1,
                                             timeout=read_timeout_s, xonxoff=False, rtscts=False, dsrdtr=False)
-        self.parser = StreamParser()
+        self.parser = StreamParser(readback_kinds=STREAMING_READBACKS)
         self._pending: list[Record | Readback] = []
         self.units = "inches"
         self.stations: list[int] = []
@@ -95,6 +96,7 @@ class FastrakClient:
         """The next readback of ``kind``; an error record raises FastrakError; data records are kept."""
         end = time.monotonic() + timeout_s
         kept: list[Record | Readback] = []
+        self.parser.readback_kinds = frozenset((kind, "E"))
         try:
             while time.monotonic() < end:
                 for item in self.read():
@@ -106,6 +108,7 @@ class FastrakClient:
                     kept.append(item)
         finally:
             self._pending = kept + self._pending
+            self.parser.readback_kinds = STREAMING_READBACKS
         raise FastrakError(f"no '{kind}' record from {self.port} within {timeout_s:.1f} s")
 
     def query(self, command: str, kind: str, timeout_s: float = 1.0) -> Readback:

@@ -11,7 +11,7 @@ mode. Values stay in device units (inches or cm, degrees); :mod:`armnet.fastrak.
 
 from __future__ import annotations
 
-import math
+import functools
 import re
 import struct
 from dataclasses import dataclass, field
@@ -34,10 +34,11 @@ DEFAULT_OUTPUT_LIST = (2, 4, 1)
 
 _ASCII_WIDTH = {"f2": 7, "f4": 7, "e": 13}
 _ASCII_FMT = {"f2": "%7.2f", "f4": "%7.4f", "e": "%12.5E "}
-# fixed-width number fields: the lookahead pins the width, the group pins the form (blanks, optional minus, digits)
+# fixed-width number fields: the lookahead pins the width, the group pins the form printf gives (blanks, optional
+# minus, digits without a leading zero)
 _ASCII_RE = {
-    "f2": r"(?=[ \-\d]{4}\.\d\d)( *-?\d+\.\d\d)",
-    "f4": r"(?=[ \-\d]{2}\.\d{4})( *-?\d+\.\d{4})",
+    "f2": r"(?=[ \-\d]{4}\.\d\d)( *-?(?:0|[1-9]\d*)\.\d\d)",
+    "f4": r"(?=[ \-\d]{2}\.\d{4})( *-?(?:0|[1-9]\d*)\.\d{4})",
     "e": r"([ \-]\d\.\d{5}E[+\-]\d\d) ",
 }
 #: plausibility bounds per ASCII code (device units): a binary record outside them is rejected as damaged
@@ -70,6 +71,12 @@ class Readback:
     arrival_s: float = float("nan")
 
 
+@functools.lru_cache(maxsize=256)
+def cached_layout(items: tuple[int, ...], binary: bool) -> "Layout":
+    """A shared Layout per (output list, format): building one generates its decoder."""
+    return Layout(tuple(items), binary)
+
+
 def _is_status_byte(b: int) -> bool:
     return b == 0x20 or 0x41 <= b <= 0x5A or 0x61 <= b <= 0x7A
 
@@ -81,7 +88,7 @@ class Layout:
     items: tuple[int, ...]
     binary: bool
     length: int = field(init=False)
-    terminated: bool = field(init=False)  # the record ends with a literal space or CR LF (strong framing evidence)
+    terminated: bool = field(init=False)  # the record ends with CR LF: strong framing evidence on its own
 
     def __post_init__(self) -> None:
         items = tuple(int(i) for i in self.items)
@@ -96,7 +103,7 @@ class Layout:
             raise ValueError("an output list holds at most 32 items")
         n = HEADER_LEN + sum(self._item_len(i) for i in items)
         object.__setattr__(self, "length", n)
-        object.__setattr__(self, "terminated", bool(items) and items[-1] in (*SPACE_ITEMS, *CRLF_ITEMS))
+        object.__setattr__(self, "terminated", bool(items) and items[-1] in CRLF_ITEMS)
         object.__setattr__(self, "_struct", self._build_struct() if self.binary else None)
         object.__setattr__(self, "_regex", None if self.binary else self._build_regex())
         self._build_decoder()
@@ -258,6 +265,8 @@ def _readback_end(buf: bytes | bytearray, start: int) -> int | None:
     st, kind = buf[start + 1], chr(buf[start + 2])
     if kind not in READBACK_LENGTHS or not (st == 0x20 or 0x31 <= st <= 0x34):
         return -1
+    if (st == 0x20) != (kind in _GLOBAL_READBACKS):
+        return -1
     lengths = READBACK_LENGTHS[kind]
     if lengths is not None:
         for n in lengths:
@@ -272,15 +281,22 @@ def _readback_end(buf: bytes | bytearray, start: int) -> int | None:
     return end + 2
 
 
+#: what the text of each readback kind may look like: anything else is damage or garbage, not a readback
+_READBACK_TEXT = {
+    "S": r"[0-9A-Fa-f]{3}[ -~]*", "l": r"[01]{4}", "y": r"\d", "O": r"(?:[ \d]\d)*", "E": r"\*ERROR\*[ -~]*",
+    "T": r"[ \d]{3}[ -~]*", "X": r"[ -~]*",
+    **{k: r"[ \d.+\-E]*" for k in "HGIrVQANvx"},
+}
+_READBACK_RE = {k: re.compile(v) for k, v in _READBACK_TEXT.items()}
+
+
 def _decode_readback(chunk: bytes, arrival_s: float) -> Readback | None:
     try:
         text = chunk[3:-2].decode("ascii")
     except UnicodeDecodeError:
         return None
-    if not text.isprintable():
-        return None
     kind = chr(chunk[2])
-    if kind == "O" and not re.fullmatch(r"(?:[ \d]\d)*", text):
+    if not _READBACK_RE[kind].fullmatch(text):
         return None
     st = chunk[1]
     return Readback(kind, None if st == 0x20 else st - 0x30, text, arrival_s)
@@ -379,13 +395,20 @@ class StreamParser:
     It never raises on input. Each station's layout comes from its output list (``set_layout``); stations
     without one are parsed with the device default ``2,4,1``. On bytes that are not an intact record it moves
     on by one byte and looks for the next header (``'0'`` + station + status byte, or ``'2'`` + readback
-    header), so one damaged record costs only that record. A record whose list has no literal terminator
-    (space / CR LF) is accepted only once the next header follows it or :meth:`flush_idle` says the line went
-    quiet, so garbage cannot pass for it.
+    header), so one damaged record costs only that record. A record whose list does not end in CR LF (item 1)
+    is accepted only once an intact record (or a readback) follows it, or :meth:`flush_idle` says the line
+    went quiet: a lone trailing space (VRPN's ``2,11,0``) is weak evidence, since status bytes are spaces too.
+    With no terminator at all the framing is inherently ambiguous (a truncated record plus the next bytes can
+    be a well-formed record), so hosts should end lists with item 1 or 0 as every known driver does;
+    :class:`armnet.fastrak.client.FastrakClient` defaults to ``2,11,1``.
     """
 
-    def __init__(self, binary: bool = False, layouts: dict[int, Sequence[int]] | None = None) -> None:
+    def __init__(self, binary: bool = False, layouts: dict[int, Sequence[int]] | None = None,
+                 readback_kinds: Iterable[str] | None = None) -> None:
         self.binary = binary
+        #: readback letters recognised (None: all). A host streaming data expects none but errors (``{"E"}``),
+        #: so garbage that happens to look like the start of a readback cannot swallow data records.
+        self.readback_kinds = None if readback_kinds is None else frozenset(readback_kinds)
         self._lists: dict[int, tuple[int, ...]] = {s: DEFAULT_OUTPUT_LIST for s in range(1, 5)}
         for s, items in (layouts or {}).items():
             self._lists[s] = tuple(items)
@@ -395,7 +418,7 @@ class StreamParser:
         self.counts = ParserCounts()
 
     def _rebuild(self) -> None:
-        self._layouts = {s: Layout(items, self.binary) for s, items in self._lists.items()}
+        self._layouts = {s: cached_layout(items, self.binary) for s, items in self._lists.items()}
         self._max_len = max(max(l.length for l in self._layouts.values()), READBACK_MAX_LEN)
 
     def set_binary(self, binary: bool) -> None:
@@ -443,9 +466,10 @@ class StreamParser:
                     break  # wait for the rest
                 rec = layout.decode(buf, pos, arrival_s)
                 if rec is not None and not layout.terminated:
-                    if end + HEADER_LEN > n and not idle:
-                        break  # wait for the next header to confirm the framing
-                    if end + HEADER_LEN <= n and not self._header_at(end):
+                    confirmed = self._confirmed_by_next(end)
+                    if confirmed is None and not idle:
+                        break  # wait for the next record to confirm the framing
+                    if confirmed is False:
                         rec = None
                 if rec is None:
                     self.counts.damaged += 1
@@ -455,6 +479,12 @@ class StreamParser:
                 self.counts.records += 1
                 pos = end
             elif b == 0x32:
+                kinds = self.readback_kinds
+                if kinds is not None and (pos + 2 >= n or chr(buf[pos + 2]) not in kinds):
+                    if pos + 2 >= n:
+                        break
+                    pos = self._skip(pos)
+                    continue
                 end = _readback_end(buf, pos)
                 if end is None:
                     break
@@ -473,11 +503,19 @@ class StreamParser:
             del buf[:len(buf) - self._max_len]
         return out
 
-    def _header_at(self, pos: int) -> bool:
+    def _confirmed_by_next(self, pos: int) -> bool | None:
+        """Does an intact record (or a readback header) start at ``pos``? None: not enough bytes yet."""
         buf = self._buf
-        if buf[pos] == 0x30:
-            return 0x31 <= buf[pos + 1] <= 0x34 and _is_status_byte(buf[pos + 2])
-        return buf[pos] == 0x32 and chr(buf[pos + 2]) in READBACK_LENGTHS
+        if len(buf) - pos < HEADER_LEN:
+            return None
+        if buf[pos] == 0x32:
+            return chr(buf[pos + 2]) in READBACK_LENGTHS and (buf[pos + 1] == 0x20 or 0x31 <= buf[pos + 1] <= 0x34)
+        layout = self._layouts.get(buf[pos + 1] - 0x30) if buf[pos] == 0x30 else None
+        if layout is None:
+            return False
+        if len(buf) - pos < layout.length:
+            return None
+        return layout.decode(buf, pos) is not None
 
     def _skip(self, pos: int) -> int:
         """Index of the next possible record start after ``pos``; counts the bytes passed over."""
