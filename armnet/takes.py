@@ -191,45 +191,55 @@ def records_to_rows(records: Iterable, first_seq: int = 0) -> np.ndarray:
     """Codec ``Record`` objects (``station``, ``status``, ``values`` {item: floats}, ``arrival_s``, optional
     ``device_s``) as checksummed rows of ``RECORD_DTYPE``."""
     records = list(records)
-    rows = np.zeros(len(records), dtype=RECORD_DTYPE)
-    rows["sync"] = ROW_SYNC
-    rows["seq"] = np.arange(first_seq, first_seq + len(records), dtype=np.uint32)
-    for col in ("device_s", "pos", "euler_deg", "quat"):
-        rows[col] = np.nan
-    rows["stylus"] = -1
+    n = len(records)
+    nan3, nan4 = (math.nan,) * 3, (math.nan,) * 4
+    station, status, fields, arrival, device, stylus = [], [], [], [], [], []
+    cols: dict[str, list] = {"pos": [], "euler_deg": [], "quat": []}
     for i, rec in enumerate(records):
-        row = rows[i]
-        station = int(rec.station)
-        if not 1 <= station <= 255:
-            raise TakeError(f"record {i}: station {station} out of range")
-        status = rec.status if isinstance(rec.status, str) else chr(int(rec.status))
-        if len(status) != 1:
-            raise TakeError(f"record {i}: status {status!r} is not one character")
-        row["station"] = station
-        row["status"] = ord(status)
-        row["arrival_s"] = float(rec.arrival_s)
-        fields = 0
-        device_s = getattr(rec, "device_s", None)
-        if device_s is not None and not math.isnan(float(device_s)):
-            row["device_s"] = float(device_s)
-            fields |= HAS_DEVICE_TIME
+        st = int(rec.station)
+        if not 1 <= st <= 255:
+            raise TakeError(f"record {i}: station {st} out of range")
+        stat = rec.status if isinstance(rec.status, str) else chr(int(rec.status))
+        if len(stat) != 1:
+            raise TakeError(f"record {i}: status {stat!r} is not one character")
+        got = {"pos": nan3, "euler_deg": nan3, "quat": nan4}
+        bits, button = 0, -1
         for code, value in rec.values.items():
-            code = int(code)
             if code in FORMAT_ITEMS:
                 continue
-            if code not in ITEM_COLUMNS:
-                raise TakeError(f"record {i} (station {station}): item {code} cannot be stored in a take")
-            column, bit = ITEM_COLUMNS[code]
-            value = np.atleast_1d(np.asarray(value, dtype=float))
+            col = ITEM_COLUMNS.get(int(code))
+            if col is None:
+                raise TakeError(f"record {i} (station {st}): item {code} cannot be stored in a take")
+            column, bit = col
             if column == "stylus":
-                row["stylus"] = int(round(float(value[0])))
+                button = int(round(float(value[0] if isinstance(value, (tuple, list)) else value)))
             else:
-                if value.shape != rows.dtype[column].shape:
-                    raise TakeError(f"record {i} (station {station}): item {code} has {value.size} values, "
-                                    f"expected {rows.dtype[column].shape[0]}")
-                row[column] = value
-            fields |= bit
-        row["fields"] = fields
+                if len(value) != len(got[column]):
+                    raise TakeError(f"record {i} (station {st}): item {code} has {len(value)} values, "
+                                    f"expected {len(got[column])}")
+                got[column] = value
+            bits |= bit
+        dev = getattr(rec, "device_s", None)
+        if dev is not None and not math.isnan(float(dev)):
+            bits |= HAS_DEVICE_TIME
+        else:
+            dev = math.nan
+        station.append(st)
+        status.append(ord(stat))
+        fields.append(bits)
+        arrival.append(float(rec.arrival_s))
+        device.append(float(dev))
+        stylus.append(button)
+        for column, value in got.items():
+            cols[column].append(value)
+    rows = np.zeros(n, dtype=RECORD_DTYPE)
+    rows["sync"] = ROW_SYNC
+    rows["seq"] = np.arange(first_seq, first_seq + n, dtype=np.uint32)
+    if n:
+        rows["station"], rows["status"], rows["fields"] = station, status, fields
+        rows["arrival_s"], rows["device_s"], rows["stylus"] = arrival, device, stylus
+        for column, values in cols.items():
+            rows[column] = np.asarray(values, dtype=float)
     _stamp_crc(rows)
     return rows
 
@@ -314,10 +324,13 @@ class TakeWriter:
 
     def append(self, records: Iterable) -> int:
         """Append codec records; returns the number of rows in the take so far."""
+        return self._append(lambda seq: records_to_rows(records, first_seq=seq))
+
+    def _append(self, make_rows) -> int:
         with self._lock:
             if self._closed:
                 raise TakeError(f"{self.path}: append after close")
-            rows = records_to_rows(records, first_seq=self._rows)
+            rows = make_rows(self._rows)
             self._file.write(rows.tobytes())
             self._rows += len(rows)
             if time.monotonic() - self._last_flush >= self._flush_interval:
@@ -627,10 +640,10 @@ def write_take_from_track(path, track, calibration, labels: TakeLabels | Mapping
                           stations: Mapping[int, str] | None = None, source: str = "", extra: Mapping | None = None,
                           codes=(2, 4, 11)) -> Path:
     """Write a ``SensorTrack`` (BVH through virtual sensors, procedural motion) as a take: one record per sample
-    and station, stamped with ``track.t``, through ``armnet.fastrak.sensor_poses.track_to_records`` (so the values
-    are what a device would report: ``units``, degrees, quaternions). Buttons become item 16 where the track has
+    and station, stamped with ``track.t``, with the values ``armnet.fastrak.sensor_poses.track_to_record_values``
+    gives (what a device would report: ``units``, degrees, quaternions). Buttons become item 16 where the track has
     them. ``stations`` defaults to the calibration's."""
-    from armnet.fastrak.sensor_poses import track_to_records
+    from armnet.fastrak.sensor_poses import track_to_record_values
 
     units = take_units(units)
     if units not in DEVICE_UNITS:
@@ -643,12 +656,43 @@ def write_take_from_track(path, track, calibration, labels: TakeLabels | Mapping
     missing = sorted(set(track.stations) - set(int(k) for k in stations))
     if missing:
         raise TakeError(f"{path}: the track has station(s) {missing} that the station map does not name")
-    output = {}
-    for s in track.stations:
-        output[s] = [*codes, *([16] if s in track.buttons else []), 1]
-    records = track_to_records(track, DEVICE_UNITS[units], tuple(codes))
+    codes = tuple(int(c) for c in codes)
+    bad = [c for c in codes if c not in ITEM_COLUMNS or ITEM_COLUMNS[c][0] == "stylus"]
+    if bad:
+        raise TakeError(f"write_take_from_track: codes {bad} are not pose items a take stores (2, 4, 11)")
+    output = {s: [*codes, *([16] if s in track.buttons else []), 1] for s in track.stations}
+    values = track_to_record_values(track, DEVICE_UNITS[units], codes)
     with TakeWriter(path, labels=labels, stations=stations, units=units, output_list=output,
                     calibration=calibration, source=source, extra=extra) as w:
-        for i in range(0, len(records), 4096):
-            w.append(records[i:i + 4096])
+        w._append(lambda seq: _rows_from_values(values, track, codes, seq))
     return Path(path)
+
+
+def _rows_from_values(values: dict[int, dict[int, np.ndarray]], track, codes, first_seq: int) -> np.ndarray:
+    """Rows for every sample and station (stations in order within a sample), vectorised: what
+    ``records_to_rows(track_to_records(...))`` gives, without a Record object per row."""
+    stations = sorted(values)
+    n, k = len(track.t), len(stations)
+    rows = np.zeros(n * k, dtype=RECORD_DTYPE)
+    rows["sync"] = ROW_SYNC
+    rows["seq"] = np.arange(first_seq, first_seq + n * k, dtype=np.uint32)
+    rows["status"] = ord(" ")
+    rows["arrival_s"] = np.repeat(np.asarray(track.t, dtype=float), k)
+    rows["device_s"] = np.nan
+    for col in ("pos", "euler_deg", "quat"):
+        rows[col] = np.nan
+    rows["stylus"] = -1
+    for j, s in enumerate(stations):
+        view = rows[j::k]
+        view["station"] = s
+        bits = 0
+        for code in codes:
+            column, bit = ITEM_COLUMNS[code]
+            view[column] = values[s][code]
+            bits |= bit
+        if s in track.buttons:
+            view["stylus"] = np.rint(values[s][16][:, 0]).astype(np.int16)
+            bits |= HAS_STYLUS
+        view["fields"] = bits
+    _stamp_crc(rows)
+    return rows

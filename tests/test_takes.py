@@ -196,6 +196,10 @@ def test_write_take_from_track_round_trip(tmp_path):
     for part in want:
         np.testing.assert_allclose(parts[part].pos, want[part].pos, atol=1e-12)
         np.testing.assert_allclose(parts[part].rot, want[part].rot, atol=1e-12)
+    # the vectorised writer stores exactly the rows the recorder would for the same records
+    from armnet.fastrak.sensor_poses import track_to_records
+    recs = track_to_records(track, "cm", (2, 4, 11))
+    assert take.rows.tobytes() == takes.records_to_rows(recs).tobytes()
     with pytest.raises(TakeError, match="differ from the calibration"):
         takes.write_take_from_track(tmp_path / "x.take", track, cal, TakeLabels("B", "rand", 2),
                                     stations={**STATIONS, 4: "right_upper_arm"})
