@@ -50,7 +50,7 @@ extension: bpy-envs
 
 # The Blender tests install the linux-x64 zip into a throwaway Blender user folder under each Blender.
 test-blender: extension
-	@for v in $(BPY_VENVS); do echo "# tests/blender under $$v"; $$v/bin/python -m pytest -q tests/blender || exit 1; done
+	@for v in $(BPY_VENVS); do echo "# tests/blender under $$v"; $$v/bin/python -P -m pytest -q tests/blender || exit 1; done
 
 # The Blender half of the main job (the lead's `demo` calls this script): writes out/demo.blend.
 demo-blender: extension
