@@ -162,15 +162,16 @@ def test_stream_parser_resyncs_after_garbage_and_truncation():
     assert p.counts.skipped_bytes > 0
 
 
-def test_unterminated_layout_waits_for_the_next_header_or_idle():
-    layout = Layout((2, 4), binary=True)
-    rec = layout.encode(1, " ", {2: (1.0, 2.0, 3.0), 4: (4.0, 5.0, 6.0)})
-    p = StreamParser(binary=True, layouts={1: (2, 4)})
-    assert p.feed(rec) == []          # framing not yet confirmed
-    assert len(p.feed(rec[:3])) == 1  # the next header confirms it
-    p2 = StreamParser(binary=True, layouts={1: (2, 4)})
-    p2.feed(rec)
-    assert len(p2.flush_idle()) == 1  # or the line going quiet does
+def test_records_without_crlf_wait_for_the_next_intact_record_or_idle():
+    layout = Layout((2, 11, 0), binary=True)  # VRPN's list: a lone trailing space is weak framing evidence
+    rec = layout.encode(1, " ", {2: (1.0, 2.0, 3.0), 11: (1.0, 0.0, 0.0, 0.0)})
+    p = StreamParser(binary=True, layouts={1: (2, 11, 0)})
+    assert p.feed(rec) == []                 # framing not yet confirmed
+    assert p.feed(rec[:3]) == []             # a header alone is not enough
+    assert len(p.feed(rec[3:])) == 1         # the next intact record confirms the first
+    assert len(p.flush_idle()) == 1          # and the line going quiet confirms the last
+    p2 = StreamParser(binary=True, layouts={1: (2, 11, 0)})
+    assert p2.feed(rec + b"\x99garbage" + rec) == [] and len(p2.flush_idle()) == 1  # one followed by garbage is dropped
 
 
 # --- the real capture --------------------------------------------------------------------------------------------
