@@ -315,14 +315,20 @@ def _trunk_depth(elbow: np.ndarray, shoulder_half_width_m: float) -> np.ndarray:
     return np.maximum(1.0 - rho, 0.0) * below
 
 
+HINGE_FALLBACK = normalize(np.array([0.0, 1.0, 1.0]))
+
+
 def _forearm_axes(shoulder, elbow, hand) -> tuple[np.ndarray, np.ndarray]:
-    """Right arm: ``y`` from the wrist to the elbow, ``n`` the elbow hinge axis made normal to it."""
+    """Right arm: ``y`` from the wrist to the elbow, ``n`` the elbow hinge axis ``(H-E) x (E-S)`` made normal to it.
+
+    A straight arm has no hinge; a small ``y x (0,1,1)`` term (the hinge a hanging or forward-pointing arm bends
+    about: +X) is blended in, negligible for a bent arm and continuous as the arm straightens. It is degenerate
+    only for a forearm pointing down and back, which the tasks never produce."""
     y = normalize(elbow - hand)
-    hinge = np.cross(hand - elbow, elbow - shoulder)
-    fallback = np.cross(y, np.array([0.0, 1.0, 0.0]))  # straight arm: any horizontal normal
-    small = np.linalg.norm(hinge, axis=-1, keepdims=True) < 1e-6
-    n = normalize(np.where(small, fallback, hinge))
-    n = normalize(n - np.sum(n * y, axis=-1, keepdims=True) * y)
+    ua = np.linalg.norm(elbow - shoulder, axis=-1, keepdims=True)
+    fa = np.linalg.norm(hand - elbow, axis=-1, keepdims=True)
+    hinge = np.cross(hand - elbow, elbow - shoulder) + 0.02 * ua * fa * np.cross(y, HINGE_FALLBACK)
+    n = normalize(hinge - np.sum(hinge * y, axis=-1, keepdims=True) * y)
     return y, n
 
 
@@ -571,6 +577,8 @@ def task_motion(task: str, user: Measurements, seed: int = 0, duration_s: float 
         raise ValueError(f"active hand must be one of {SIDES}, got {active!r}")
     if not rate_hz > 0:
         raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+    if duration_s is not None and not duration_s > 0:
+        raise ValueError(f"duration_s must be positive (or None for the whole task), got {duration_s}")
     rng = np.random.default_rng(seed)
     style = user_style(user)
     scene = task_scene(task, user, active)

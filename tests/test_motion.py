@@ -179,6 +179,8 @@ def test_durations():
     assert abs(longer.t[-1] - 1.5 * full.t[-1]) < 1e-6
     with pytest.raises(ValueError, match="unknown task"):
         M.task_motion("dance", THESIS_USERS["D"])
+    with pytest.raises(ValueError, match="duration_s must be positive"):
+        M.task_motion("rand", THESIS_USERS["D"], duration_s=0.0)
     with pytest.raises(ValueError, match="active hand"):
         M.task_motion("rot", THESIS_USERS["D"], active="both")
 
@@ -194,3 +196,19 @@ def test_scenes_are_plain_data_within_reach():
             pts = np.asarray(scene["spheres"]["centers"] if task == "rand" else scene["cylinders"]["centers"])
             reach = np.linalg.norm(pts[:, None] - shoulders[None], axis=2).min(axis=1)
             assert (reach < 0.9 * L).all(), (task, u)
+
+
+def test_hand_frame_conventions():
+    s = np.array([[-0.2, 0.0, 0.0]] * 3)
+    # straight hanging arm, supinated (palm forward): the torso's axes, as armnet.ik assumes
+    e, h = s + [0, -0.3, 0], s + [0, -0.55, 0]
+    rot = M._hand_frame(s[:1], e[:1], h[:1], np.radians([-90.0]))
+    np.testing.assert_allclose(rot[0], np.eye(3), atol=1e-12)
+    # forearm forward, psi 0: thumb up, palm facing the midline (+X); pronating 90° turns the palm down
+    e, h = s + [0, -0.3, 0], s + [0, -0.3, 0.25]
+    rot = M._hand_frame(s, e, h, np.radians([0.0, 90.0, -90.0]))
+    np.testing.assert_allclose(-rot[0][:, 0], [0, 1, 0], atol=1e-2)
+    np.testing.assert_allclose(rot[0][:, 2], [1, 0, 0], atol=1e-2)
+    np.testing.assert_allclose(rot[1][:, 2], [0, -1, 0], atol=1e-2)
+    np.testing.assert_allclose(rot[2][:, 2], [0, 1, 0], atol=1e-2)
+    np.testing.assert_allclose(rot @ np.swapaxes(rot, 1, 2), np.broadcast_to(np.eye(3), (3, 3, 3)), atol=1e-12)
