@@ -19,7 +19,7 @@ left arm mirrored in X, ``armnet.ik``):
 - a held cylinder is kept upright when picked up and upside down at the sphere by the roll plus a wrist bend of
   at most 50° (``_solve_keys``);
 - the torso leans and twists towards far targets about a hip pivot, with slow sway; the head looks at the next
-  target through a smoothing filter.
+  target, turning to it in a 0.35 s minimum-jerk shift as the hand sets off.
 
 Per-user style (bias, gains, speed) is seeded from the measurements, so one user's runs share a style; ``seed``
 varies the run (target order, timing, noise). ``task_scene`` gives the scene geometry as plain data and the motion's
@@ -540,20 +540,21 @@ def _solve_keys(arm: _Arm, torso: _Torso, keys: list[_Key], lean_at) -> tuple[np
     return wrist, psi, tilt
 
 
-def _gaze(t, head_pos, targets_t, targets) -> np.ndarray:
-    """Smoothed look-at point: the most recent key target, low-passed (critically damped, ~0.15 s)."""
-    i = np.clip(np.searchsorted(targets_t, t, side="right"), 0, len(targets_t) - 1)
-    raw = targets[i]
-    out = np.empty_like(raw)
-    dt = np.diff(t, prepend=t[0])
-    y, v = raw[0].copy(), np.zeros(3)
-    w0 = 2 * np.pi * 1.2
-    for n in range(len(t)):
-        a = w0 * w0 * (raw[n] - y) - 2 * w0 * v
-        v = v + a * dt[n]
-        y = y + v * dt[n]
-        out[n] = y
-    return out
+GAZE_SHIFT_S = 0.35  # how long the eyes and head take to move to the next target
+
+
+def _gaze(t, targets_t, targets) -> np.ndarray:
+    """Look-at point (N,3): the target of the next key, the head turning to it over ``GAZE_SHIFT_S`` (minimum
+    jerk) as the previous key is left, i.e. ahead of the hand."""
+    change = np.flatnonzero(np.any(np.diff(targets, axis=0) != 0, axis=1)) + 1  # keys with a new target
+    if not len(change):
+        return np.broadcast_to(targets[0], (len(t), 3)).copy()
+    start = targets_t[change - 1]
+    span = np.minimum(GAZE_SHIFT_S, 0.9 * np.diff(np.append(start, np.inf)))
+    previous = np.concatenate([targets[:1], targets[change[:-1]]])
+    key_t = np.concatenate([[min(t[0], start[0]) - 1.0], np.stack([start, start + span], axis=1).ravel()])
+    key_v = np.concatenate([targets[:1], np.stack([previous, targets[change]], axis=1).reshape(-1, 3)])
+    return _min_jerk(t, key_t, key_v)
 
 
 def _head_poses(torso: Poses, gaze_point: np.ndarray) -> Poses:
@@ -622,7 +623,7 @@ def task_motion(task: str, user: Measurements, seed: int = 0, duration_s: float 
 
     # the head looks at the newest target of the working hand(s)
     gaze_keys = sorted(keys["right"] + keys["left"], key=lambda k: k.t) if task == "rand" else keys[active]
-    gaze = _gaze(t, torso.pos[0] + NECK_M, np.array([k.t for k in gaze_keys]), np.array([k.target for k in gaze_keys]))
+    gaze = _gaze(t, np.array([k.t for k in gaze_keys]), np.array([k.target for k in gaze_keys]))
     head = _head_poses(torso, gaze)
 
     motion = BodyMotion(t=t, torso=torso, head=head, shoulder=shoulder, elbow=elbow, wrist=wrist, hand=hand)
