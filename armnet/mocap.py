@@ -83,7 +83,7 @@ def body_motion_from_bvh(motion: BvhMotion, rig: RigMap | str | Path | None = No
     """BodyMotion (BVH world axes, metres) from a parsed BVH; ``skip_frames`` overrides the rig's.
 
     ``meta``: ``frames`` (kept BVH frame indices), ``rig``, ``unit_m``, ``path``, ``frame_time_s``, ``labels``,
-    ``up`` (the BVH convention's +Y).
+    ``up`` (the world axis nearest the torso's mean Y axis: +Y for the usual BVH).
     """
     rig = rig_for(motion, rig)
     skip = rig.skip_frames if skip_frames is None else skip_frames
@@ -100,9 +100,18 @@ def body_motion_from_bvh(motion: BvhMotion, rig: RigMap | str | Path | None = No
     torso = Poses(0.5 * (shoulder["left"] + shoulder["right"]), rot[:, j("chest")] @ consts.chest)
     head = Poses(pos[:, j("head")], rot[:, j("head")] @ consts.head)
     _check_proportions(motion, rig, shoulder, elbow, wrist)
-    meta = {"path": motion.path, "up": np.array([0.0, 1.0, 0.0]), "rig": rig.name, "unit_m": rig.unit_m, "frames": frames,
+    meta = {"path": motion.path, "up": _world_up(torso.rot), "rig": rig.name, "unit_m": rig.unit_m, "frames": frames,
             "frame_time_s": motion.frame_time_s, "labels": labels_from_name(motion.path).to_dict()}
     return BodyMotion(frames * motion.frame_time_s, torso, head, shoulder, elbow, wrist, hand, meta)
+
+
+def _world_up(torso_rot: np.ndarray) -> np.ndarray:
+    """The signed world axis closest to the torso's mean up (Y) axis."""
+    mean_up = torso_rot[:, :, 1].mean(axis=0)
+    k = int(np.argmax(np.abs(mean_up)))
+    up = np.zeros(3)
+    up[k] = np.sign(mean_up[k])
+    return up
 
 
 def _check_proportions(motion: BvhMotion, rig: RigMap, shoulder, elbow, wrist) -> None:

@@ -300,6 +300,7 @@ def test_every_mocap_file_imports_with_rigid_bones(all_motions):
         across = np.sum((m.shoulder["left"] - m.shoulder["right"]) * m.torso.rot[:, :, 0], axis=1) / width
         assert np.min(across) > 0.95, f.path
         assert np.allclose(np.diff(m.t), m.meta["frame_time_s"])
+        np.testing.assert_array_equal(m.meta["up"], [0, 1, 0])  # both families are Y up
     assert seen_rigs == {"bandai", "cmu_daz"}
 
 
@@ -361,3 +362,12 @@ def test_wrong_units_are_reported():
     motion = parse_bvh(_bvh_text(offsets, local, np.zeros((1, 3))), "metres.bvh")
     with pytest.raises(ValueError, match=r"metres.bvh: left upper arm is 28 m .*unit_m=1"):
         body_motion_from_bvh(motion, RigMap("m", dict(_ROLES), unit_m=1.0))
+
+
+def test_z_up_files_are_recognised():
+    offsets = {b[0]: np.array(b[2], float) for b in _BONES}
+    local = {b[0]: np.eye(3)[None].repeat(2, 0) for b in _BONES}
+    local["Hips"] = rot_x(np.pi / 2)[None].repeat(2, 0)  # the whole body stood up along +Z
+    m = body_motion_from_bvh(parse_bvh(_bvh_text(offsets, local, np.zeros((2, 3))), "z.bvh"), RigMap("t", _ROLES))
+    np.testing.assert_array_equal(m.meta["up"], [0, 0, 1])
+    np.testing.assert_allclose(m.torso.rot[0][:, 1], [0, 0, 1], atol=1e-9)
