@@ -11,6 +11,14 @@ hand's, default the wrist joint), ``finger`` (a joint along the hand's long axis
 gives ``thumb_axis``: the direction from the palm's little-finger edge to its thumb edge, in the hand bone's local
 frame.
 
+A user mapping (``--rig my_rig.json``), here for a rig without finger joints::
+
+    {"name": "my_rig", "unit_m": 0.01, "skip_frames": 0,
+     "joints": {"chest": "Spine3", "neck": "Neck", "head": "Head",
+                "left_shoulder": "L_UpArm", "left_elbow": "L_LowArm", "left_wrist": "L_Hand",
+                "right_shoulder": "R_UpArm", "right_elbow": "R_LowArm", "right_wrist": "R_Hand"},
+     "thumb_axis": {"left": [0, 0, 1], "right": [0, 0, -1]}}
+
 Anatomical frames (the same on every rig, so a sensor pose means the same on every skeleton): X to the subject's
 left, Y up, Z forward when the subject stands in the anatomical position: arms hanging, palms facing forward,
 thumbs pointing away from the body (as ``armnet.ik.forearm_frame`` assumes).
