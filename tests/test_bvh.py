@@ -371,3 +371,12 @@ def test_z_up_files_are_recognised():
     m = body_motion_from_bvh(parse_bvh(_bvh_text(offsets, local, np.zeros((2, 3))), "z.bvh"), RigMap("t", _ROLES))
     np.testing.assert_array_equal(m.meta["up"], [0, 0, 1])
     np.testing.assert_allclose(m.torso.rot[0][:, 1], [0, 0, 1], atol=1e-9)
+
+
+def test_the_documented_mapping_example_is_a_valid_rig_map():
+    import armnet.skeletons as sk
+
+    doc = sk.__doc__
+    example = doc[doc.index('{"name": "my_rig"'):doc.index("}}", doc.index('{"name": "my_rig"')) + 2]
+    rig = RigMap.from_dict(json.loads(example))
+    assert rig.joint("left_hand") == "L_Hand" and rig.thumb_axis["right"] == [0, 0, -1]
