@@ -1,0 +1,42 @@
+"""Polhemus FASTRAK: record codec, pyserial driver, background reader, and an emulator on a pseudo-terminal.
+
+Public API (device units stay in records; :mod:`.sensor_poses` is the one place they become metres/matrices):
+
+``armnet.fastrak.codec``
+    ``Record(station, status, values, arrival_s)`` — one data record; ``values`` maps the ASCII item code
+    (2 position, 4 Euler az/el/roll deg, 5/6/7 direction-cosine rows, 11 quaternion q0..q3, 16 stylus) to a
+    tuple; binary/extended items (52, 54, 55-57, 61, 66) are reported under their ASCII code.
+    ``Readback(kind, station, text, arrival_s)`` — a ``'2'`` record (S, l, O, H, E, ...).
+    ``Layout(items, binary)`` — one station's record layout: ``length``, ``encode(...)``, ``decode(buf, start)``.
+    ``StreamParser(binary, layouts, readback_kinds)`` — ``feed(bytes, arrival_s) -> [Record | Readback]``,
+    ``flush_idle()``, ``set_layout(station, items)``, ``set_binary(b)``, ``counts``; never raises on input,
+    resynchronises on the next header after garbage or a damaged record.
+    ``parse_status``, ``parse_active_stations``, ``parse_output_list``, ``parse_hemisphere``, ``parse_error``.
+
+``armnet.fastrak.client``
+    ``FastrakClient(port, baud)`` — any pyserial URL or device. ``configure(items, units, binary, hemisphere,
+    stations, reset_wait_s) -> DeviceSetup``; ``quiet()``, ``reset(wait_s)`` (^Y), ``status()``,
+    ``active_stations()``, ``set_output_list``, ``set_hemisphere``, ``set_units``, ``set_binary``,
+    ``start_continuous()``/``stop_continuous()``, ``poll()``, ``read()``, ``read_records(timeout_s)``,
+    ``close()``. Raises ``FastrakError`` when the device does not answer as a FASTRAK.
+
+``armnet.fastrak.reader``
+    ``FastrakReader(port, mode="continuous"|"polled", items, units, binary, hemisphere, stations, watchdog_s,
+    reset_wait_s, ...)`` — a thread owns the port. Non-blocking for the consumer (e.g. a Blender timer):
+    ``latest_frame() -> dict[int, Record] | None``, ``drain_records() -> list[Record]``, ``stats``
+    (``ReaderStats``: connected, rate_hz, frames, records, damaged, dropped, reconnects, stations, units,
+    last_error), ``setup``, ``close()``. Reconnects by itself with escalating resets (as VRPN does).
+
+``armnet.fastrak.sensor_poses``
+    ``records_to_poses(records, units) -> dict[int, Poses]`` (inches/cm -> metres; quaternion, direction
+    cosines or Euler -> matrices), ``poses_to_values``, ``track_to_record_values(track, units)``,
+    ``track_to_records(track, units, codes)`` (records a device would have sent for a SensorTrack).
+
+``armnet.fastrak.emulator``
+    ``Emulator(track, connected, baud, busy_s, faults, link)`` — ``start() -> path`` (``/dev/pts/N`` or the
+    symlink), ``inject(kind, arg)``, ``stats``, ``sent_log``, ``stop()``. Faults: :mod:`.faults`
+    (``parse_faults("garbage@1:64,cable@3:0.5")``). Motion from :func:`.motion_source.load_motion`.
+
+Command line: ``armnet emulate`` (:mod:`.emulate_cli`) and ``armnet record`` (:mod:`.record_cli`).
+Transmitter frame everywhere: +X forward, +Y right, +Z down.
+"""

@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="body part of station 1,2,3,4 (default torso,head,right_hand,left_hand)")
     parser.add_argument("--reset", action="store_true", help="send ^Y and wait out the self-test first")
     parser.add_argument("--reset-wait-s", type=float, default=10.0)
+    parser.add_argument("--connect-timeout-s", type=float, default=10.0,
+                        help="give up if no FASTRAK answers within this long (after any reset wait)")
     parser.add_argument("--notes", default="")
 
 
@@ -53,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
                            binary=args.format == "binary", hemisphere=_floats(args.hemisphere, 3, "--hemisphere"),
                            reset_first=args.reset, reset_wait_s=args.reset_wait_s)
     try:
-        setup = _wait_for_setup(reader, timeout_s=args.reset_wait_s + 10.0)
+        setup = _wait_for_setup(reader, timeout_s=(args.reset_wait_s if args.reset else 0.0) + args.connect_timeout_s)
         stations = {s: parts[s - 1] if s <= len(parts) else f"station{s}" for s in setup.stations}
         writer = TakeWriter(out, labels=labels, stations=stations, units=args.units,
                             output_list={s: list(items) for s in setup.stations}, source=f"fastrak:{args.port}")
