@@ -217,7 +217,9 @@ def connect(context, port: str | None = None, baud: int | None = None) -> Device
     calibration = None
     if port == EMULATOR:
         emulator, capture, path = _start_emulator(s)
-        calibration = capture.calibration
+        full = capture.calibration  # includes the ground-truth upper-arm stations, which are not on the wire
+        calibration = Calibration(full.measurements, {k: v for k, v in full.stations.items() if v in LIVE_PARTS},
+                                  {k: v for k, v in full.offsets.items() if k in LIVE_PARTS}, full.torso_correction)
         calibration_to_settings(calibration, s)
         reader_port, reset_wait = path, 0.5
     else:
@@ -451,7 +453,7 @@ def start_recording(context) -> Recording:
     s.take_run = labels.run
     anchor = ensure_anchor(dev)
     setup = dev.reader.setup
-    output = {int(k): list(v) for k, v in setup.output_lists.items()} if setup else [2, 11, 1]
+    output = {int(k): list(v) for k, v in setup.items.items()} if setup else [2, 11, 1]
     stations = {k: v for k, v in cal.stations.items() if setup is None or k in setup.stations} or cal.stations
     try:
         writer = TakeWriter(path, labels=labels, stations=stations, units=TAKE_UNITS.get(dev.units, "in"),

@@ -46,12 +46,21 @@ def extension_zip(build_if_missing: bool = True) -> Path:
     version = tomllib.loads((ROOT / "blender_manifest.toml").read_text())["version"]
     tag = platform_tag()
     path = ROOT / "dist" / f"{EXT_ID}-{version}-{tag}.zip"
-    if not path.exists() and build_if_missing:
+    if build_if_missing and (not path.exists() or _sources_newer_than(path)):
         subprocess.run([sys.executable, str(ROOT / "tools" / "build_extension.py"), "--platform",
                         tag.replace("_", "-")], check=True)
     if not path.exists():
         raise FileNotFoundError(f"{path} missing: run `make extension`")
     return path
+
+
+def _sources_newer_than(path: Path) -> bool:
+    """True if the add-on, armnet or the manifest changed after ``path`` was built."""
+    built = path.stat().st_mtime
+    sources = [ROOT / "blender_manifest.toml", ROOT / "pyproject.toml"]
+    for folder in ("blender_addon", "armnet"):
+        sources += [p for p in (ROOT / folder).rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+    return any(p.stat().st_mtime > built for p in sources)
 
 
 def install(zip_path: Path | str):
