@@ -13,10 +13,15 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/pip install -q -e '.[train,dev]'
 	touch $@
 
+# Core and training tests on numpy 2 (the training environment).
 test-core: venv
-	$(BIN)/python -m pytest -q tests --ignore=tests/blender
+	$(BIN)/python -m pytest -q tests
 
-test: test-core
+# The same core tests on Blender's numpy 1.26 line (armnet must work on both); PyTorch tests are not collected.
+test-core-np1: bpy-envs
+	$(VENV)-bpy45/bin/python -P -m pytest -q tests --ignore=tests/blender
+
+test: test-core test-core-np1 test-blender
 
 bench: venv
 	@for f in benchmarks/bench_*.py; do echo "# $$f"; $(BIN)/python $$f || exit 1; done
@@ -31,7 +36,7 @@ BPY_PY ?= python3.11
 BPY_VERSIONS := 45 50
 BPY_SPEC_45 := bpy==4.5.*
 BPY_SPEC_50 := bpy==5.0.*
-BPY_DEPS := "numpy<2" "pyserial>=3.5" "onnxruntime>=1.17" "pytest>=8"
+BPY_DEPS := "numpy<2" "pyserial>=3.5" "onnxruntime>=1.17" "pytest>=8" "hypothesis>=6.100"
 BPY_VENVS := $(foreach v,$(BPY_VERSIONS),$(VENV)-bpy$(v))
 
 .PHONY: bpy-envs extension test-blender demo-blender

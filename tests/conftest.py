@@ -1,0 +1,14 @@
+"""Collection rules shared by the whole suite.
+
+The suite runs in three kinds of environment (see the Makefile): the training environment (numpy 2, PyTorch),
+and the Blender environments (bpy with numpy 1.26, no PyTorch). Core tests run in both numpy lines; tests that
+need PyTorch are only collected where it is installed, and the Blender tests only where bpy is.
+"""
+
+import importlib.util
+
+collect_ignore = []
+if importlib.util.find_spec("torch") is None:
+    collect_ignore += ["test_training.py", "test_model.py", "test_experiments.py"]
+if importlib.util.find_spec("bpy") is None:
+    collect_ignore += ["blender"]
