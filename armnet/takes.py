@@ -109,6 +109,14 @@ class TakeLabels:
     session: int = 1
     notes: str = ""
 
+    def __post_init__(self) -> None:
+        bad = next((c for c in "/\\ \t\n" if c in self.user + self.task), None)
+        if not self.user or not self.task or "-" in self.task or bad is not None:
+            raise TakeError(f"take labels: user {self.user!r} and task {self.task!r} must be non-empty names without "
+                            f"spaces or slashes, and the task without '-'")
+        if isinstance(self.run, bool) or not isinstance(self.run, (int, np.integer)) or self.run < 0:
+            raise TakeError(f"take labels: run must be a whole number >= 0, got {self.run!r}")
+
     @property
     def name(self) -> str:
         return f"{self.user}-{self.task}-{self.run}"
@@ -127,7 +135,13 @@ class TakeLabels:
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "TakeLabels":
-        return cls(str(d["user"]), str(d["task"]), int(d["run"]), int(d.get("session", 1)), str(d.get("notes", "")))
+        try:
+            return cls(str(d["user"]), str(d["task"]), int(d["run"]), int(d.get("session", 1)),
+                       str(d.get("notes", "")))
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            if isinstance(exc, TakeError):
+                raise
+            raise TakeError(f"take labels {d!r}: {exc!r}") from None
 
 
 # ---------------------------------------------------------------------------------------------------- writing
@@ -298,11 +312,16 @@ class TakeWriter:
                         "row_bytes": RECORD_DTYPE.itemsize, "dtype": _dtype_descr()},
             "extra": dict(extra or {}),
         }
+        try:
+            json.dumps(self.header, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise TakeError(f"{path}: header not JSON-able ({exc}); check extra= and calibration=") from None
         self.path.mkdir(parents=True, exist_ok=False)  # never overwrite a recorded take
         _atomic_write_json(self.path / HEADER_FILE, self.header)
         self._file = open(self.path / RECORDS_FILE, "xb", buffering=1 << 16)
         self._file.write(RECORDS_FILE_HEADER.pack(RECORDS_MAGIC, SCHEMA_VERSION, RECORD_DTYPE.itemsize))
         self._lock = threading.Lock()
+        self._error: OSError | None = None  # a failed background flush, reported by the next call
         self._rows = 0
         self._flushed_rows = 0
         self._flush_interval = float(flush_interval_s)
@@ -330,6 +349,7 @@ class TakeWriter:
         with self._lock:
             if self._closed:
                 raise TakeError(f"{self.path}: append after close")
+            self._raise_background_error()
             rows = make_rows(self._rows)
             self._file.write(rows.tobytes())
             self._rows += len(rows)
@@ -348,13 +368,21 @@ class TakeWriter:
         self._flushed_rows = self._rows
         self._last_flush = time.monotonic()
 
+    def _raise_background_error(self) -> None:
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise TakeError(f"{self.path / RECORDS_FILE}: flushing failed: {err}") from err
+
     def _flush_loop(self) -> None:
         while not self._stop.wait(self._flush_interval / 2):
             with self._lock:
                 if self._closed:
                     return
                 if self._flushed_rows != self._rows and time.monotonic() - self._last_flush >= self._flush_interval:
-                    self._flush_locked()
+                    try:
+                        self._flush_locked()
+                    except OSError as exc:  # disk full, device gone: tell the recorder at its next call
+                        self._error = exc
 
     def close(self) -> None:
         """Flush everything and mark the take complete (``end.json``). Idempotent."""
@@ -570,11 +598,20 @@ def read_header(path) -> dict:
     for key in ("name", "labels", "device", "stations", "records"):
         if key not in header:
             raise TakeError(f"{hpath}: missing field {key!r}")
-    if header["records"].get("row_bytes") != RECORD_DTYPE.itemsize:
-        raise TakeError(f"{hpath}: rows of {header['records'].get('row_bytes')} bytes, expected "
-                        f"{RECORD_DTYPE.itemsize}")
+    try:
+        TakeLabels.from_dict(header["labels"])
+    except TakeError as exc:
+        raise TakeError(f"{hpath}: {exc}") from None
+    for key in ("device", "stations", "records"):
+        if not isinstance(header[key], Mapping):
+            raise TakeError(f"{hpath}: field {key!r} is not an object")
+    row_bytes = header["records"].get("row_bytes")
+    if row_bytes != RECORD_DTYPE.itemsize:
+        raise TakeError(f"{hpath}: rows of {row_bytes} bytes, expected {RECORD_DTYPE.itemsize}")
     if header["device"].get("units") not in UNITS_TO_M:
         raise TakeError(f"{hpath}: unknown units {header['device'].get('units')!r}")
+    if not isinstance(header["device"].get("output_list"), Mapping):
+        raise TakeError(f"{hpath}: device.output_list is missing")
     return header
 
 

@@ -416,3 +416,65 @@ def test_collection_names_a_bad_take(tmp_path):
     (tmp_path / "X-rot-1.take" / "header.json").write_text("{}")
     with pytest.raises(TakeError, match=r"X-rot-1\.take/header\.json: schema None"):
         TakeCollection(tmp_path)
+
+
+def test_labels_are_checked():
+    for bad in ({"user": "", "task": "rot", "run": 1}, {"user": "A", "task": "r-ot", "run": 1},
+                {"user": "A B", "task": "rot", "run": 1}, {"user": "A", "task": "rot", "run": -1},
+                {"user": "A", "task": "rot"}, {"user": "A", "task": "rot", "run": "x"}):
+        with pytest.raises(TakeError, match="take labels"):
+            TakeLabels.from_dict(bad)
+
+
+def test_bad_header_fields_name_the_file(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 2)
+    header = json.loads((p / "header.json").read_text())
+    for key, value, msg in (("labels", {"user": "B"}, "take labels"), ("device", [], "'device' is not an object"),
+                            ("records", {"row_bytes": 64}, "rows of 64 bytes")):
+        (p / "header.json").write_text(json.dumps({**header, key: value}))
+        with pytest.raises(TakeError, match=rf"header\.json: .*{msg}"):
+            open_take(p)
+
+
+def test_unserialisable_header_leaves_nothing(tmp_path):
+    with pytest.raises(TakeError, match="not JSON-able"):
+        TakeWriter(tmp_path / "A-rot-1.take", labels=TakeLabels("A", "rot", 1), stations=STATIONS,
+                   extra={"x": float("nan")})
+    assert not (tmp_path / "A-rot-1.take").exists()
+
+
+def test_timer_flushes_without_further_appends(tmp_path):
+    p = tmp_path / "A-rot-1.take"
+    w = TakeWriter(p, labels=TakeLabels("A", "rot", 1), stations=STATIONS, flush_interval_s=0.1)
+    try:
+        w.append([make_record(i) for i in range(5)])
+        deadline = time.monotonic() + 2.0
+        while w.rows_flushed < 5 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert w.rows_flushed == 5
+        take = open_take(p)  # another reader, while the writer is still open
+        assert len(take) == 5 and not take.complete
+    finally:
+        w.close()
+    assert open_take(p).complete
+
+
+def test_appends_from_several_threads(tmp_path):
+    import threading
+
+    p = tmp_path / "A-rand-1.take"
+    with TakeWriter(p, labels=TakeLabels("A", "rand", 1), stations=STATIONS, flush_interval_s=0.05) as w:
+        def work(k):
+            for j in range(50):
+                w.append([make_record(1000 * k + j)])
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    take = open_take(p)
+    assert len(take) == 200
+    np.testing.assert_array_equal(take.rows["seq"], np.arange(200))
+    got = sorted(np.round(take.rows["pos"][:, 0] * 100).astype(int).tolist())
+    assert got == sorted(1000 * k + j for k in range(4) for j in range(50))
