@@ -9,7 +9,6 @@ file, rig, the kept BVH frame numbers' range and the transmitter pose in the BVH
 from __future__ import annotations
 
 import argparse
-import inspect
 from pathlib import Path
 
 from armnet import takes
@@ -31,25 +30,9 @@ def take_labels(path: str | Path) -> takes.TakeLabels:
 
 
 def write_take(path: Path, cap: VirtualCapture, labels: takes.TakeLabels, extra: dict) -> Path:
-    """Write ``cap`` as a take through ``armnet.takes.write_take_from_track`` (or the take writer directly while
-    that helper does not exist)."""
-    writer = getattr(takes, "write_take_from_track", None)
-    if writer is not None:
-        kwargs = {"extra": extra} if "extra" in inspect.signature(writer).parameters else {}
-        return writer(path, cap.track, cap.calibration, labels, **kwargs) or path
-    from armnet.fastrak.codec import Record
-    from armnet.rotations import euler_deg_from_matrix, quaternion_from_matrix
-
-    cm = {s: p.pos * 100.0 for s, p in cap.track.stations.items()}
-    eul = {s: euler_deg_from_matrix(p.rot) for s, p in cap.track.stations.items()}
-    quat = {s: quaternion_from_matrix(p.rot) for s, p in cap.track.stations.items()}
-    records = [Record(s, " ", {2: tuple(cm[s][i]), 4: tuple(eul[s][i]), 11: tuple(quat[s][i])}, float(t))
-               for i, t in enumerate(cap.track.t) for s in sorted(cap.track.stations)]
-    with takes.TakeWriter(path, labels=labels, stations=cap.calibration.stations, units="cm",
-                          output_list=[2, 4, 11, 1], calibration=cap.calibration, source="armnet convert-bvh",
-                          extra=extra) as w:
-        w.append(records)
-    return path
+    """Write ``cap`` as a take (``armnet.takes.write_take_from_track``: cm, degrees, quaternions)."""
+    return Path(takes.write_take_from_track(path, cap.track, cap.calibration, labels, source="armnet convert-bvh",
+                                            extra=extra))
 
 
 def convert(bvh: str | Path, out: str | Path, *, arm: str = "both", imperfect: bool = True, seed: int = 0,
@@ -59,7 +42,10 @@ def convert(bvh: str | Path, out: str | Path, *, arm: str = "both", imperfect: b
     imp = Imperfections(rate_hz=rate_hz) if imperfect else Imperfections.none()
     if rate_hz and not imperfect:
         imp.resample, imp.rate_hz = True, rate_hz
-    cap = sensor_track(motion, imperfections=imp, seed=seed, parts=ARMS[arm])
+    parts = ARMS[arm]
+    # one arm fits a real FASTRAK's four stations: torso 1, head 2, hand 3, upper arm 4
+    stations = {i + 1: p for i, p in enumerate(parts)} if len(parts) <= 4 else None
+    cap = sensor_track(motion, imperfections=imp, seed=seed, parts=parts, stations=stations)
     labels = take_labels(bvh)
     out = Path(out)
     path = out if out.suffix == takes.TAKE_SUFFIX else out / f"{labels.name}{takes.TAKE_SUFFIX}"
@@ -77,7 +63,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bvh", nargs="+", help="BVH file(s)")
     parser.add_argument("--out", required=True, help="take path (NAME.take, one BVH) or folder for NAME.take")
     parser.add_argument("--arm", choices=sorted(ARMS), default="both",
-                        help="sensors: torso, head and hand + upper arm of this arm ('both': six stations)")
+                        help="sensors: torso, head, hand and upper arm of one arm on stations 1-4, or "
+                        "'both' (default): both hands 3-4 and upper arms 5-6")
     parser.add_argument("--perfect", action="store_true", help="no FASTRAK imperfections, the BVH's own frames")
     parser.add_argument("--seed", type=int, default=0, help="seed of the imperfections (default 0)")
     parser.add_argument("--rate-hz", type=float, default=None, help="sampling rate (default 120 Hz / stations)")

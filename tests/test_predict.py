@@ -97,7 +97,7 @@ def test_convert_bvh_writes_a_take_that_decodes_back_to_the_sensors(tmp_path):
     path = convert(FIXTURE, tmp_path, arm="right", imperfect=False)
     take = open_take(path)
     assert path.name == "unknown-daz.like-1.take" and take.labels.user == "unknown"
-    assert take.stations == {1: "torso", 2: "head", 3: "right_hand", 5: "right_upper_arm"}
+    assert take.stations == {1: "torso", 2: "head", 3: "right_hand", 4: "right_upper_arm"}
     calibration = Calibration.from_dict(take.header["calibration"])
     motion = load_bvh_body_motion(FIXTURE)
     assert abs(calibration.measurements.upper_arm_m - 0.28) < 1e-9
