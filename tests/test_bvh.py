@@ -380,3 +380,14 @@ def test_the_documented_mapping_example_is_a_valid_rig_map():
     example = doc[doc.index('{"name": "my_rig"'):doc.index("}}", doc.index('{"name": "my_rig"')) + 2]
     rig = RigMap.from_dict(json.loads(example))
     assert rig.joint("left_hand") == "L_Hand" and rig.thumb_axis["right"] == [0, 0, -1]
+
+
+def test_position_channels_on_a_child_joint_replace_only_their_axes():
+    text = ("HIERARCHY\nROOT r\n{\n OFFSET 0 0 0\n CHANNELS 1 Zrotation\n JOINT c\n {\n  OFFSET 10 20 30\n"
+            "  CHANNELS 2 Yposition Xrotation\n  End Site\n  {\n   OFFSET 0 0 1\n  }\n }\n}\n"
+            "MOTION\nFrames: 2\nFrame Time: 0.5\n0 20 0\n90 -5 90\n")
+    pos, rot = forward_kinematics(parse_bvh(text), unit_m=1.0)
+    np.testing.assert_allclose(pos[0, 1], [10, 20, 30])
+    # frame 1: c's y becomes -5 (x, z keep the offset), rotated by the root's Rz(90); c turns Rx(90)
+    np.testing.assert_allclose(pos[1, 1], rot_z(np.pi / 2) @ [10, -5, 30], atol=1e-12)
+    np.testing.assert_allclose(pos[1, 2], pos[1, 1] + rot_z(np.pi / 2) @ rot_x(np.pi / 2) @ [0, 0, 1], atol=1e-12)
