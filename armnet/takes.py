@@ -21,6 +21,7 @@ a warning and counts them in ``Take.skipped_rows``.
 
 from __future__ import annotations
 
+import atexit
 import json
 import math
 import os
@@ -276,6 +277,19 @@ def _row_crc_ok(raw: np.ndarray) -> np.ndarray:
     return ok
 
 
+_OPEN_WRITERS: set["TakeWriter"] = set()
+
+
+@atexit.register
+def _flush_open_writers() -> None:
+    """At interpreter exit, flush writers never closed (the take stays unclosed: no ``end.json``)."""
+    for w in list(_OPEN_WRITERS):
+        try:
+            w.flush()
+        except (OSError, ValueError):
+            pass
+
+
 class TakeWriter:
     """Append-only, crash-safe writer of one take directory.
 
@@ -331,6 +345,7 @@ class TakeWriter:
         self._stop = threading.Event()
         self._timer = threading.Thread(target=self._flush_loop, name=f"take-flush:{self.path.name}", daemon=True)
         self._timer.start()
+        _OPEN_WRITERS.add(self)
 
     @property
     def rows_written(self) -> int:
@@ -392,6 +407,7 @@ class TakeWriter:
             self._flush_locked()
             self._file.close()
             self._closed = True
+        _OPEN_WRITERS.discard(self)
         self._stop.set()
         if self._timer is not threading.current_thread():
             self._timer.join(timeout=2.0)

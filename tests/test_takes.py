@@ -478,3 +478,16 @@ def test_appends_from_several_threads(tmp_path):
     np.testing.assert_array_equal(take.rows["seq"], np.arange(200))
     got = sorted(np.round(take.rows["pos"][:, 0] * 100).astype(int).tolist())
     assert got == sorted(1000 * k + j for k in range(4) for j in range(50))
+
+
+def test_unclosed_writer_is_flushed_at_exit(tmp_path):
+    p = tmp_path / "A-rot-2.take"
+    code = textwrap.dedent(f"""
+        from armnet.fastrak.codec import Record
+        from armnet.takes import TakeWriter, TakeLabels
+        w = TakeWriter({str(p)!r}, labels=TakeLabels("A", "rot", 2), stations={{1: "torso"}}, flush_interval_s=1.0)
+        w.append([Record(1, " ", {{2: (1.0, 2.0, 3.0)}}, 0.5)])
+    """)
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=30)
+    take = open_take(p)
+    assert len(take) == 1 and not take.complete
