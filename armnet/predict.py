@@ -2,7 +2,8 @@
 
 The CSV has the header ``frame,left_x,left_y,left_z,right_x,right_y,right_z`` and one row per kept BVH motion
 frame (0-based BVH frame numbers; a rig's skipped frames, e.g. the CMU Daz T-pose and blend frames 0-7, are
-absent), elbows in metres in the BVH's own world axes.
+absent), elbows in metres in the BVH's own world axes. The command also prints the elbow error against the BVH's
+own elbows (mean, median, 95th percentile; the thesis's positional error, 4.1.3).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 
 from armnet.arms import solve_arms
 from armnet.body import part_poses, torso_frame
+from armnet.metrics import elbow_distances, error_summary
 from armnet.mocap import load_bvh_body_motion
 from armnet.poses import BodyMotion
 from armnet.rotations import apply
@@ -80,5 +82,8 @@ def run(args: argparse.Namespace) -> int:
     predictor = load_default_predictor(args.model)
     elbows = predict_elbows(motion, predictor)
     write_csv(args.out, motion.meta["frames"], elbows)
-    print(f"{args.out}: {len(motion)} frames, predictor {getattr(predictor, 'name', type(predictor).__name__)}")
+    name = getattr(predictor, "name", type(predictor).__name__)
+    err = error_summary(np.concatenate([elbow_distances(motion.elbow[s], elbows[s]) for s in ("left", "right")]))
+    print(f"{args.out}: {len(motion)} frames, predictor {name}; elbow error against the BVH's own elbows: "
+          f"mean {err['mean_cm']:.2f} cm, median {err['median_cm']:.2f} cm, p95 {err['p95_cm']:.2f} cm")
     return 0

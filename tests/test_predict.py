@@ -58,9 +58,10 @@ def test_predict_reproduces_the_bvh_elbows_with_a_perfect_predictor():
     np.testing.assert_allclose(oracle.calls[0][1], motion.t)
 
 
-def test_predict_cli_writes_one_row_per_kept_frame_in_metres(tmp_path):
+def test_predict_cli_writes_one_row_per_kept_frame_in_metres(tmp_path, capsys):
     out = tmp_path / "pred.csv"
     assert cli.main(["predict", "--model", "heuristic", "--bvh", str(FIXTURE), "--out", str(out)]) == 0
+    assert "16 frames, predictor heuristic; elbow error against the BVH's own elbows: mean" in capsys.readouterr().out
     header, rows = read_csv(out)
     assert tuple(header) == HEADER == ("frame", "left_x", "left_y", "left_z", "right_x", "right_y", "right_z")
     np.testing.assert_array_equal(rows[:, 0], np.arange(8, 24))  # CMU Daz T-pose + blend frames 0-7 absent
