@@ -459,7 +459,7 @@ class Options:
     @classmethod
     def quick(cls, **kw) -> "Options":
         base = dict(exp1_shapes=list(QUICK_EXP1_SHAPES), retrain_shapes=list(QUICK_RETRAIN_SHAPES),
-                    exp2_shapes=list(QUICK_EXP2_SHAPES), epochs=40, patience=8)
+                    exp2_shapes=list(QUICK_EXP2_SHAPES), epochs=100, patience=20, lr=0.1)
         base.update(kw)
         return cls(**base)
 
@@ -575,7 +575,7 @@ class Runner:
             r = evaluate.run_arm(pred, a)
             d0.append(r.dist_no_ik)
             d1.append(r.dist_ik)
-        what = f"{t.shape} ({t.spec[0]}) trained on {t.train_set}, tested on {test_name}"
+        what = f"\n{t.shape} ({t.spec[0]}) trained on {t.train_set}, tested on {test_name}"
         plots.plot_pitch_yaw(np.concatenate(outs), np.concatenate(targs), pdir / f"{stem}_pitch_yaw.png",
                              f"{title}: pitch and yaw, {what}")
         plots.plot_positional_error(np.concatenate(d0), np.concatenate(d1), pdir / f"{stem}_positional_error.png",
