@@ -14,9 +14,11 @@ from armnet.poses import Poses, SensorTrack
 from armnet.rotations import matrix_from_euler_zyx
 
 
-def small_track(stations=(1, 2, 3, 4), duration_s: float = 4.0, rate_hz: float = 120.0) -> SensorTrack:
+def small_track(stations=(1, 2, 3, 4), duration_s: float = 4.0, rate_hz: float = 120.0,
+                stylus: bool = False) -> SensorTrack:
     """Each station moves on its own slow curve in front of and below the transmitter (x > 0, z > 0),
-    turning through azimuth, elevation and roll; station 1 has a stylus pressed every other second."""
+    turning through azimuth, elevation and roll; with ``stylus``, station 1's button is down every other
+    second."""
     t = np.arange(0.0, duration_s, 1.0 / rate_hz)
     out = {}
     for s in stations:
@@ -24,7 +26,7 @@ def small_track(stations=(1, 2, 3, 4), duration_s: float = 4.0, rate_hz: float =
                         0.3 + 0.1 * np.sin(1.3 * t)], axis=1)
         rot = matrix_from_euler_zyx(2.5 * np.sin(0.5 * t + s), 1.2 * np.sin(0.3 * t + s), 2.8 * np.cos(0.4 * t))
         out[s] = Poses(pos, rot)
-    buttons = {1: (np.floor(t) % 2).astype(int)} if 1 in stations else {}
+    buttons = {1: (np.floor(t) % 2).astype(int)} if stylus and 1 in stations else {}
     return SensorTrack(t, out, buttons)
 
 

@@ -193,7 +193,7 @@ def _vrpn_get_reports(port, n_reports: int, stylus: bool) -> list[tuple[int, tup
 
 @pytest.mark.parametrize("stylus", [False, True])
 def test_vrpn_fastrak_driver_path(stylus):
-    track = small_track((1, 2))
+    track = small_track((1, 2), stylus=stylus)
     with running_emulator(track) as emu, open_port(emu.path, timeout_s=0.2) as port:
         _vrpn_reset_and_start(port, (1, 2), stylus)
         reports = _vrpn_get_reports(port, 40, stylus)
@@ -211,7 +211,7 @@ def test_vrpn_fastrak_driver_path(stylus):
 def test_vrui_polhemus_fastrak_path():
     """Vrui: S with a 2+station+S match, per-station l/R/b/H/O with CR LF, tip-offset readback in ASCII,
     then binary Euler records found by the previous record's CR LF."""
-    track = small_track((1, 2))
+    track = small_track((1, 2), stylus=True)
     with running_emulator(track) as emu, open_port(emu.path, timeout_s=0.2) as port:
         command(port, b"c")
         port.reset_input_buffer()
@@ -295,7 +295,7 @@ def test_georgia_tech_daemon_path_with_lf_terminators():
 
 
 def test_covise_polled_ascii_path():
-    track = small_track((1, 2))
+    track = small_track((1, 2), stylus=True)
     with running_emulator(track) as emu, open_port(emu.path) as port:
         for c in (b"\n", b"c", b"u", b"F", b"e1,0\r\n"):
             command(port, c, 0.01)
@@ -310,3 +310,75 @@ def test_covise_polled_ascii_path():
             assert buf[:1] == b"0" and buf[-1:] == b"\n"
         recs = StreamParser(layouts={1: (2, 11, 16, 1), 2: (2, 11, 16, 1)}).feed(data)
         assert [r.station for r in recs] == [1, 2] and recs[0].values[16] in ((0.0,), (1.0,))
+
+
+# --- stylus and frame modifiers ---------------------------------------------------------------------------------
+
+def _stylus_track(press_from_s: float, press_to_s: float) -> SensorTrack:
+    track = small_track((1,), duration_s=6.0)
+    buttons = ((track.t >= press_from_s) & (track.t < press_to_s)).astype(int)
+    return SensorTrack(track.t, track.stations, {1: buttons})
+
+
+def test_stylus_press_polls_in_the_default_button_mode_and_repeats_while_held():
+    with running_emulator(_stylus_track(0.5, 1.6), loop=False) as emu, open_port(emu.path, timeout_s=0.05) as port:
+        end, data = time.monotonic() + 2.0, b""
+        while time.monotonic() < end:
+            data += port.read(4096)
+    recs = StreamParser().feed(data)
+    # the press at 0.5 s, then every 40 cycles (0.333 s) while held: at 0.83, 1.17, 1.5 s
+    assert len(recs) == 4 and all(r.station == 1 for r in recs)
+
+
+def test_stylus_in_mouse_mode_only_reports_and_in_continuous_mode_toggles_output():
+    with running_emulator(_stylus_track(0.5, 1.6), loop=False) as emu, open_port(emu.path, timeout_s=0.05) as port:
+        command(port, b"e1,0\r", 0.0)
+        end, data = time.monotonic() + 1.0, b""
+        while time.monotonic() < end:
+            data += port.read(4096)
+        assert data == b""
+        command(port, b"e1,1\r", 0.0)
+        command(port, b"O1,2,16,1\r", 0.0)
+        command(port, b"C", 0.0)  # at ~1.1 s, button still down: output runs until the next press
+        end, data = time.monotonic() + 0.3, b""
+        while time.monotonic() < end:
+            data += port.read(4096)
+        assert len(StreamParser(layouts={1: (2, 16, 1)}).feed(data)) > 25
+    with running_emulator(_stylus_track(0.8, 1.0), loop=False) as emu, open_port(emu.path, timeout_s=0.05) as port:
+        command(port, b"C", 0.0)
+        t0 = emu._t0
+        stamped = []
+        while time.monotonic() - t0 < 1.5:
+            chunk = port.read(4096)
+            stamped += [(time.monotonic() - t0, r) for r in StreamParser().feed(chunk)] if chunk else []
+    times = [t for t, _ in stamped]
+    assert times and min(times) < 0.7 and not any(0.85 < t < 1.5 for t in times)  # the press at 0.8 s paused it
+
+
+def test_tip_offset_alignment_and_boresight_change_the_reported_pose():
+    t = np.arange(0.0, 2.0, 1 / 120)
+    rot = np.tile(np.eye(3), (len(t), 1, 1))
+    still = SensorTrack(t, {1: Poses(np.tile([0.254, 0.0, 0.0], (len(t), 1)), rot)})  # 10 in ahead
+    layout = Layout((2, 4, 1), False)
+    with running_emulator(still) as emu, open_port(emu.path) as port:
+        def poll():
+            port.write(b"P")
+            return layout.decode(read_exactly(port, 47)).values
+        assert poll()[2] == pytest.approx((10.0, 0.0, 0.0))
+        command(port, b"N1,2,0,0\r")  # tip 2 in along the receiver's x
+        assert poll()[2] == pytest.approx((12.0, 0.0, 0.0))
+        command(port, b"N1,0,0,0\r")
+        command(port, b"A1,5,0,0,5,10,0,0,0,0\r")  # origin (5,0,0), +X towards +Y, +Y towards -X
+        v = poll()
+        assert v[2] == pytest.approx((0.0, -5.0, 0.0), abs=0.01) and v[4] == pytest.approx((-90.0, 0.0, 0.0))
+        command(port, b"R1\r")
+        command(port, b"G1,30,0,0\r")
+        command(port, b"B1\r")
+        assert poll()[4] == pytest.approx((30.0, 0.0, 0.0))
+        command(port, b"b1\r")
+        assert poll()[4] == pytest.approx((0.0, 0.0, 0.0))
+        command(port, b"I1,1\r")  # increment: a receiver that does not move is not reported again
+        port.write(b"P")
+        assert len(read_exactly(port, 47)) == 47
+        port.write(b"P")
+        assert read_exactly(port, 47, timeout_s=0.3) == b""

@@ -57,7 +57,7 @@ def test_manual_conventions_for_euler_and_direction_cosines():
 
 
 def test_track_to_records_round_trips_through_the_codec():
-    track = small_track((1, 2), duration_s=0.5)
+    track = small_track((1, 2), duration_s=0.5, stylus=True)
     recs = track_to_records(track, "cm", codes=(2, 11))
     assert len(recs) == 2 * len(track) and [r.station for r in recs[:4]] == [1, 2, 1, 2]
     assert recs[0].values[16] == (0.0,) and 16 not in recs[1].values
@@ -72,7 +72,7 @@ def test_track_to_records_round_trips_through_the_codec():
 
 
 def test_track_from_records_rebuilds_the_motion():
-    track = small_track((1, 2), duration_s=1.0)
+    track = small_track((1, 2), duration_s=1.5, stylus=True)
     back = track_from_records(track_to_records(track, "inches"), "inches")
     assert np.allclose(back.t, track.t) and np.allclose(back.stations[2].pos, track.stations[2].pos)
     assert np.array_equal(back.buttons[1], track.buttons[1])

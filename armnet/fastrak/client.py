@@ -8,6 +8,7 @@ stations; per station ``O`` (output list) and ``H`` (hemisphere); ``U``/``u``; `
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -48,9 +49,10 @@ class FastrakClient:
     records that arrive while waiting for a readback are kept for :meth:`read`."""
 
     def __init__(self, port: str, baud: int = 115200, *, read_timeout_s: float = 0.02,
-                 command_gap_s: float = COMMAND_GAP_S) -> None:
+                 command_gap_s: float = COMMAND_GAP_S, stop: threading.Event | None = None) -> None:
         self.port = port
         self.command_gap_s = command_gap_s
+        self._stop = stop  # when set, waits (command gaps, the ^Y self-test) end at once so a closing reader exits
         self.serial = serial.serial_for_url(port, baudrate=baud, bytesize=8, parity="N", stopbits=1,
                                             timeout=read_timeout_s, xonxoff=False, rtscts=False, dsrdtr=False)
         self.parser = StreamParser(readback_kinds=STREAMING_READBACKS)
@@ -66,7 +68,13 @@ class FastrakClient:
             data += b"\r"
         self.serial.write(data)
         self.serial.flush()
-        time.sleep(self.command_gap_s if gap_s is None else gap_s)
+        self._sleep(self.command_gap_s if gap_s is None else gap_s)
+
+    def _sleep(self, seconds: float) -> None:
+        if self._stop is None:
+            time.sleep(seconds)
+        else:
+            self._stop.wait(seconds)
 
     def read(self, max_wait_s: float | None = None) -> list[Record | Readback]:
         """Records and readbacks that are complete now (waiting up to the read timeout for the first bytes).
@@ -185,7 +193,8 @@ class FastrakClient:
 
     def configure(self, *, items: Sequence[int] | None = DEFAULT_ITEMS, units: str = "inches",
                   binary: bool = False, hemisphere: Sequence[float] | None = None,
-                  stations: Sequence[int] | None = None, reset_wait_s: float | None = None) -> DeviceSetup:
+                  stations: Sequence[int] | None = None, reset_wait_s: float | None = None,
+                  stylus_mouse_mode: bool = True) -> DeviceSetup:
         """The whole init: quiet (or ^Y and wait), status check, station discovery, per-station output list
         (``items=None`` keeps and reads back the device's lists) and hemisphere, units, ASCII/binary."""
         if reset_wait_s is not None:
@@ -214,6 +223,8 @@ class FastrakClient:
                 lists[s] = tuple(items)
             if hemisphere is not None:
                 self.set_hemisphere(s, hemisphere)
+        if stylus_mouse_mode:
+            self.send("e1,0")  # a stylus press is only reported (item 16); it neither polls nor pauses output
         self.set_units(units)
         self.set_binary(binary)
         return DeviceSetup(active, lists, units, binary, st, None if hemisphere is None else tuple(hemisphere))

@@ -25,6 +25,8 @@ import numpy as np
 
 from armnet.poses import SensorTrack
 
+from armnet.rotations import euler_deg_from_matrix, matrix_from_euler_deg, normalize, quaternion_from_matrix
+
 from .codec import DEFAULT_OUTPUT_LIST, SUPPORTED_ITEMS, Layout, encode_readback
 from .faults import Fault
 from .sensor_poses import track_to_record_values
@@ -47,13 +49,20 @@ class StationConfig:
     items: tuple[int, ...] = DEFAULT_OUTPUT_LIST
     hemisphere: tuple[float, float, float] = (1.0, 0.0, 0.0)
     hemisphere_tracking: bool = False
-    alignment: tuple[float, ...] = (0.0, 0.0, 0.0, 200.0, 0.0, 0.0, 0.0, 200.0, 0.0)
-    boresight_ref: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # lengths are kept in inches and shown in the current units
+    alignment: tuple[float, ...] = (0.0, 0.0, 0.0, 78.74, 0.0, 0.0, 0.0, 78.74, 0.0)  # origin, +X point, +Y point
+    boresight_ref: tuple[float, float, float] = (0.0, 0.0, 0.0)  # G: az, el, roll degrees
+    boresight: tuple[float, ...] | None = None  # B: the attitude matrix (row-major) at the time of B
     increment: float = 0.0
     tip_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     angular_envelope: tuple[float, ...] = (180.0, 90.0, 180.0, -180.0, -90.0, -180.0)
-    position_envelope: tuple[float, ...] = (78.74, 78.74, 78.74, -78.74, -78.74, -78.74)  # inches
-    mounting: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    position_envelope: tuple[float, ...] = (78.74, 78.74, 78.74, -78.74, -78.74, -78.74)
+    mounting: tuple[float, float, float] = (0.0, 0.0, 0.0)  # r: az, el, roll degrees
+
+    def modified(self) -> bool:
+        """Whether any frame modifier (r, A, N, B) changes the reported pose."""
+        return (self.mounting != (0.0, 0.0, 0.0) or self.alignment != StationConfig.alignment
+                or self.tip_offset != (0.0, 0.0, 0.0) or self.boresight is not None)
 
 
 @dataclass
@@ -105,6 +114,17 @@ def _numbers(fields: list[str], count: int) -> list[float | None]:
     return out
 
 
+def _alignment_matrix(alignment: tuple[float, ...]) -> np.ndarray:
+    """Columns: the alignment frame's axes in the transmitter frame, from its origin, a point on +X and a point
+    near +Y (``A`` command, manual p.37)."""
+    o, px, py = (np.asarray(alignment[k:k + 3], float) for k in (0, 3, 6))
+    x = normalize(px - o)
+    y = normalize((py - o) - np.dot(py - o, x) * x)
+    if not np.any(x) or not np.any(y):
+        raise CommandError(-3, 1)
+    return np.stack([x, y, np.cross(x, y)], axis=1)
+
+
 def _merge(current: tuple[float, ...], new: list[float | None]) -> tuple[float, ...]:
     return tuple(c if n is None else n for c, n in zip(current, new))
 
@@ -136,6 +156,8 @@ class Emulator:
         self._faults = sorted(faults, key=lambda f: f.at_s)
         self._rng = random.Random(seed)
         self._inches = {s: v for s, v in track_to_record_values(track, "inches").items() if s in self.connected}
+        self._rot = {s: np.asarray(track.stations[s].rot, float) for s in self.connected}
+        self._last_output: dict[int, np.ndarray] = {}
         self._t = np.asarray(track.t, float)
         self._duration = float(self._t[-1] - self._t[0]) + (float(self._t[1] - self._t[0]) if len(self._t) > 1 else 0.0)
         self._layouts: dict[tuple, Layout] = {}
@@ -163,6 +185,9 @@ class Emulator:
         self._line_free_at = 0.0
         self._cycle_index = 0
         self._t0 = 0.0
+        self._stylus_down = False
+        self._stylus_held = 0
+        self._stylus_paused = False
 
     # --- lifecycle --------------------------------------------------------------------------------------------
     def start(self) -> str:
@@ -284,7 +309,10 @@ class Emulator:
     def _cycle(self, t: float) -> None:
         """One 8.33 ms solution cycle: solve the next active station and send it if the line is free."""
         self.stats.cycles += 1
-        if self._busy(t) or not self.continuous or self.suspended:
+        if self._busy(t):
+            return
+        self._stylus(t)
+        if not self.continuous or self.suspended or self._stylus_paused:
             return
         active = self._active()
         if not active:
@@ -300,6 +328,8 @@ class Emulator:
         if station not in self._present:
             return  # receiver not responding: nothing for its slot
         data = self._record(station, t)
+        if data is None:
+            return
         intact = not self._truncate_next
         if self._truncate_next:
             self._truncate_next = False
@@ -309,6 +339,27 @@ class Emulator:
         self._line_free_at = max(t, self._line_free_at) + len(data) * 10.0 / self.baud
         self.stats.records_sent += 1
         self._send(data)
+
+    def _stylus(self, t: float) -> None:
+        """Button mode 1 (the default, station 1 only, manual p.45, p.90): in polled mode a press acts as ``P``
+        and, held down, repeats every 40 cycles (about 3 Hz); in continuous mode a press toggles output."""
+        if 1 not in self.track.buttons or 1 not in self._present or not self.cfg.stations[1].active:
+            return
+        down = self._inches[1][16][self._sample_index(t)][0] > 0.5
+        if self.cfg.button_mode != 1:
+            self._stylus_down = down
+            return
+        if down and not self._stylus_down:
+            self._stylus_held = 0
+            if self.continuous:
+                self._stylus_paused = not self._stylus_paused
+            else:
+                self._poll(t)
+        elif down and not self.continuous:
+            self._stylus_held += 1
+            if self._stylus_held % 40 == 0:
+                self._poll(t)
+        self._stylus_down = down
 
     def _poll(self, now: float) -> None:
         """``P``: one record per active station, in station order, at once."""
@@ -321,21 +372,48 @@ class Emulator:
             mt %= self._duration
         return self.track.index_at(self._t[0] + mt)
 
-    def _record(self, station: int, t: float) -> bytes:
+    def _record(self, station: int, t: float) -> bytes | None:
+        """The station's record at time ``t``; None when ``I`` (increment) says it has not moved enough."""
         sc = self.cfg.stations[station]
-        v = self._inches[station]
         i = self._sample_index(t)
+        pos, rot = self._device_pose(station, sc, i)
+        last = self._last_output.get(station)
+        if sc.increment > 0 and last is not None and float(np.linalg.norm(pos - last)) < sc.increment:
+            return None  # [U] applied in polled and continuous mode alike
+        self._last_output[station] = pos
         scale = 2.54 if self.cfg.centimetres else 1.0
-        pos = v[2][i] * scale
-        h = np.asarray(sc.hemisphere)
-        if not sc.hemisphere_tracking and float(pos @ h) < 0:
-            pos = -pos  # the device cannot tell hemispheres apart (manual p.51): it reports the mirror image
-        euler = v[4][i]
-        values = {2: tuple(pos.tolist()), 4: tuple(euler.tolist()), 5: tuple(v[5][i].tolist()),
-                  6: tuple(v[6][i].tolist()), 7: tuple(v[7][i].tolist()), 11: tuple(v[11][i].tolist()),
-                  16: (float(v[16][i][0]),)}
+        if sc.modified():
+            euler = euler_deg_from_matrix(rot)
+            values = {4: tuple(euler.tolist()), 11: tuple(quaternion_from_matrix(rot).tolist())}
+            values.update({c: tuple(rot[c - 5].tolist()) for c in (5, 6, 7)})
+        else:  # the common case: exactly the values precomputed from the track
+            v = self._inches[station]
+            euler = v[4][i]
+            values = {c: tuple(v[c][i].tolist()) for c in (4, 5, 6, 7, 11)}
+        values[2] = tuple((pos * scale).tolist())
         values[3] = (0.0, 0.0, 0.0)  # [U] relative motion: reported as zero
-        return self._layout(sc.items).encode(station, self._status(sc, pos / scale, euler, t), values)
+        values[16] = (float(self._inches[station][16][i][0]),)
+        return self._layout(sc.items).encode(station, self._status(sc, pos, euler, t), values)
+
+    def _device_pose(self, station: int, sc: StationConfig, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Position (inches) and attitude matrix as the device reports them: the true pose through the
+        transmitter mounting frame (r), the stylus tip offset (N), the hemisphere, the alignment frame (A) and
+        the boresight (B, G). [U] the order and the sign conventions of r and B are this emulator's choice."""
+        pos = self._inches[station][2][i]
+        rot = self._rot[station][i]
+        if sc.mounting != (0.0, 0.0, 0.0):
+            r = matrix_from_euler_deg(*sc.mounting)
+            pos, rot = r @ pos, r @ rot
+        if sc.tip_offset != (0.0, 0.0, 0.0):
+            pos = pos + rot @ np.asarray(sc.tip_offset)
+        if not sc.hemisphere_tracking and float(pos @ np.asarray(sc.hemisphere)) < 0:
+            pos = -pos  # the device cannot tell hemispheres apart (manual p.51): it reports the mirror image
+        if sc.alignment != StationConfig.alignment:
+            a = _alignment_matrix(sc.alignment)
+            pos, rot = a.T @ (pos - np.asarray(sc.alignment[:3])), a.T @ rot
+        if sc.boresight is not None:
+            rot = matrix_from_euler_deg(*sc.boresight_ref) @ np.asarray(sc.boresight).reshape(3, 3).T @ rot
+        return pos, rot
 
     def _status(self, sc: StationConfig, pos_inches: np.ndarray, euler: np.ndarray, t: float) -> str:
         if t < self._status_until["x"]:
@@ -416,6 +494,7 @@ class Emulator:
             if not self.continuous:
                 self._cycle_index = 0  # output starts with the first active station (manual p.90)
             self.continuous = True
+            self._stylus_paused = False
         elif c == "c":
             self.continuous = False
         elif c in "Dd":
@@ -456,6 +535,15 @@ class Emulator:
         except CommandError as err:
             st = fields[0].strip() if fields else "1"
             self._error(line, err.code, err.field_no, int(st) if st in ("1", "2", "3", "4") else 1)
+
+    def _lengths(self, values: list[float | None]) -> list[float | None]:
+        """Command lengths in the current units -> inches (how the emulator keeps them)."""
+        k = 1 / 2.54 if self.cfg.centimetres else 1.0
+        return [None if v is None else v * k for v in values]
+
+    def _shown(self, inches: tuple[float, ...]) -> tuple[float, ...]:
+        k = 2.54 if self.cfg.centimetres else 1.0
+        return tuple(v * k for v in inches)
 
     def _station(self, fields: list[str]) -> int:
         if not fields or fields[0].strip() == "":
@@ -513,9 +601,11 @@ class Emulator:
                 sc.hemisphere, sc.hemisphere_tracking = h, False
         elif letter == "A":
             if query:
-                readback(f2, sc.alignment)
+                readback(f2, self._shown(sc.alignment))
             else:
-                sc.alignment = _merge(sc.alignment, _numbers(args, 9))
+                aligned = _merge(sc.alignment, self._lengths(_numbers(args, 9)))
+                _alignment_matrix(aligned)  # refuses a degenerate frame
+                sc.alignment = aligned
         elif letter == "G":
             if query:
                 readback(f2, sc.boresight_ref)
@@ -523,14 +613,15 @@ class Emulator:
                 sc.boresight_ref = _merge(sc.boresight_ref, _numbers(args, 3))
         elif letter == "I":
             if query:
-                readback(f2, (sc.increment,))
+                readback(f2, self._shown((sc.increment,)))
             else:
-                sc.increment = _merge((sc.increment,), _numbers(args, 1))[0]
+                sc.increment = _merge((sc.increment,), self._lengths(_numbers(args, 1)))[0]
+                self._last_output.pop(st, None)
         elif letter == "N":
             if query:
-                readback(f3, sc.tip_offset)
+                readback(f3, self._shown(sc.tip_offset))
             else:
-                sc.tip_offset = _merge(sc.tip_offset, _numbers(args, 3))
+                sc.tip_offset = _merge(sc.tip_offset, self._lengths(_numbers(args, 3)))
         elif letter == "Q":
             if query:
                 readback("%8.3f ", sc.angular_envelope)
@@ -538,14 +629,21 @@ class Emulator:
                 sc.angular_envelope = _merge(sc.angular_envelope, _numbers(args, 6))
         elif letter == "V":
             if query:
-                readback("%8.3f", sc.position_envelope)
+                readback("%8.3f", self._shown(sc.position_envelope))
             else:
-                sc.position_envelope = _merge(sc.position_envelope, _numbers(args, 6))
+                sc.position_envelope = _merge(sc.position_envelope, self._lengths(_numbers(args, 6)))
         elif letter == "r":
             if query:
                 readback("%8.3f", sc.mounting)
             else:
                 sc.mounting = _merge(sc.mounting, _numbers(args, 3))
+        elif letter == "B":
+            if st in self._present:  # the current attitude (after r, A) becomes the G angles from now on
+                sc.boresight = None
+                _, rot = self._device_pose(st, sc, self._sample_index(time.monotonic()))
+                sc.boresight = tuple(rot.ravel().tolist())
+        elif letter == "b":
+            sc.boresight = None
         elif letter == "R":
             sc.alignment = StationConfig().alignment
         elif letter == "e":
@@ -553,7 +651,6 @@ class Emulator:
             if mode not in (0.0, 1.0):
                 raise CommandError(-3, 1)
             self.cfg.button_mode = int(mode)
-        # B and b (boresight on/off) are accepted; [U] boresight and alignment are stored but not applied
 
     def _global_command(self, letter: str, rest: str, fields: list[str]) -> None:
         cfg = self.cfg

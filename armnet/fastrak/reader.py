@@ -160,7 +160,7 @@ class FastrakReader:
                     client.close()
 
     def _connect(self, level: int) -> FastrakClient:
-        client = FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s)
+        client = FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s, stop=self._stop)
         try:
             if level >= 1:
                 client.break_query()
