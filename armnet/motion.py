@@ -44,7 +44,8 @@ SIDES = ("right", "left")
 RAND_DURATION_S = 60.0  # thesis 4.2.1: one minute
 ROT_PASSES = 4  # thesis 4.2.2: right to left, back, and twice more
 
-SPHERE_SPACING_M = 0.15
+SPHERE_SPACING_M = 0.15  # for an arm of REFERENCE_REACH_M; scaled with the user's reach
+REFERENCE_REACH_M = 0.6  # about the mean upper arm + forearm of table A.1
 SPHERE_RADIUS_M = 0.05
 HAND_CONTACT_M = 0.03  # how far the palm centre may be from a sphere's surface to touch it
 CYLINDER_RADIUS_M = 0.035
@@ -113,14 +114,14 @@ def _calibration_pose(user: Measurements, side: str) -> np.ndarray:
 def _sphere_grid(user: Measurements) -> np.ndarray:
     """Grid of spheres within reach of either seated shoulder, outside the body (torso rest frame)."""
     L, hw = _reach(user), user.shoulder_half_width_m
-    ax = np.arange(-1.05, 1.0501, SPHERE_SPACING_M)
-    g = np.stack(np.meshgrid(ax, np.arange(-0.6, 0.751, SPHERE_SPACING_M), np.arange(-0.3, 1.0501, SPHERE_SPACING_M),
-                             indexing="ij"), axis=-1).reshape(-1, 3)
+    step = SPHERE_SPACING_M * L / REFERENCE_REACH_M  # a similar number of spheres for every arm length
+    ax = np.arange(-8, 9) * step
+    g = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), axis=-1).reshape(-1, 3)
     shoulder = np.where(g[:, :1] < 0, user.shoulder, mirror_points(user.shoulder))
     d = np.linalg.norm(g - shoulder, axis=1)
     in_reach = (d >= 0.4 * L) & (d <= 0.85 * L)
     in_front = (g[:, 2] >= 0.15) | ((np.abs(g[:, 0]) >= hw + 0.15) & (g[:, 2] >= -0.1))
-    above_lap = (g[:, 1] >= -0.4 * L) | (g[:, 2] >= 0.8 * L)
+    above_lap = (g[:, 1] >= -0.48 * L) | (g[:, 2] >= 0.8 * L)
     return g[in_reach & in_front & above_lap]
 
 
