@@ -310,7 +310,9 @@ class TakeWriter:
         cal_stations = getattr(calibration, "stations", None)
         if isinstance(calibration, Mapping):
             cal_stations = {int(k): v for k, v in calibration.get("stations", {}).items()} or None
-        if cal_stations is not None and {int(k): str(v) for k, v in cal_stations.items()} != stations:
+        conflicts = {k: v for k, v in stations.items()
+                     if cal_stations is not None and k in cal_stations and str(cal_stations[k]) != v}
+        if conflicts:  # a subset (the stations the device has on) is fine; another part for a station is not
             raise TakeError(f"{path}: stations {stations} differ from the calibration's {dict(cal_stations)}")
         self.header = {
             "schema": SCHEMA,
