@@ -5,15 +5,16 @@ Plausible, not measured: it feeds the emulator, the demo and tests, never accura
 World frame: Y up, metres; the subject sits facing +Z with the point between the shoulders above the world origin.
 At rest the torso's anatomical frame (X left, Y up, Z forward) equals the world's axes.
 
-How a frame is made (``_arm_state``), vectorised over frames, for each arm in its own right-arm torso space (the
+How a frame is made (``_Arm.state``), vectorised over frames, for each arm in its own right-arm torso space (the
 left arm mirrored in X, ``armnet.ik``):
 
 - the wrist follows minimum-jerk reaches between key poses (``_min_jerk``); key wrists are solved so the hand's
   working point (palm centre, or the top of a held cylinder) lands exactly on its target;
 - the elbow lies on the IK circle of the shoulder->wrist axis (``armnet.ik.ik_circle``, exact segment lengths) at
-  a swivel angle ``alpha`` measured from the downward direction, positive outwards (elbow flaring away from the
-  body). ``alpha`` grows with hand height, with reaches across the body and with forearm pronation beyond 60°
-  (the pouring elbow lift), plus a per-user bias and gains and smooth per-run noise;
+  a swivel angle ``alpha`` from "elbow down" (``_swivel_basis``), positive outwards (elbow flaring away from the
+  body). ``alpha`` grows with hand height, with reaches across the body, with forearm pronation beyond 60° (the
+  pouring elbow lift) and as the hand comes close to the body, plus a per-user bias and gains and smooth per-run
+  noise, and is pushed further out where the elbow would enter the trunk (``_trunk_depth``);
 - the hand frame is the forearm frame (Y from wrist to elbow) rolled by the pronation angle ``psi`` about the
   forearm: ``psi = 0`` is thumb-up with the palm (+Z of the hand) facing the elbow's hinge axis, positive pronates;
 - a held cylinder is kept upright when picked up and upside down at the sphere by the roll plus a wrist bend of
@@ -93,11 +94,6 @@ def torso_rest_origin(user: Measurements) -> np.ndarray:
     return np.array([0.0, 0.46 + HIP_DROP_FRACTION * _reach(user), 0.0])
 
 
-def _shoulder_rest(user: Measurements, side: str) -> np.ndarray:
-    s = user.shoulder
-    return torso_rest_origin(user) + (s if side == "right" else mirror_points(s))
-
-
 def _lap_rest(user: Measurements, side: str) -> np.ndarray:
     """Wrist resting on the thigh (world)."""
     L = _reach(user)
@@ -134,8 +130,8 @@ def _rot_layout(user: Measurements, task: str, hand: str = "right") -> tuple[np.
     z = 0.55 * L
     sphere = np.array([-0.5 * hw, y - 0.25 * L, 0.42 * L])
     if task == "highrot":
-        # 1 m as printed is out of every seated participant's reach; raise as far as stays within 90% of reach
-        # from the shoulders' height (decision), which puts the hands above the head as the thesis describes.
+        # 1 m as printed is out of every seated participant's reach; raise the objects to 0.55 arm lengths above
+        # the shoulders instead (decision): within reach, and the hands work above the head as 4.2.2 describes.
         y_top = 0.55 * L
         raise_m = min(HIGHROT_RAISE_M, y_top - y)
         y += raise_m
@@ -223,17 +219,6 @@ def swivel_alpha(hand_rel_shoulder: np.ndarray, psi: np.ndarray, style: Style, L
     return np.radians(np.clip(deg, -15.0, 85.0))
 
 
-def _smooth_noise(t: np.ndarray, rng: np.random.Generator, amplitude: float, freqs=(0.13, 0.31, 0.57, 0.9)):
-    """Sum of a few slow sinusoids with random phases: smooth, bounded by ``amplitude``."""
-    phases = rng.uniform(0, 2 * np.pi, len(freqs))
-    weights = rng.uniform(0.5, 1.0, len(freqs))
-    weights = weights / weights.sum()
-    out = np.zeros_like(np.asarray(t, dtype=float))
-    for f, ph, w in zip(freqs, phases, weights):
-        out = out + w * np.sin(2 * np.pi * f * np.asarray(t) + ph)
-    return amplitude * out
-
-
 class _Arm:
     """One arm's pose from (torso, wrist target, pronation, time), in world coordinates."""
 
@@ -243,6 +228,7 @@ class _Arm:
         self.noise_deg = 4.0
 
     def _noise(self, t):
+        """Smooth swivel noise (radians): slow sinusoids with this run's phases, within ``noise_deg``."""
         f = np.array([0.17, 0.29, 0.43, 0.71])
         return np.radians(self.noise_deg) * np.mean(np.sin(2 * np.pi * f * np.asarray(t)[..., None]
                                                             + self.noise_phase), axis=-1)
