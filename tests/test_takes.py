@@ -491,3 +491,19 @@ def test_unclosed_writer_is_flushed_at_exit(tmp_path):
     subprocess.run([sys.executable, "-c", code], check=True, timeout=30)
     take = open_take(p)
     assert len(take) == 1 and not take.complete
+
+
+def test_procedural_motion_through_a_take_comes_back_in_the_torso_frame(tmp_path):
+    """motion -> virtual sensors -> take -> body_frames gives the motion's own hands and head, torso-relative."""
+    from armnet.motion import task_motion
+    from armnet.virtual_sensors import sensor_track
+
+    m = task_motion("rot", THESIS_USERS["C"], seed=2, duration_s=3.0)
+    cap = sensor_track(m, parts=("torso", "head", "right_hand", "left_hand"))
+    p = takes.write_take_from_track(tmp_path / "C-rot-1.take", cap.track, cap.calibration, TakeLabels("C", "rot", 1))
+    t, parts = open_take(p).body_frames()
+    np.testing.assert_allclose(t, m.t)
+    for name, poses in (("right_hand", m.hand["right"]), ("left_hand", m.hand["left"]), ("head", m.head)):
+        want = poses.relative_to(m.torso)
+        np.testing.assert_allclose(parts[name].pos, want.pos, atol=1e-9)
+        np.testing.assert_allclose(parts[name].rot, want.rot, atol=1e-9)
