@@ -153,3 +153,13 @@ def test_predict_cli_on_a_real_cmu_file(tmp_path):
     assert cli.main(["predict", "--bvh", str(Path(root) / "cmu_daz" / "14_07.bvh"), "--out", str(out)]) == 0
     _, rows = read_csv(out)
     assert rows[0, 0] == 8 and np.all(np.diff(rows[:, 0]) == 1)
+
+
+def test_a_file_shorter_than_its_skipped_frames_is_refused(tmp_path, capsys):
+    text = FIXTURE.read_text()
+    head, motion = text.split("MOTION\n")
+    lines = motion.splitlines()
+    short = tmp_path / "short.bvh"
+    short.write_text(head + "MOTION\nFrames: 5\n" + "\n".join(lines[1:7]) + "\n")
+    assert cli.main(["predict", "--bvh", str(short), "--out", str(tmp_path / "o.csv")]) == 2
+    assert f"{short}: skipping 8 frames leaves none of 5" in capsys.readouterr().err
