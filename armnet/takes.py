@@ -13,8 +13,8 @@ A take is a directory ``NAME.take/`` (schema ``armnet-take`` version 1, document
 Raw samples are stored in device units (positions in the header's ``units``, angles in degrees); features and
 metres are derived at read time, so a new arm specification can be applied to old takes.
 
-Reading policy: a partial final row, or a run of bad rows reaching the end of an unclosed take, is a torn tail from
-a crash and is dropped (counted in ``Take.dropped_tail_rows``). A bad row followed by good rows is corruption: by
+Reading policy: a partial final row, or a run of bad rows (at most ``MAX_TORN_ROWS``) reaching the end of an
+unclosed take, is a torn tail from a crash and is dropped (counted in ``Take.dropped_tail_rows``). A bad row followed by good rows is corruption: by
 default ``open_take`` raises ``TakeError`` naming the file and the row; ``on_corrupt="skip"`` drops such rows with
 a warning and counts them in ``Take.skipped_rows``.
 """
@@ -47,6 +47,7 @@ TAKE_SUFFIX = ".take"
 RECORDS_MAGIC = b"ARMNETRB"  # records.bin file header: magic, u4 version, u4 row size
 RECORDS_FILE_HEADER = struct.Struct("<8sII")
 ROW_SYNC = 0xA55A  # first two bytes of every row
+MAX_TORN_ROWS = 2048  # more bad rows at the end than a crash can leave (unflushed buffer + ~1 s) is corruption
 
 # field presence bits in a row's ``fields``
 HAS_POS, HAS_EULER, HAS_QUAT, HAS_STYLUS, HAS_DEVICE_TIME = 1, 2, 4, 8, 16
@@ -674,6 +675,9 @@ def open_take(path, on_corrupt: str = "raise") -> Take:
     if complete and (tail or len(torn)):
         raise TakeError(f"{rpath}: the take was closed with {end.get('rows')} rows but the file ends in a torn "
                         f"or corrupt row (row {last_good + 1}, {tail} stray bytes)")
+    if len(torn) > MAX_TORN_ROWS and on_corrupt == "raise":
+        raise TakeError(f"{rpath}: the last {len(torn)} rows (from row {torn[0]}) fail their checks, more than a "
+                        f"crash leaves unwritten ({MAX_TORN_ROWS}); open with on_corrupt='skip' to drop them")
     if len(inner):
         where = ", ".join(str(i) for i in inner[:5]) + (" …" if len(inner) > 5 else "")
         if on_corrupt == "raise":

@@ -283,6 +283,18 @@ def test_torn_last_row_is_dropped(tmp_path):
     assert len(open_take(p)) == 9 and open_take(p).dropped_tail_rows == 1
 
 
+def test_a_long_garbled_tail_is_corruption_not_a_crash(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 10)
+    (p / "end.json").unlink()
+    with open(p / "records.bin", "ab") as f:
+        f.write(bytes(takes.RECORD_DTYPE.itemsize * (takes.MAX_TORN_ROWS + 1)))
+    with pytest.raises(TakeError, match=r"records\.bin: the last 2049 rows \(from row 10\) fail their checks"):
+        open_take(p)
+    take = open_take(p, on_corrupt="skip")
+    assert len(take) == 10 and take.dropped_tail_rows == takes.MAX_TORN_ROWS + 1
+
+
 def test_torn_row_in_a_closed_take_is_an_error(tmp_path):
     p = tmp_path / "B-rot-3.take"
     write_take(p, 10)
