@@ -166,9 +166,11 @@ def test_reader_recovers_from_stream_faults(spec):
         assert stats.reconnects >= 1
 
 
-def test_reader_recovers_from_a_pulled_cable(tmp_path):
-    link = str(tmp_path / "fastrak")
+@pytest.mark.parametrize("own_link", [False, True])
+def test_reader_recovers_from_a_pulled_cable(tmp_path, own_link):
+    link = str(tmp_path / "fastrak") if own_link else None
     records, stats, emu, frames_after = run_with_fault("cable@0.9:0.4", link=link)
+    assert emu.path == link if own_link else emu.path.endswith("tty")
     assert frames_after >= 10 and stats.reconnects >= 1 and emu.stats.reconnects == 1
     assert_only_sent_records(records, emu, ITEMS, True)
     assert_kept_before_fault(records, emu, ITEMS, True, FAULT_AT)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 
@@ -23,9 +24,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                                      + ", ".join(FAULT_KINDS))
     parser.add_argument("--baud", type=int, default=115200, help="line rate that limits throughput (default 115200)")
     parser.add_argument("--busy-s", type=float, default=10.0, help="^Y self-test time in seconds (default 10)")
-    parser.add_argument("--link", help="also keep this symlink pointing at the pty (survives a replug)")
+    parser.add_argument("--link", help="keep this symlink pointing at the pty (survives a replug; default: a "
+                                       "temporary one, printed on stderr)")
     parser.add_argument("--seconds", type=float, help="stop after this many seconds")
     parser.add_argument("--seed", type=int, default=0)
+
+
+def _stop_on_sigterm(signum, frame) -> None:
+    raise KeyboardInterrupt
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,10 +43,11 @@ def run(args: argparse.Namespace) -> int:
                    faults=parse_faults(args.faults), link=args.link, seed=args.seed)
     emu.factory.binary = emu.saved.binary = emu.cfg.binary = args.format == "binary"
     emu.factory.centimetres = emu.saved.centimetres = emu.cfg.centimetres = args.units == "cm"
-    path = emu.start()
-    print(path, flush=True)
-    print(f"FASTRAK emulator: {args.stations} station(s), {len(track)} samples, {args.baud} baud; Ctrl-C stops",
-          file=sys.stderr, flush=True)
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)  # so a terminated emulator still cleans up its link
+    emu.start()
+    print(emu.device, flush=True)
+    print(f"FASTRAK emulator: {args.stations} station(s), {len(track)} samples, {args.baud} baud; Ctrl-C stops\n"
+          f"  path that survives a cable-pull fault: {emu.path}", file=sys.stderr, flush=True)
     try:
         end = time.monotonic() + args.seconds if args.seconds else float("inf")
         while time.monotonic() < end:

@@ -1,6 +1,7 @@
 """A virtual FASTRAK on a pseudo-terminal, driven by a SensorTrack.
 
-The host opens :attr:`Emulator.path` (``/dev/pts/N``, or a stable symlink) with any serial library. The emulator
+The host opens :attr:`Emulator.path` with any serial library: a symlink to the current pty (``/dev/pts/N``, also
+:attr:`Emulator.device`) that stays valid when a pulled cable is plugged back in on a new pty. The emulator
 runs one thread that reads commands and writes records: the real command set with the device's defaults and
 readback formats (manual OPM00PI002-G; project protocol notes sections 2-3 and 7), continuous output of one
 station per 8.33 ms cycle (120 Hz / active stations), ``P`` polling, ASCII or binary, and whole records skipped
@@ -16,6 +17,8 @@ import os
 import queue
 import random
 import select
+import shutil
+import tempfile
 import threading
 import time
 import tty
@@ -134,7 +137,7 @@ class Emulator:
 
     ``connected``: receivers plugged in (default: the track's stations); ``baud``: the line rate whose
     throughput limits output; ``busy_s``: the ``^Y`` / power-up self-test time (10 s real, small in tests);
-    ``link``: optional symlink kept pointing at the current pty (it changes when a cable is replugged)."""
+    ``link``: the symlink kept pointing at the current pty (default: one in a private temporary directory)."""
 
     def __init__(self, track: SensorTrack, *, connected=None, baud: int = 115200, busy_s: float = 10.0,
                  faults: list[Fault] = (), link: str | None = None, loop: bool = True, seed: int = 0,
@@ -148,7 +151,12 @@ class Emulator:
             raise ValueError(f"the motion has no poses for station(s) {sorted(missing)}")
         self.baud = baud
         self.busy_s = busy_s
+        self._link_dir = None
+        if link is None:
+            self._link_dir = tempfile.mkdtemp(prefix="armnet-fastrak-")
+            link = os.path.join(self._link_dir, "tty")
         self.link = link
+        self.device = ""
         self.loop = loop
         self.stats = EmulatorStats()
         #: (monotonic time, station, bytes, intact) of every data record put on the line, newest last
@@ -207,6 +215,9 @@ class Emulator:
         self._close_pty()
         if self.link and os.path.islink(self.link):
             os.unlink(self.link)
+        if self._link_dir is not None:
+            shutil.rmtree(self._link_dir, ignore_errors=True)
+            self._link_dir = None
 
     def __enter__(self) -> "Emulator":
         self.start()
@@ -227,17 +238,13 @@ class Emulator:
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)  # no echo, no line editing before the host configures the port
         os.set_blocking(self._master, False)
-        slave_name = os.ttyname(self._slave)
-        if self.link:
-            tmp = f"{self.link}.{os.getpid()}.tmp"
-            if os.path.lexists(tmp):
-                os.unlink(tmp)
-            os.symlink(slave_name, tmp)
-            os.replace(tmp, self.link)
-            self.path = self.link
-        else:
-            self.path = slave_name
-        self.slave_name = slave_name
+        self.device = os.ttyname(self._slave)
+        tmp = f"{self.link}.{os.getpid()}.tmp"
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        os.symlink(self.device, tmp)
+        os.replace(tmp, self.link)  # atomic: a host never sees the link missing or half made
+        self.path = self.link
 
     def _close_pty(self) -> None:
         for fd in (self._master, self._slave):
