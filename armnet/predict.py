@@ -26,19 +26,6 @@ HEADER = ("frame", "left_x", "left_y", "left_z", "right_x", "right_y", "right_z"
 SENSOR_PARTS = ("torso", "right_hand", "left_hand")
 
 
-class _Timed:
-    """Hands a predictor the frame times ``t`` (s), which ``solve_arms`` does not pass on."""
-
-    def __init__(self, predictor, t: np.ndarray) -> None:
-        self.predictor, self.t = predictor, t
-
-    def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None):
-        return self.predictor.predict_elbow(hand_pos, hand_rot, measurements, stream=stream, t=self.t)
-
-    def reset(self) -> None:
-        self.predictor.reset()
-
-
 def load_default_predictor(model: str | None):
     """``armnet.model.load_predictor``: the given model file, or the shipped default (its fallback when none)."""
     from armnet.model import HeuristicPredictor, default_model_path, load_predictor
@@ -53,7 +40,7 @@ def predict_elbows(motion: BodyMotion, predictor) -> dict[str, np.ndarray]:
     cap = sensor_track(motion, parts=SENSOR_PARTS)
     parts = part_poses(cap.track.stations, cap.calibration)
     predictor.reset()
-    arms = solve_arms(torso_frame(parts), cap.calibration.measurements, _Timed(predictor, cap.track.t))
+    arms = solve_arms(torso_frame(parts), cap.calibration.measurements, predictor, t=cap.track.t)
     torso = parts["torso"]
     return {side: cap.points_to_world(apply(torso.rot, arm.elbow) + torso.pos) for side, arm in arms.items()}
 
