@@ -84,6 +84,7 @@ ITEM_COLUMNS: dict[int, tuple[str, int]] = {
 }
 FORMAT_ITEMS = (0, 1, 50, 51)
 ASCII_CODE = {52: 2, 54: 4, 61: 11, 66: 16}
+DEFAULT_CODES = (2, 4, 11, 16)
 UNITS_TO_M = {"cm": 0.01, "in": 0.0254, "m": 1.0}
 UNIT_ALIASES = {"inches": "in", "inch": "in", "centimetres": "cm", "centimeters": "cm", "metres": "m", "meters": "m"}
 DEVICE_UNITS = {"in": "inches", "cm": "cm"}  # take units -> armnet.fastrak.sensor_poses units
@@ -572,7 +573,7 @@ class Take:
         for row in self.rows:
             station = int(row["station"])
             values: dict[int, tuple[float, ...]] = {}
-            for code in lists.get(station, []):
+            for code in lists.get(station, DEFAULT_CODES):  # a station the header has no list for: every field
                 if code in FORMAT_ITEMS:
                     continue
                 column, bit = ITEM_COLUMNS[code]

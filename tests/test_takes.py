@@ -519,3 +519,25 @@ def test_procedural_motion_through_a_take_comes_back_in_the_torso_frame(tmp_path
         want = poses.relative_to(m.torso)
         np.testing.assert_allclose(parts[name].pos, want.pos, atol=1e-9)
         np.testing.assert_allclose(parts[name].rot, want.rot, atol=1e-9)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+record_st = st.builds(
+    lambda station, status, pos, eul, quat, stylus, t, has: Record(
+        station, status, {k: v for k, v in ((2, pos), (4, eul), (11, quat), (16, stylus)) if k in has}, t),
+    st.integers(1, 8), st.sampled_from(" xABz"), st.tuples(finite, finite, finite), st.tuples(finite, finite, finite),
+    st.tuples(finite, finite, finite, finite), st.sampled_from([(0.0,), (1.0,)]), finite,
+    st.sets(st.sampled_from([2, 4, 11, 16])))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(record_st, max_size=30))
+def test_any_records_round_trip(tmp_path_factory, records):
+    p = tmp_path_factory.mktemp("rt") / "A-rand-1.take"
+    with TakeWriter(p, labels=TakeLabels("A", "rand", 1), stations={1: "torso"}, output_list=[2, 4, 11, 16, 1]) as w:
+        w.append(records)
+    back = open_take(p).to_records()
+    assert [(r.station, r.status, r.arrival_s) for r in back] == [(r.station, r.status, r.arrival_s) for r in records]
+    assert [r.values for r in back] == [{k: tuple(map(float, v)) for k, v in r.values.items()} for r in records]
