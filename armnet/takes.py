@@ -217,8 +217,8 @@ def records_to_rows(records: Iterable, first_seq: int = 0) -> np.ndarray:
         if not 1 <= st <= 255:
             raise TakeError(f"record {i}: station {st} out of range")
         stat = rec.status if isinstance(rec.status, str) else chr(int(rec.status))
-        if len(stat) != 1:
-            raise TakeError(f"record {i}: status {stat!r} is not one character")
+        if len(stat) != 1 or ord(stat) > 255:
+            raise TakeError(f"record {i}: status {stat!r} is not one byte-sized character")
         got = {"pos": nan3, "euler_deg": nan3, "quat": nan4}
         bits, button = 0, -1
         for code, value in rec.values.items():
