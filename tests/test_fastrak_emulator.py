@@ -382,3 +382,48 @@ def test_tip_offset_alignment_and_boresight_change_the_reported_pose():
         assert len(read_exactly(port, 47)) == 47
         port.write(b"P")
         assert read_exactly(port, 47, timeout_s=0.3) == b""
+
+
+def test_vess_path_reads_lists_back_and_changes_baud():
+    """VESS vsFastrak: stations from 'l1' (9 bytes), item sizes from the 'O1' readback split on spaces,
+    'o' to change the line rate, binary polling, ^Y at shutdown."""
+    track = small_track((1, 2))
+    with running_emulator(track) as emu, open_port(emu.path) as port:
+        port.write(b"l1\r")
+        assert read_exactly(port, 9) == b"21l1100\r\n"
+        command(port, b"O1,2,4,1\r")
+        port.write(b"O1\r")
+        assert [int(x) for x in read_line(port)[4:].split()] == [2, 4, 1]
+        command(port, b"o192,N,8,0\r")
+        assert emu.baud == 19200
+        command(port, b"f")
+        port.write(b"P")
+        data = read_exactly(port, 2 * 29)
+        recs = StreamParser(binary=True).feed(data)
+        assert [r.station for r in recs] == [1, 2]
+        command(port, b"\x19")
+        port.write(b"S")
+        assert read_exactly(port, 55, timeout_s=0.1) == b""  # self-test under way
+
+
+def test_pylhemus_path_ascii_with_suspend_and_factory_reset():
+    """pylhemus FastrakConnector: ^S, c, F to be quiet and ASCII; W, u, l1, alignment, hemisphere; 47-byte
+    ASCII records; command errors read back as 'EC -n'."""
+    track = small_track((1,))
+    with running_emulator(track) as emu, open_port(emu.path) as port:
+        for c in (b"\x13", b"c", b"F", b"W", b"u"):
+            command(port, c, 0.01)
+        port.write(b"l1\r")
+        assert read_line(port) == b"21l1000\r\n"
+        command(port, b"A1,0,0,0,200,0,0,0,200,0\r")
+        command(port, b"H1,0,0,1\r")
+        port.write(b"A1\r")
+        assert read_line(port) == b"21A" + b"   0.00" * 3 + b" 200.00   0.00   0.00   0.00 200.00   0.00\r\n"
+        port.write(b"P")
+        rec = Layout((2, 4, 1), False).decode(read_exactly(port, 47))
+        from armnet.rotations import matrix_from_euler_deg
+        err_p, _ = nearest_sample_error(track, 1, np.array(rec.values[2]) / 100, matrix_from_euler_deg(*rec.values[4]))
+        assert err_p < 1e-4  # centimetres after 'u'
+        port.write(b"Q1,x\r")
+        line = read_line(port)
+        assert b"EC -2" in line
