@@ -11,6 +11,7 @@ import pytest
 
 from armnet.fastrak.codec import Layout, StreamParser, parse_error, parse_status
 from armnet.poses import Poses, SensorTrack
+from armnet.rotations import matrix_from_euler_deg, matrix_from_quaternion
 from conftest_fastrak import (
     command, nearest_sample_error, open_port, read_exactly, read_line, running_emulator, small_track,
 )
@@ -101,7 +102,6 @@ def test_polled_default_records_are_47_bytes_in_station_order_and_match_the_moti
         assert [r.station for r in recs] == [1, 2, 3]
         for r in recs:
             pos = np.array(r.values[2]) * 0.0254
-            from armnet.rotations import matrix_from_euler_deg
             err_p, err_r = nearest_sample_error(track, r.station, pos, matrix_from_euler_deg(*r.values[4]))
             assert err_p < 0.0003 and err_r < 0.001
 
@@ -200,7 +200,6 @@ def test_vrpn_fastrak_driver_path(stylus):
         command(port, b"c")
     assert len(reports) == 40
     assert {r[0] for r in reports} == {1, 2}
-    from armnet.rotations import matrix_from_quaternion
     for station, pos, quat, button in reports:
         err_p, err_r = nearest_sample_error(track, station, np.array(pos) * 0.0254, matrix_from_quaternion(quat))
         assert err_p < 1e-5 and err_r < 1e-4
@@ -232,7 +231,6 @@ def test_vrui_polhemus_fastrak_path():
         command(port, b"c")
     # Vrui's sync: CR LF, '0', station, status; then 3+3 floats and (station 1) the 2 stylus bytes
     starts = [i + 2 for i in range(len(data) - 2) if data[i:i + 2] == b"\r\n" and data[i + 2:i + 3] == b"0"]
-    from armnet.rotations import matrix_from_euler_deg
     checked = 0
     for s in starts:
         rec = data[s:s + 31]
@@ -266,10 +264,10 @@ def test_vr_juggler_polled_binary_path():
             data = read_exactly(port, 2 * 33)
             for k, station in enumerate((1, 2)):
                 rec = data[33 * k:33 * (k + 1)]
-                assert rec[:3] == f"{station}".join(["0", " "]).encode() and rec[-2:] == b"\r\n"
+                assert rec[:3] == f"0{station} ".encode() and rec[-2:] == b"\r\n"
                 pos, quat = struct.unpack("<3f", rec[3:15]), struct.unpack("<4f", rec[15:31])
-                from armnet.rotations import matrix_from_quaternion
-                assert nearest_sample_error(track, station, np.array(pos) * 0.0254, matrix_from_quaternion(quat))[0] < 1e-5
+                err_p, _ = nearest_sample_error(track, station, np.array(pos) * 0.0254, matrix_from_quaternion(quat))
+                assert err_p < 1e-5
 
 
 def test_georgia_tech_daemon_path_with_lf_terminators():
@@ -288,7 +286,6 @@ def test_georgia_tech_daemon_path_with_lf_terminators():
             assert rest[0:1] == b"1" and rest[1:2] == b" " and rest[-1:] == b" "
             vals = struct.unpack("<7f", rest[2:30])
             pos_m = np.array(vals[:3]) / 100.0
-            from armnet.rotations import matrix_from_quaternion
             assert nearest_sample_error(track, 1, pos_m, matrix_from_quaternion(vals[3:]))[0] < 1e-5
             got += 1
         command(port, b"c")
@@ -421,7 +418,6 @@ def test_pylhemus_path_ascii_with_suspend_and_factory_reset():
         assert read_line(port) == b"21A" + b"   0.00" * 3 + b" 200.00   0.00   0.00   0.00 200.00   0.00\r\n"
         port.write(b"P")
         rec = Layout((2, 4, 1), False).decode(read_exactly(port, 47))
-        from armnet.rotations import matrix_from_euler_deg
         err_p, _ = nearest_sample_error(track, 1, np.array(rec.values[2]) / 100, matrix_from_euler_deg(*rec.values[4]))
         assert err_p < 1e-4  # centimetres after 'u'
         port.write(b"Q1,x\r")

@@ -16,7 +16,6 @@ from armnet.fastrak.motion_source import track_from_records
 from armnet.fastrak.sensor_poses import (
     metres_per_unit, poses_to_values, records_to_poses, track_to_record_values, track_to_records,
 )
-from armnet.poses import Poses
 from conftest_fastrak import running_emulator, small_track
 
 

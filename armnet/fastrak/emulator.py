@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from armnet.poses import SensorTrack
-
 from armnet.rotations import euler_deg_from_matrix, matrix_from_euler_deg, normalize, quaternion_from_matrix
 
 from .codec import DEFAULT_OUTPUT_LIST, SUPPORTED_ITEMS, Layout, encode_readback
