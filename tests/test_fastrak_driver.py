@@ -196,3 +196,33 @@ def test_unread_records_do_not_block_the_reader_thread():
         finally:
             reader.close()
     assert not os.path.exists(emu.path) or emu._master < 0
+
+
+def test_reader_switches_stations_and_keeps_the_devices_own_output_list():
+    track = small_track((1, 2, 3, 4))
+    with running_emulator(track) as emu:
+        reader = FastrakReader(emu.path, items=None, stations=(1, 3), **FAST)
+        try:
+            records = run_reader(reader, 3.0, until=lambda r: len(r) >= 30)
+            frame, setup = reader.latest_frame(), reader.setup
+        finally:
+            reader.close()
+    assert setup.stations == [1, 3] and setup.items == {1: (2, 4, 1), 3: (2, 4, 1)}
+    assert sorted(frame) == [1, 3] and {r.station for r in records} == {1, 3}
+    assert all(set(r.values) == {2, 4} for r in records)  # the default list: position and Euler angles
+    poses = records_to_poses(records, "inches")
+    for s in (1, 3):
+        assert nearest_sample_error(track, s, poses[s].pos[-1], poses[s].rot[-1])[0] < 3e-4
+
+
+def test_reader_waits_out_the_power_up_self_test():
+    with running_emulator(small_track((1,)), power_on_busy=True, busy_s=0.8) as emu:
+        reader = FastrakReader(emu.path, items=ITEMS, **FAST)
+        try:
+            time.sleep(0.5)
+            assert reader.latest_frame() is None and not reader.stats.connected
+            records = run_reader(reader, 4.0, until=lambda r: len(r) >= 20)
+            stats = reader.stats
+        finally:
+            reader.close()
+    assert len(records) >= 20 and stats.connected and "no 'S' record" in stats.last_error
