@@ -24,8 +24,11 @@ Decisions where the thesis is ambiguous (2.5.1, 4.2.3, 5.3.1), tested in tests/t
   wraps at +Z (the upper arm straight forward), which a reaching right arm crosses often: the cause of
   experiment 1's error peaks (5.3).
 * ``swivel`` v1 (ours, wrap-free): the elbow's swivel angle about the shoulder->hand axis, encoded (cos, sin).
-  Zero swivel is the direction of ``SWIVEL_REFERENCE`` (left, down, back: a shoulder->hand axis a right arm
-  never points along) projected onto the plane normal to the axis; positive is right-handed about the axis.
+  Zero swivel is "elbow straight down" for a typical right-arm axis ``SWIVEL_POLE`` (right, down, forward),
+  carried to every other axis by the minimal rotation from the pole; positive is right-handed about the axis.
+  A fixed reference vector would be singular along two axis directions, one of them always within reach; this
+  field is smooth everywhere except at ``-SWIVEL_POLE`` (left, up and back, behind the head), which a right hand
+  never reaches.
 """
 
 from __future__ import annotations
@@ -40,7 +43,9 @@ from armnet.ik import ik_circle
 from armnet.rotations import dot, euler_zyx_from_matrix, normalize
 
 TWO_PI = 2.0 * np.pi
-SWIVEL_REFERENCE = normalize(np.array([1.0, -1.0, -1.0]))
+SWIVEL_POLE = normalize(np.array([-0.2, -0.5, 0.85]))  # a typical right-arm shoulder->hand direction
+_DOWN = np.array([0.0, -1.0, 0.0])
+SWIVEL_POLE_REF = normalize(_DOWN - np.dot(_DOWN, SWIVEL_POLE) * SWIVEL_POLE)  # zero swivel at the pole
 
 
 # ---- pitch and yaw -------------------------------------------------------------------------------------------
@@ -89,9 +94,16 @@ def elbow_from_gathered_pitch_yaw(pitch, yaw, shoulder, upper_arm_m: float) -> n
 
 # ---- swivel ---------------------------------------------------------------------------------------------------
 
-def _swivel_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    r = SWIVEL_REFERENCE - dot(SWIVEL_REFERENCE, axis)[..., None] * axis
-    r = normalize(r)
+def swivel_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-swivel direction ``r`` and ``q = axis x r`` (swivel +90°) for unit shoulder->hand axes (N,3).
+
+    ``r`` is ``SWIVEL_POLE_REF`` carried from ``SWIVEL_POLE`` to ``axis`` by the minimal rotation (Rodrigues with
+    ``w = pole x axis``), then made exactly normal to the axis."""
+    w = np.cross(SWIVEL_POLE, axis)
+    c = dot(SWIVEL_POLE, axis)[..., None]
+    wr = np.cross(w, np.broadcast_to(SWIVEL_POLE_REF, w.shape))
+    r = SWIVEL_POLE_REF + wr + np.cross(w, wr) / np.maximum(1.0 + c, 1e-9)
+    r = normalize(r - dot(r, axis)[..., None] * axis)
     return r, np.cross(axis, r)
 
 
@@ -100,7 +112,7 @@ def swivel_from_elbow(shoulder, elbow, hand) -> np.ndarray:
     elbow = np.asarray(elbow, dtype=float)
     s = np.broadcast_to(np.asarray(shoulder, dtype=float), elbow.shape)
     axis = normalize(np.asarray(hand, dtype=float) - s)
-    r, q = _swivel_basis(axis)
+    r, q = swivel_basis(axis)
     e = elbow - s
     return np.arctan2(dot(e, q), dot(e, r))
 
@@ -108,7 +120,7 @@ def swivel_from_elbow(shoulder, elbow, hand) -> np.ndarray:
 def elbow_from_swivel(shoulder, hand, swivel, upper_arm_m: float, forearm_m: float) -> np.ndarray:
     """The exact two-bone solution: the elbow on the IK circle at ``swivel`` radians (hand clamped into reach)."""
     c = ik_circle(shoulder, hand, upper_arm_m, forearm_m)
-    r, q = _swivel_basis(c.axis)
+    r, q = swivel_basis(c.axis)
     swivel = np.asarray(swivel, dtype=float)[..., None]
     return c.center + c.radius[..., None] * (np.cos(swivel) * r + np.sin(swivel) * q)
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armnet.armspec import swivel_basis
 from armnet.body import Measurements
 from armnet.ik import ik_circle, mirror_points, mirror_rotations
 from armnet.poses import BodyMotion, Poses
@@ -185,24 +186,11 @@ WRIST_BEND_MAX = np.radians(50.0)  # combined flexion/deviation the hand may ben
 CYLINDER_TOP = GRIP_CENTER + np.array([-CYLINDER_HEIGHT_M / 2, 0.0, 0.0])  # the thumb side (-X) is the top
 
 
-SWIVEL_POLE = normalize(np.array([-0.2, -0.5, 0.85]))  # a typical right-arm shoulder->wrist direction
-_DOWN = np.array([0.0, -1.0, 0.0])
-SWIVEL_POLE_REF = normalize(_DOWN - np.dot(_DOWN, SWIVEL_POLE) * SWIVEL_POLE)
-
-
 def _swivel_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-swivel direction ``r`` and the outward direction ``q = r x axis`` for right-arm shoulder->wrist axes.
-
-    ``r`` is "elbow down" at ``SWIVEL_POLE``, carried to other axes by the minimal rotation from the pole, so the
-    field is smooth everywhere except at ``-SWIVEL_POLE`` (up, back and across the head: never reached). A fixed
-    reference vector would be singular at two directions, one of them always within reach.
-    """
-    w = np.cross(SWIVEL_POLE, axis)
-    c = np.sum(SWIVEL_POLE * axis, axis=-1, keepdims=True)
-    wr = np.cross(w, np.broadcast_to(SWIVEL_POLE_REF, w.shape))
-    r = SWIVEL_POLE_REF + wr + np.cross(w, wr) / np.maximum(1.0 + c, 1e-9)
-    r = normalize(r - np.sum(r * axis, axis=-1, keepdims=True) * axis)
-    return r, np.cross(r, axis)
+    """Zero-swivel direction ``r`` ("elbow down", the ``swivel`` arm specification's) and the outward direction
+    ``q`` for right-arm shoulder->wrist axes: this model's swivel ``alpha`` is the specification's, negated."""
+    r, q = swivel_basis(axis)
+    return r, -q
 
 
 def swivel_alpha(hand_rel_shoulder: np.ndarray, psi: np.ndarray, style: Style, L: float) -> np.ndarray:

@@ -306,3 +306,22 @@ def test_bad_measurements_and_specs_are_refused():
     assert again.stations == cal.stations and again.measurements == cal.measurements
     with pytest.raises(ValueError):
         Calibration.from_dict({"stations": {}})
+
+
+def test_swivel_reference_is_smooth_wherever_a_right_hand_reaches():
+    """The zero-swivel direction field has no blind spot in reach: neighbouring shoulder->hand axes get
+    neighbouring references, including straight up, down, forward, sideways and across the body."""
+    rng = np.random.default_rng(7)
+    axes = normalize(rng.normal(size=(20000, 3)))
+    axes = axes[axes @ armspec.SWIVEL_POLE > -0.9]  # all but a 25° cap behind the head, across to the left
+    axes = np.vstack([axes, [[0, 1, 0], [0, -1, 0], [0, 0, 1], [-1, 0, 0], [1, 0, 0], [-1, 1, 1]]])
+    nudged = normalize(axes + rng.normal(scale=1e-4, size=axes.shape))
+    r, q = armspec.swivel_basis(axes)
+    r2, _ = armspec.swivel_basis(nudged)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", r, axes), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(r, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.cross(axes, r), q, atol=1e-12)
+    assert np.linalg.norm(r - r2, axis=1).max() < 0.05
+    # at the pole, zero swivel is the elbow straight down
+    r0, _ = armspec.swivel_basis(armspec.SWIVEL_POLE[None])
+    assert r0[0] @ [0, -1, 0] > 0.8
