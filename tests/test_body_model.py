@@ -314,7 +314,7 @@ def test_swivel_reference_is_smooth_wherever_a_right_hand_reaches():
     rng = np.random.default_rng(7)
     axes = normalize(rng.normal(size=(20000, 3)))
     axes = axes[axes @ armspec.SWIVEL_POLE > -0.9]  # all but a 25° cap behind the head, across to the left
-    axes = np.vstack([axes, [[0, 1, 0], [0, -1, 0], [0, 0, 1], [-1, 0, 0], [1, 0, 0], [-1, 1, 1]]])
+    axes = normalize(np.vstack([axes, [[0, 1, 0], [0, -1, 0], [0, 0, 1], [-1, 0, 0], [1, 0, 0], [-1, 1, 1]]]))
     nudged = normalize(axes + rng.normal(scale=1e-4, size=axes.shape))
     r, q = armspec.swivel_basis(axes)
     r2, _ = armspec.swivel_basis(nudged)
