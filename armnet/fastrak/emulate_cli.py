@@ -24,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                                      + ", ".join(FAULT_KINDS))
     parser.add_argument("--baud", type=int, default=115200, help="line rate that limits throughput (default 115200)")
     parser.add_argument("--busy-s", type=float, default=10.0, help="^Y self-test time in seconds (default 10)")
+    parser.add_argument("--power-on", action="store_true",
+                        help="start in the power-up self-test (silent for --busy-s seconds)")
     parser.add_argument("--link", help="keep this symlink pointing at the pty (survives a replug; default: a "
                                        "temporary one, printed on stderr)")
     parser.add_argument("--seconds", type=float, help="stop after this many seconds")
@@ -40,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
     if missing:
         raise ValueError(f"the motion has no station(s) {missing}")
     emu = Emulator(track, connected=range(1, args.stations + 1), baud=args.baud, busy_s=args.busy_s,
-                   faults=parse_faults(args.faults), link=args.link, seed=args.seed)
+                   faults=parse_faults(args.faults), link=args.link, seed=args.seed,
+                   power_on_busy=args.power_on)
     emu.factory.binary = emu.saved.binary = emu.cfg.binary = args.format == "binary"
     emu.factory.centimetres = emu.saved.centimetres = emu.cfg.centimetres = args.units == "cm"
     signal.signal(signal.SIGTERM, _stop_on_sigterm)  # so a terminated emulator still cleans up its link

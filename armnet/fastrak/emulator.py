@@ -22,14 +22,17 @@ import tempfile
 import threading
 import time
 import tty
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from armnet.poses import SensorTrack
-from armnet.rotations import euler_deg_from_matrix, matrix_from_euler_deg, normalize, quaternion_from_matrix
+from armnet.rotations import euler_deg_from_matrix, matrix_from_euler_deg, quaternion_from_matrix
 
-from .codec import DEFAULT_OUTPUT_LIST, SUPPORTED_ITEMS, Layout, encode_readback
+from .codec import SUPPORTED_ITEMS, Layout, encode_readback
+from .device_config import (
+    FILTER_MACROS, VERSION, CommandError, DeviceConfig, StationConfig, alignment_matrix, merge, parse_numbers,
+)
 from .faults import Fault
 from .sensor_poses import track_to_record_values
 
@@ -39,49 +42,6 @@ CONTROL_COMMANDS = {0x0B: "save", 0x11: "resume", 0x13: "suspend", 0x19: "reinit
 BUFFERED_COMMANDS = frozenset(b"ABbeGHIlNOoQRrTVvXxy")
 MAX_COMMAND_LEN = 254
 OUT_BUFFER_CAP = 8192  # bytes waiting for the host; beyond this new records are lost, as on a real line
-VERSION = "1.1.7"
-SYSTEM_ID = " Polhemus Fastrak 3"  # real unit's X string (protocol notes 2.2)
-FILTER_MACROS = {2: (1.0, 1.0, 1.0, 1.0), 3: (0.2, 0.2, 0.8, 0.95), 4: (0.2, 0.2, 0.8, 0.95),
-                 5: (0.05, 0.05, 0.8, 0.95)}  # [U] only "none" and "medium" values are documented
-
-
-@dataclass
-class StationConfig:
-    active: bool = True
-    items: tuple[int, ...] = DEFAULT_OUTPUT_LIST
-    hemisphere: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    hemisphere_tracking: bool = False
-    # lengths are kept in inches and shown in the current units
-    alignment: tuple[float, ...] = (0.0, 0.0, 0.0, 78.74, 0.0, 0.0, 0.0, 78.74, 0.0)  # origin, +X point, +Y point
-    boresight_ref: tuple[float, float, float] = (0.0, 0.0, 0.0)  # G: az, el, roll degrees
-    boresight: tuple[float, ...] | None = None  # B: the attitude matrix (row-major) at the time of B
-    increment: float = 0.0
-    tip_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    angular_envelope: tuple[float, ...] = (180.0, 90.0, 180.0, -180.0, -90.0, -180.0)
-    position_envelope: tuple[float, ...] = (78.74, 78.74, 78.74, -78.74, -78.74, -78.74)
-    mounting: tuple[float, float, float] = (0.0, 0.0, 0.0)  # r: az, el, roll degrees
-
-    def modified(self) -> bool:
-        """Whether any frame modifier (r, A, N, B) changes the reported pose."""
-        return (self.mounting != (0.0, 0.0, 0.0) or self.alignment != StationConfig.alignment
-                or self.tip_offset != (0.0, 0.0, 0.0) or self.boresight is not None)
-
-
-@dataclass
-class DeviceConfig:
-    """What ``^K`` saves and ``^Y`` restores; ``W`` resets it to these factory values."""
-
-    stations: dict[int, StationConfig] = field(default_factory=lambda: {s: StationConfig() for s in range(1, 5)})
-    binary: bool = False
-    centimetres: bool = False
-    compensation: bool = False
-    sync_mode: int = 0
-    attitude_filter: tuple[float, ...] = (0.2, 0.2, 0.8, 0.95)
-    position_filter: tuple[float, ...] = (0.2, 0.2, 0.8, 0.95)
-    system_id: str = SYSTEM_ID
-    button_mode: int = 1
-
-
 @dataclass
 class EmulatorStats:
     cycles: int = 0
@@ -91,44 +51,6 @@ class EmulatorStats:
     commands: int = 0
     errors: int = 0
     reconnects: int = 0
-
-
-class CommandError(Exception):
-    def __init__(self, code: int, field_no: int = 0) -> None:
-        super().__init__(code)
-        self.code, self.field_no = code, field_no
-
-
-def _numbers(fields: list[str], count: int) -> list[float | None]:
-    """Up to ``count`` float fields; ``None`` for omitted ones (keep the current value)."""
-    out: list[float | None] = []
-    for i in range(count):
-        f = fields[i].replace(" ", "") if i < len(fields) else ""
-        if f == "":
-            out.append(None)
-            continue
-        try:
-            out.append(float(f))
-        except ValueError:
-            raise CommandError(-2, i + 1) from None
-    if len(fields) > count:
-        raise CommandError(-3, count + 1)
-    return out
-
-
-def _alignment_matrix(alignment: tuple[float, ...]) -> np.ndarray:
-    """Columns: the alignment frame's axes in the transmitter frame, from its origin, a point on +X and a point
-    near +Y (``A`` command, manual p.37)."""
-    o, px, py = (np.asarray(alignment[k:k + 3], float) for k in (0, 3, 6))
-    x = normalize(px - o)
-    y = normalize((py - o) - np.dot(py - o, x) * x)
-    if not np.any(x) or not np.any(y):
-        raise CommandError(-3, 1)
-    return np.stack([x, y, np.cross(x, y)], axis=1)
-
-
-def _merge(current: tuple[float, ...], new: list[float | None]) -> tuple[float, ...]:
-    return tuple(c if n is None else n for c, n in zip(current, new))
 
 
 class Emulator:
@@ -415,7 +337,7 @@ class Emulator:
         if not sc.hemisphere_tracking and float(pos @ np.asarray(sc.hemisphere)) < 0:
             pos = -pos  # the device cannot tell hemispheres apart (manual p.51): it reports the mirror image
         if sc.alignment != StationConfig.alignment:
-            a = _alignment_matrix(sc.alignment)
+            a = alignment_matrix(sc.alignment)
             pos, rot = a.T @ (pos - np.asarray(sc.alignment[:3])), a.T @ rot
         if sc.boresight is not None:
             rot = matrix_from_euler_deg(*sc.boresight_ref) @ np.asarray(sc.boresight).reshape(3, 3).T @ rot
@@ -600,7 +522,7 @@ class Emulator:
             if query:
                 readback(f3, sc.hemisphere)
                 return
-            h = _merge(sc.hemisphere, _numbers(args, 3))
+            h = merge(sc.hemisphere, parse_numbers(args, 3))
             if h == (0.0, 0.0, 0.0):
                 sc.hemisphere_tracking = True
             else:
@@ -609,40 +531,40 @@ class Emulator:
             if query:
                 readback(f2, self._shown(sc.alignment))
             else:
-                aligned = _merge(sc.alignment, self._lengths(_numbers(args, 9)))
-                _alignment_matrix(aligned)  # refuses a degenerate frame
+                aligned = merge(sc.alignment, self._lengths(parse_numbers(args, 9)))
+                alignment_matrix(aligned)  # refuses a degenerate frame
                 sc.alignment = aligned
         elif letter == "G":
             if query:
                 readback(f2, sc.boresight_ref)
             else:
-                sc.boresight_ref = _merge(sc.boresight_ref, _numbers(args, 3))
+                sc.boresight_ref = merge(sc.boresight_ref, parse_numbers(args, 3))
         elif letter == "I":
             if query:
                 readback(f2, self._shown((sc.increment,)))
             else:
-                sc.increment = _merge((sc.increment,), self._lengths(_numbers(args, 1)))[0]
+                sc.increment = merge((sc.increment,), self._lengths(parse_numbers(args, 1)))[0]
                 self._last_output.pop(st, None)
         elif letter == "N":
             if query:
                 readback(f3, self._shown(sc.tip_offset))
             else:
-                sc.tip_offset = _merge(sc.tip_offset, self._lengths(_numbers(args, 3)))
+                sc.tip_offset = merge(sc.tip_offset, self._lengths(parse_numbers(args, 3)))
         elif letter == "Q":
             if query:
                 readback("%8.3f ", sc.angular_envelope)
             else:
-                sc.angular_envelope = _merge(sc.angular_envelope, _numbers(args, 6))
+                sc.angular_envelope = merge(sc.angular_envelope, parse_numbers(args, 6))
         elif letter == "V":
             if query:
                 readback("%8.3f", self._shown(sc.position_envelope))
             else:
-                sc.position_envelope = _merge(sc.position_envelope, self._lengths(_numbers(args, 6)))
+                sc.position_envelope = merge(sc.position_envelope, self._lengths(parse_numbers(args, 6)))
         elif letter == "r":
             if query:
                 readback("%8.3f", sc.mounting)
             else:
-                sc.mounting = _merge(sc.mounting, _numbers(args, 3))
+                sc.mounting = merge(sc.mounting, parse_numbers(args, 3))
         elif letter == "B":
             if st in self._present:  # the current attitude (after r, A) becomes the G angles from now on
                 sc.boresight = None
@@ -653,7 +575,7 @@ class Emulator:
         elif letter == "R":
             sc.alignment = StationConfig().alignment
         elif letter == "e":
-            mode = _numbers(args, 1)[0]
+            mode = parse_numbers(args, 1)[0]
             if mode not in (0.0, 1.0):
                 raise CommandError(-3, 1)
             self.cfg.button_mode = int(mode)
@@ -665,12 +587,12 @@ class Emulator:
             if not rest:
                 self._send(encode_readback(letter, None, "".join(" %6.3f" % x for x in getattr(cfg, attr))))
             elif "," not in rest:
-                macro = _numbers([rest], 1)[0]
+                macro = parse_numbers([rest], 1)[0]
                 if macro not in FILTER_MACROS:
                     raise CommandError(-3, 1)
                 cfg.attitude_filter = cfg.position_filter = FILTER_MACROS[int(macro)]  # a macro sets both
             else:
-                setattr(cfg, attr, _merge(getattr(cfg, attr), _numbers(fields, 4)))
+                setattr(cfg, attr, merge(getattr(cfg, attr), parse_numbers(fields, 4)))
         elif letter == "X":
             if rest:
                 cfg.system_id = rest[:32]
