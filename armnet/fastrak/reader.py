@@ -25,7 +25,12 @@ import serial
 from .client import DEFAULT_ITEMS, RESET_WAIT_S, DeviceSetup, FastrakClient, FastrakError
 from .codec import Record
 
+RESET_STEPS = ("c and a flush", "a lone CR, c and a flush", "^Y and its self-test wait")  # by escalation level
 MAX_QUEUED_RECORDS = 1_000_000  # about 2.3 h at 120 records/s; older records are dropped (and counted) beyond
+
+
+class PortUnavailable(OSError):
+    """The port could not be opened (missing, unplugged adapter, in use): no device was reached."""
 
 
 @dataclass(frozen=True)
@@ -141,6 +146,7 @@ class FastrakReader:
         first = True
         while not self._stop.is_set():
             client = None
+            frames_before = self._frames
             try:
                 client = self._connect(level)
                 if not first:
@@ -150,8 +156,12 @@ class FastrakReader:
                 got_frame = self._stream(client)
                 level = 0 if got_frame else min(level + 1, 2)
             except (serial.SerialException, OSError, FastrakError, ValueError) as exc:
-                self._error(f"{type(exc).__name__}: {exc}")
-                level = min(level + 1, 2)
+                stage = "connecting to" if client is None else "link lost on"
+                if self._frames > frames_before:
+                    level = 0  # it worked until now: start gently
+                elif not isinstance(exc, PortUnavailable):
+                    level = min(level + 1, 2)  # the device answered badly or not at all: reset harder
+                self._error(f"{stage} {self.port}: {exc} (retrying with {RESET_STEPS[level]})")
                 self._stop.wait(self.retry_delay_s)
             finally:
                 with self._lock:
@@ -160,7 +170,10 @@ class FastrakReader:
                     client.close()
 
     def _connect(self, level: int) -> FastrakClient:
-        client = FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s, stop=self._stop)
+        try:
+            client = FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s, stop=self._stop)
+        except (serial.SerialException, OSError) as exc:
+            raise PortUnavailable(str(exc)) from None
         try:
             if level >= 1:
                 client.break_query()
@@ -217,6 +230,8 @@ class FastrakReader:
                 self._damaged += counts.damaged + counts.skipped_bytes - seen[0] - seen[1]
             seen = (counts.damaged, counts.skipped_bytes)
             if time.monotonic() - last_frame_at > self.watchdog_s:
-                self._error(f"no complete frame for {self.watchdog_s:.1f} s; reconnecting")
+                missing = sorted(set(stations) - {r.station for r in frame.values()}) if frame else list(stations)
+                self._error(f"no complete frame from {self.port} for {self.watchdog_s:.1f} s (no records from "
+                            f"station(s) {missing}); reconnecting")
                 return got_frame
         return got_frame
