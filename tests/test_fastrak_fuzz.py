@@ -3,7 +3,10 @@ and every record it emits is one the stream really contained."""
 
 from __future__ import annotations
 
+import os
 import random
+
+import pytest
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -154,3 +157,26 @@ def test_arbitrary_bytes_never_raise_and_never_make_records(data, cfg):
     for rec in out:  # anything emitted must literally be in the bytes
         if isinstance(rec, Record):
             assert layout.encode(rec.station, rec.status, rec.values) in data
+
+
+def test_mutated_windows_of_the_real_capture():
+    """Real device bytes, cut at random places and damaged further: still only records the bytes hold."""
+    path = os.environ.get("ARMNET_FASTRAK_CAPTURE")
+    if not path or not os.path.exists(path):
+        pytest.skip("ARMNET_FASTRAK_CAPTURE not set (path of the real FASTRAK ASCII capture)")
+    data = open(path, "rb").read()
+    items = (0, 2, 0, 0, 11, 1)
+    layout = cached_layout(items, False)
+    rng = random.Random(3)
+    emitted = 0
+    for _ in range(3000):
+        start = rng.randrange(len(data) - 600)
+        stream = mutate(rng, data[start:start + rng.randrange(50, 600)])
+        out = parse(StreamParser(False, {s: items for s in range(1, 5)}, readback_kinds="E"), stream, rng)
+        cursor = 0
+        for rec in out:
+            at = stream.find(layout.encode(rec.station, rec.status, rec.values), cursor)
+            assert at >= 0, (stream, rec)
+            cursor = at + layout.length
+        emitted += len(out)
+    assert emitted > 5000  # most of each window is intact and comes through
