@@ -78,9 +78,9 @@ def test_block_split_is_disjoint_and_about_the_share():
     n = ds.n
     assert 0.03 * n < sum(len(a) for a in test) < 0.25 * n
     assert sum(len(a) for a in train) + sum(len(a) for a in val) + sum(len(a) for a in test) == n
-    # whole one-second blocks: no block is on both sides
-    for a_rest, a_test in zip(rest, test):
-        assert not set(np.floor(a_rest.t).astype(int)) & set(np.floor(a_test.t).astype(int))
+    # whole one-second blocks: no block of a take is on both sides
+    blocks = lambda arms: {(a.labels["take"], int(b)) for a in arms for b in np.floor(a.t)}  # noqa: E731
+    assert not blocks(rest) & blocks(test) and not blocks(train) & blocks(val)
 
 
 def test_check_disjoint_finds_a_shared_pattern():

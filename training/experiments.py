@@ -402,16 +402,18 @@ def compose(coll: Collection, users, tasks, runs, session, rng: np.random.Genera
 
 def split_blocks(arms: list[Arm], share: float, rng: np.random.Generator, block_s: float = 1.0
                  ) -> tuple[list[Arm], list[Arm]]:
-    """``(rest, held)``: about ``share`` of every arm's one-second blocks held out (at least one block of an arm
-    with two or more), the rest kept; frames keep their times, so blocks stay consistent on a second split."""
+    """``(rest, held)``: ``share`` of all the set's one-second blocks (each block one arm's frames within one second,
+    at least one block) drawn at random and held out, the rest kept. Frames keep their times, so a second split of
+    ``rest`` uses the same blocks (thesis 5.2: 10% testing, then 10% of the rest for validation)."""
+    blocks = [np.floor(a.t / block_s).astype(np.int64) for a in arms]
+    pool = [(i, b) for i, blk in enumerate(blocks) for b in np.unique(blk)]
+    if not pool:
+        return list(arms), []
+    k = min(max(int(round(share * len(pool))), 1), len(pool) - 1) if len(pool) > 1 else 0
+    chosen = {pool[j] for j in rng.choice(len(pool), size=k, replace=False)}
     rest, held = [], []
-    for a in arms:
-        block = np.floor(a.t / block_s).astype(np.int64)
-        blocks = np.unique(block)
-        pick = blocks[rng.random(len(blocks)) < share]
-        if len(pick) == 0 and len(blocks) >= 2:
-            pick = rng.choice(blocks, 1)
-        is_held = np.isin(block, pick)
+    for i, (a, blk) in enumerate(zip(arms, blocks)):
+        is_held = np.isin(blk, [b for (j, b) in chosen if j == i])
         if (~is_held).sum() > 1:
             rest.append(a.subset(~is_held))
         if is_held.sum() > 1:
@@ -453,6 +455,7 @@ class Options:
     example_user: str | None = None
     example_new_user: str | None = None
     seed: int = 0
+    threads: int | None = 1
     progress: bool = True
     plots: bool = True
 
@@ -502,6 +505,30 @@ class TorchPredictor:
         return np.asarray(self.spec.decode(y, hand_pos, measurements), float)
 
 
+class torch_threads:
+    """Context: torch uses ``n`` threads, even where ``training.train.set_seed`` asks for 2.
+
+    The thesis networks are tiny (at most 6x32x2, batches of 16): on a busy 2-core machine two intra-op threads
+    make each step ~40x slower than one (measured 118 ms vs 3 ms per step), so the runner trains with one thread
+    by default. (Asked of training/train.py: a ``threads`` setting in ``TrainConfig``; until then this wrapper.)"""
+
+    def __init__(self, n: int | None):
+        self.n = n
+
+    def __enter__(self):
+        if self.n:
+            self._orig = torch.set_num_threads
+            self._orig(self.n)
+            n = self.n
+            torch.set_num_threads = lambda k, _o=self._orig: _o(min(int(k), n))  # noqa: E731
+        return self
+
+    def __exit__(self, *exc):
+        if self.n:
+            torch.set_num_threads = self._orig
+        return False
+
+
 class Runner:
     """Runs the experiments on one collection, collecting results, tables and plots under ``out``."""
 
@@ -531,8 +558,9 @@ class Runner:
         check_disjoint(training=train, validation=val, **({"testing": test} if test else {}))
         kind = self.kind(hidden, spec)
         seed = self.opts.seed + _seed(key) % 10_000
-        net, hist, summary = pipeline.train_kind(kind, train, val_arms=val, seed=seed, desc=key[:40],
-                                                 progress=self.opts.progress)
+        with torch_threads(self.opts.threads):
+            net, hist, summary = pipeline.train_kind(kind, train, val_arms=val, seed=seed, desc=key[:40],
+                                                     progress=self.opts.progress)
         t = Trained(key, shape_name(hidden), tuple(spec), train_set.name, net, kind, hist, summary)
         self.trained[key] = t
         if self.bar is not None:
@@ -917,6 +945,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--users", default=None, help="procedural original users (default ABCDEF)")
     p.add_argument("--new-users", default=None, help="procedural new users (default GHIJKLMN)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="torch threads while training (0: leave as is)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--no-progress", action="store_true")
 
@@ -934,6 +963,7 @@ def options_from_args(args) -> Options:
             kw[name] = g(name)
     kw["experiments"] = tuple(int(x) for x in str(g("experiments", "1,2,3")).split(",") if x.strip())
     kw["seed"] = int(g("seed", 0) or 0)
+    kw["threads"] = g("threads", 1) or None
     kw["progress"] = not g("no_progress", False)
     kw["plots"] = not g("no_plots", False)
     return Options.quick(**kw) if g("quick", False) else Options(**kw)
@@ -946,7 +976,6 @@ def main(args=None) -> dict:
         p = argparse.ArgumentParser(prog="python -m training.experiments", description=__doc__.splitlines()[0])
         add_arguments(p)
         args = p.parse_args(args)
-    torch.set_num_threads(2)
     g = lambda name, default=None: getattr(args, name, default)  # noqa: E731
     out = Path(g("out") or "out/experiments")
     progress = not g("no_progress", False)
