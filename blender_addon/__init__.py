@@ -18,19 +18,29 @@ def _on_load_pre(*_args):
     session.shutdown("Live session ended: a file is being loaded")
 
 
+@persistent
+def _on_undo_redo(*_args):
+    session.rebind_after_undo()
+
+
+_HANDLERS = (("load_pre", _on_load_pre), ("undo_post", _on_undo_redo), ("redo_post", _on_undo_redo))
 _modules = (props, ops, panels)
 
 
 def register():
     for m in _modules:
         m.register()
-    if _on_load_pre not in bpy.app.handlers.load_pre:
-        bpy.app.handlers.load_pre.append(_on_load_pre)
+    for name, fn in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
+        if fn not in handlers:
+            handlers.append(fn)
 
 
 def unregister():
     session.shutdown("Live session ended: ArmNet disabled")
-    if _on_load_pre in bpy.app.handlers.load_pre:
-        bpy.app.handlers.load_pre.remove(_on_load_pre)
+    for name, fn in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
+        if fn in handlers:
+            handlers.remove(fn)
     for m in reversed(_modules):
         m.unregister()

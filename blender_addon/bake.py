@@ -92,7 +92,8 @@ def write_action(context, arm_obj, bones: list[str], quats: np.ndarray, root: st
     wm = context.window_manager
     quats = continuous_quaternions(quats, axis=0)
     action = bpy.data.actions.new(name)
-    action.id_root = 'OBJECT'
+    if not compat.LAYERED_ACTIONS:  # slots carry the ID type from 4.4; Action.id_root is gone in 5.0
+        action.id_root = 'OBJECT'
     slot = compat.assign_action(arm_obj, action)
     bag = compat.channelbag(action, slot)
     n = len(frames)

@@ -61,6 +61,8 @@ class Live:
     armature: object
     camera: object | None
     anchor: Poses | None = None
+    armature_name: str = ""
+    camera_name: str = ""
     frames_applied: int = 0
     tick_ms: list = field(default_factory=list)
     last: dict = field(default_factory=dict)   # the newest solve: parts, arms, rig pose (for tests, demo, bake)
@@ -396,7 +398,8 @@ def start_live(context) -> Live:
     except RigError as exc:
         raise SessionError(str(exc)) from None
     camera = s.head_camera if (s.drive_camera and s.head_camera is not None) else None
-    STATE.live = Live(predictor, label, solver, writer, arm, camera, anchor=ensure_anchor(dev))
+    STATE.live = Live(predictor, label, solver, writer, arm, camera, anchor=ensure_anchor(dev),
+                      armature_name=arm.name, camera_name=camera.name if camera is not None else "")
     s.live_running = True
     notify("INFO", f"Live on {arm.name} with {label}")
     ensure_timer()
@@ -585,12 +588,13 @@ def solve_frame(dev: Device, live: Live, frame) -> dict:
     if live.anchor is None:
         live.anchor = dev.anchor = dev.anchor or stage_anchor(parts["torso"])
     tf = torso_frame(parts)
-    t = np.array([next(iter(frame.values())).arrival_s])
+    t = np.array([frame[max(frame)].arrival_s])  # the frame is complete when its last record arrived
     arms = solve_arms(tf, cal.measurements, live.predictor, t=t if np.all(np.isfinite(t)) else None)
     torso = to_stage(live.anchor, parts["torso"])
     head = to_stage(live.anchor, parts["head"]) if "head" in parts else None
     rp = live.solver.solve(torso, head, arms)
-    return {"parts": parts, "torso_frame": tf, "arms": arms, "rig": rp, "torso_stage": torso, "head_stage": head}
+    return {"parts": parts, "torso_frame": tf, "arms": arms, "rig": rp, "torso_stage": torso, "head_stage": head,
+            "t": float(t[0])}
 
 
 def _apply_frame(context, dev: Device, live: Live, frame) -> None:
@@ -635,6 +639,26 @@ def ensure_timer() -> None:
     if not bpy.app.timers.is_registered(_timer_fn):
         bpy.app.timers.register(_timer_fn, first_interval=TIMER_INTERVAL_S, persistent=True)
     STATE.timer_running = True
+
+
+def rebind_after_undo() -> None:
+    """Undo/redo replace Blender's data: find the live armature and camera again by name (or stop live)."""
+    live = STATE.live
+    if live is None:
+        return
+    try:
+        name = live.armature_name
+        arm = bpy.data.objects.get(name)
+        if arm is None or arm.type != 'ARMATURE':
+            stop_live(f"!Live stopped: armature {name} is gone")
+            return
+        live.armature = arm
+        live.writer = rigmod.PoseWriter(arm, [live.solver.geometry.names[b] for b in live.solver.driven_bones],
+                                        live.solver.mapping["root"])
+        if live.camera_name:
+            live.camera = bpy.data.objects.get(live.camera_name)
+    except Exception as exc:
+        stop_live(f"!Live stopped after undo: {exc}")
 
 
 def shutdown(reason: str = "") -> None:

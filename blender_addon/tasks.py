@@ -112,6 +112,7 @@ def build_scene(context, task: str, measurements, solver, arm_obj) -> dict:
         ob["armnet_radius"] = rr
         coll.objects.link(ob)
         made.append(ob)
+    context.view_layer.update()  # matrix_world of the new objects
     return {"task": task, "objects": len(made), "scene": data}
 
 

@@ -21,14 +21,15 @@ except ImportError as exc:  # the dev venv: these tests belong to the bpy venvs
 
 import numpy as np
 
+# Install before any test module imports armnet, so every import of armnet is the extension's bundled wheel.
+_ADDON = ext.install(ext.extension_zip())
+
 MIXAMO = ("Hips", "Spine", "Spine1", "Spine2", "Neck", "Head")
 
 
 @pytest.fixture(scope="session")
 def addon():
-    zip_path = ext.extension_zip()
-    mod = ext.install(zip_path)
-    yield mod
+    yield _ADDON
     try:
         ext.submodule("session").shutdown()
     except Exception:

@@ -26,7 +26,8 @@ def _registered() -> dict:
         "scene_prop": "armnet" in bpy.types.Scene.bl_rna.properties,
         "operators": [o for o in OPERATORS if hasattr(bpy.types, f"ARMNET_OT_{o}")],
         "panels": [p for p in PANELS if hasattr(bpy.types, f"ARMNET_PT_{p}")],
-        "handlers": [h for h in bpy.app.handlers.load_pre if getattr(h, "__module__", "").startswith(ext.MODULE)],
+        "handlers": [h for name in ("load_pre", "undo_post", "redo_post") for h in getattr(bpy.app.handlers, name)
+                     if getattr(h, "__module__", "").startswith(ext.MODULE)],
         "threads": [t.name for t in threading.enumerate() if t.name.startswith(("fastrak", "take-flush"))],
     }
 
@@ -80,7 +81,7 @@ def test_register_unregister_twice_leaves_nothing_behind(addon, sess):
     full = _registered()
     assert full["addon"] and full["scene_prop"]
     assert full["operators"] == list(OPERATORS) and full["panels"] == list(PANELS)
-    assert len(full["handlers"]) == 1
+    assert len(full["handlers"]) == 3
     for _ in range(2):
         # a running device and its threads must go with the add-on
         bpy.context.preferences.addons[ext.MODULE].preferences.serial_port = "EMULATOR"
@@ -94,4 +95,4 @@ def test_register_unregister_twice_leaves_nothing_behind(addon, sess):
         ext.enable()
         again = _registered()
         assert again["addon"] and again["scene_prop"] and again["operators"] == list(OPERATORS)
-        assert again["panels"] == list(PANELS) and len(again["handlers"]) == 1
+        assert again["panels"] == list(PANELS) and len(again["handlers"]) == 3

@@ -1,0 +1,196 @@
+"""Recording a take during the random task (spheres vanish on contact), baking it into an action whose keys
+equal the live poses, undo, and Blender's own BVH/FBX exporters on the result."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+from conftest import metarig, mixamo_rig, world
+
+from armnet.body import THESIS_USERS
+from armnet.takes import open_take
+
+
+def _run_live(sess, seconds: float):
+    """Tick like the timer for ``seconds``; returns [(t, quats, root_loc)] of every applied frame."""
+    seen = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and sess.STATE.device is not None:
+        if sess.live_tick(bpy.context):
+            live = sess.STATE.live
+            seen.append((live.last["t"], live.last["rig"].quats[0].copy(), live.last["rig"].root_location[0].copy(),
+                         live.last["rig"].bones))
+        time.sleep(0.003)
+    return seen
+
+
+def _keyed_quat(action_fcurves, bone, frame):
+    q = []
+    for i in range(4):
+        fc = action_fcurves[(f'pose.bones["{bone}"].rotation_quaternion', i)]
+        q.append(fc.evaluate(frame))
+    return np.array(q)
+
+
+@pytest.fixture
+def recorded(scene, sess):
+    """A Mixamo-named rig at the user's proportions, live with the rand task scene, recorded for 8 s."""
+    from conftest import ext
+
+    compat = ext.submodule("compat")
+    rig = mixamo_rig(THESIS_USERS["B"])
+    s = scene.armnet
+    s.armature = rig
+    s.take_user, s.take_task, s.emulator_task = "B", "rand", "rand"
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    assert bpy.ops.armnet.connect() == {'FINISHED'}
+    assert bpy.ops.armnet.build_task() == {'FINISHED'}
+    spheres = [o for o in bpy.data.collections["ArmNet Task"].objects if o.get("armnet_kind") == "sphere"]
+    assert len(spheres) > 20
+    assert bpy.ops.armnet.live_start() == {'FINISHED'}
+    assert bpy.ops.armnet.record_start() == {'FINISHED'}
+    take_path = sess.STATE.recording.path
+    emu = sess.STATE.device.emulator
+    t_start = emu.elapsed_s
+    live = _run_live(sess, 8.0)
+    t_end = emu.elapsed_s
+    records_seen = sess.STATE.device.reader.stats.records
+    assert bpy.ops.armnet.record_stop() == {'FINISHED'}
+    return {"rig": rig, "take": take_path, "live": live, "spheres": spheres, "records_seen": records_seen,
+            "compat": compat, "window": (t_start, t_end), "motion_events": sess.STATE.device.capture.motion.meta["events"]}
+
+
+def test_take_records_everything_and_spheres_vanish(recorded, sess):
+    take = open_take(recorded["take"])
+    assert take.complete and take.name == "B-rand-1"
+    assert take.labels.task == "rand" and take.stations == {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
+    assert len(take) > 100  # 8 s at 120 records/s minus start-up
+    stations = take.rows["station"]
+    assert set(np.unique(stations)) == {1, 2, 3, 4}
+    assert np.all(np.diff(take.rows["seq"]) == 1)
+    hidden = [o for o in recorded["spheres"] if o.hide_viewport]
+    events = json.loads(Path(str(recorded["take"]) + ".events.json").read_text())
+    assert hidden, "no sphere vanished in 8 s of the random task"
+    assert {e["object"] for e in events if e["kind"] == "vanish"} == {o.name for o in hidden}
+    assert all(o.hide_render for o in hidden)
+    # the emulated motion's own contacts while live ran (emulator clock, 0.3 s margins) are seen on the rig
+    t0, t1 = recorded["window"]
+    expected = {f"ArmNet Sphere {e['object']:03d}" for e in recorded["motion_events"]
+                if e["kind"] == "vanish" and t0 + 0.3 <= e["t"] <= t1 - 0.3}
+    assert expected, "the emulated motion touched no sphere in the window"
+    assert len(expected & {o.name for o in hidden}) >= 0.8 * len(expected), (expected, [o.name for o in hidden])
+
+
+def test_bake_keys_equal_live_poses_and_undo(recorded, sess, scene):
+    rig, compat = recorded["rig"], recorded["compat"]
+    scene.armnet.bake_take = str(recorded["take"])
+    bpy.ops.ed.undo_push(message="before bake")
+    # as from the UI: the operator's own undo step (bl_options UNDO) is pushed
+    assert bpy.ops.armnet.bake('EXEC_DEFAULT', True) == {'FINISHED'}
+    action = rig.animation_data.action
+    assert action is not None and action.name == "B-rand-1"
+    curves = {(fc.data_path, fc.array_index): fc for fc in compat.fcurves(action)}
+    bones = recorded["live"][0][3]
+    assert len(curves) == 4 * len(bones) + 3
+    for fc in compat.fcurves(action):
+        assert fc.group is not None and fc.group.name in fc.data_path
+    take = open_take(recorded["take"])
+    n_keys = len(next(iter(curves.values())).keyframe_points)
+    assert n_keys > 50
+    # key times: the take's frame times on the scene's clock
+    from conftest import ext
+
+    bake_mod = ext.submodule("bake")
+    t, _ = bake_mod.frames_from_records(take.to_records(), [1, 2, 3, 4])
+    fps = scene.render.fps / scene.render.fps_base
+    first = next(iter(curves.values())).keyframe_points
+    np.testing.assert_allclose(first[0].co[0], scene.frame_start, atol=1e-4)
+    np.testing.assert_allclose(first[n_keys - 1].co[0], scene.frame_start + (t[-1] - t[0]) * fps, atol=1e-2)
+    # every live frame inside the take is keyed with the same pose
+    compared = 0
+    for t_live, q_live, loc_live, names in recorded["live"]:
+        if t_live < t[0] or t_live > t[-1]:
+            continue
+        frame = scene.frame_start + (t_live - t[0]) * fps
+        for j, bone in enumerate(names):
+            q = _keyed_quat(curves, bone, frame)
+            d = min(np.abs(q - q_live[j]).max(), np.abs(q + q_live[j]).max())
+            assert d < 2e-4, (bone, frame, q, q_live[j])
+        compared += 1
+    assert compared > 20
+    # undo removes the bake
+    name = rig.name
+    bpy.ops.ed.undo()
+    rig = bpy.data.objects[name]
+    assert "B-rand-1" not in bpy.data.actions
+    assert rig.animation_data is None or rig.animation_data.action is None
+
+
+def test_baked_action_exports_to_bvh_and_fbx(recorded, sess, scene, tmp_path):
+    rig = recorded["rig"]
+    scene.armnet.bake_take = str(recorded["take"])
+    assert bpy.ops.armnet.bake() == {'FINISHED'}
+    for ob in bpy.context.view_layer.objects:
+        ob.select_set(False)
+    rig.select_set(True)
+    bpy.context.view_layer.objects.active = rig
+    start = scene.frame_start
+    end = int(scene.frame_end)
+    bvh = tmp_path / "take.bvh"
+    assert bpy.ops.export_anim.bvh(filepath=str(bvh), frame_start=start, frame_end=end) == {'FINISHED'}
+    joints = ["mixamorig:Hips", "mixamorig:Head", "mixamorig:RightForeArm", "mixamorig:RightHand",
+              "mixamorig:LeftForeArm", "mixamorig:LeftHand"]
+    frames = [start, (start + end) // 2, end]
+    original = []
+    for f in frames:
+        scene.frame_set(f)
+        original.append([world(rig, rig.pose.bones[j].head) for j in joints])
+    assert bpy.ops.import_anim.bvh(filepath=str(bvh), global_scale=1.0, frame_start=start) == {'FINISHED'}
+    imported = bpy.context.object
+    assert imported is not rig and imported.type == 'ARMATURE'
+    for f, orig in zip(frames, original):
+        scene.frame_set(f)
+        back = [world(imported, imported.pose.bones[j].head) for j in joints]
+        # the same skeleton in the same pose: every distance between joints is preserved
+        d0 = np.linalg.norm(np.array(orig)[:, None] - np.array(orig)[None], axis=-1)
+        d1 = np.linalg.norm(np.array(back)[:, None] - np.array(back)[None], axis=-1)
+        np.testing.assert_allclose(d1, d0, atol=2e-3, err_msg=f"frame {f}")
+    fbx = tmp_path / "take.fbx"
+    for ob in bpy.context.view_layer.objects:
+        ob.select_set(ob is rig)
+    bpy.context.view_layer.objects.active = rig
+    assert bpy.ops.export_scene.fbx(filepath=str(fbx), use_selection=True, bake_anim=True) == {'FINISHED'}
+    assert fbx.stat().st_size > 10_000
+
+
+def test_bake_on_rigify_metarig_with_progress(scene, sess, tmp_path):
+    """Baking the same kind of take onto another rig (the Rigify metarig): hand keys land where the live solve
+    puts them."""
+    rig = metarig()
+    s = scene.armnet
+    s.armature = rig
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    assert bpy.ops.armnet.connect() == {'FINISHED'}
+    assert bpy.ops.armnet.live_start() == {'FINISHED'}
+    assert bpy.ops.armnet.record_start() == {'FINISHED'}
+    live = _run_live(sess, 3.0)
+    assert bpy.ops.armnet.record_stop() == {'FINISHED'}
+    assert len(live) > 20
+    assert bpy.ops.armnet.bake() == {'FINISHED'}
+    assert rig.animation_data.action is not None
+    # the last live frame equals the key at its time
+    from conftest import ext
+
+    curves = {(fc.data_path, fc.array_index): fc for fc in ext.submodule("compat").fcurves(rig.animation_data.action)}
+    take = open_take(s.bake_take)
+    t, _ = ext.submodule("bake").frames_from_records(take.to_records(), [1, 2, 3, 4])
+    t_live, q_live, _, names = live[-2]
+    frame = scene.frame_start + (t_live - t[0]) * scene.render.fps
+    for j, bone in enumerate(names):
+        q = _keyed_quat(curves, bone, frame)
+        assert min(np.abs(q - q_live[j]).max(), np.abs(q + q_live[j]).max()) < 2e-4
