@@ -10,13 +10,14 @@ import time
 import numpy as np
 import pytest
 
+from armnet.fastrak.client import FastrakClient
 from armnet.fastrak.codec import Layout, Record
 from armnet.fastrak.faults import Fault, parse_faults
 from armnet.fastrak.motion_source import track_from_records
 from armnet.fastrak.sensor_poses import (
     metres_per_unit, poses_to_values, records_to_poses, track_to_record_values, track_to_records,
 )
-from conftest_fastrak import running_emulator, small_track
+from conftest_fastrak import nearest_sample_error, running_emulator, small_track
 
 
 def test_units_convert_in_one_place():
@@ -86,8 +87,6 @@ def test_fault_spec():
 
 
 def test_emulate_command_prints_a_device_path_that_answers(tmp_path):
-    from armnet.fastrak.client import FastrakClient
-
     proc = subprocess.Popen([sys.executable, "-m", "armnet", "emulate", "--stations", "2", "--seconds", "20",
                              "--busy-s", "0.2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -120,7 +119,6 @@ def test_record_command_writes_a_take_from_the_emulator(tmp_path):
     recs = take.to_records()
     assert len(recs) >= 80 and {r.station for r in recs} == {1, 2, 3}
     poses = records_to_poses(recs, take.units)
-    from conftest_fastrak import nearest_sample_error
     for s in (1, 2, 3):
         assert nearest_sample_error(emu.track, s, poses[s].pos[-1], poses[s].rot[-1])[0] < 1e-5
 
@@ -133,3 +131,41 @@ def test_record_command_fails_clearly_without_a_device(tmp_path):
                  "--seconds", "1", "--connect-timeout-s", "1"])
     assert code == 2 and time.monotonic() - t0 < 5
     assert not (tmp_path / "B-rand-1.take").exists()
+
+
+def test_motion_sources_take_bvh_and_task(tmp_path):
+    from pathlib import Path
+
+    from armnet.fastrak.motion_source import load_motion
+    from armnet.takes import TakeWriter
+
+    bvh = Path(__file__).parent / "fixtures" / "synthetic" / "daz_like.bvh"
+    from_bvh = load_motion(str(bvh))
+    assert sorted(from_bvh.stations) == [1, 2, 3, 4] and len(from_bvh) > 1
+    assert np.all(from_bvh.stations[1].pos[:, 0] > 0)  # the subject stands in the transmitter's +X hemisphere
+
+    track = small_track((1, 2), duration_s=1.0, stylus=True)
+    take_dir = tmp_path / "B-rand-4.take"
+    with TakeWriter(take_dir, labels={"user": "B", "task": "rand", "run": 4},
+                    stations={1: "torso", 2: "head"}, units="cm", output_list=[2, 11, 16, 1]) as writer:
+        writer.append(track_to_records(track, "cm", codes=(2, 11)))
+    from_take = load_motion(str(take_dir))
+    assert np.allclose(from_take.stations[2].pos, track.stations[2].pos, atol=1e-6)
+    assert np.array_equal(from_take.buttons[1], track.buttons[1])
+
+    task = load_motion("rot", duration_s=2.0)
+    assert sorted(task.stations) == [1, 2, 3, 4] and task.t[-1] >= 1.9
+    with pytest.raises(ValueError):
+        load_motion(str(tmp_path / "nothing.csv"))
+
+
+def test_emulator_plays_a_recorded_take_back():
+    track = small_track((1,), duration_s=2.0)
+    replay = track_from_records(track_to_records(track, "inches"), "inches")
+    with running_emulator(replay) as emu:
+        with FastrakClient(emu.path, command_gap_s=0.005) as client:
+            client.configure(binary=True)
+            client.poll()
+            rec = client.read_records(0.2)[0]
+    pose = records_to_poses([rec], "inches")[1]
+    assert nearest_sample_error(track, 1, pose.pos[0], pose.rot[0])[0] < 1e-6
