@@ -7,6 +7,8 @@ import os
 import threading
 import time
 
+import numpy as np
+
 import pytest
 
 from armnet.fastrak.client import FastrakClient, FastrakError
@@ -14,6 +16,7 @@ from armnet.fastrak.codec import Record
 from armnet.fastrak.faults import parse_faults
 from armnet.fastrak.reader import FastrakReader
 from armnet.fastrak.sensor_poses import records_to_poses
+from armnet.poses import Poses, SensorTrack
 from conftest_fastrak import nearest_sample_error, reencode, running_emulator, small_track
 
 ITEMS = (2, 11, 1)
@@ -226,3 +229,17 @@ def test_reader_waits_out_the_power_up_self_test():
         finally:
             reader.close()
     assert len(records) >= 20 and stats.connected and "no 'S' record" in stats.last_error
+
+
+def test_reader_clears_an_increment_left_on_the_device():
+    t = small_track((1, 2)).t
+    still = SensorTrack(t, {s: Poses([[0.5, 0.0, 0.3]] * len(t), [np.eye(3)] * len(t)) for s in (1, 2)})
+    with running_emulator(still) as emu:
+        emu.cfg.stations[2].increment = 1.0  # saved on the device by someone else: a still receiver goes quiet
+        reader = FastrakReader(emu.path, items=ITEMS, **FAST)
+        try:
+            records = run_reader(reader, 2.0, until=lambda r: len(r) >= 40)
+            frames = reader.stats.frames
+        finally:
+            reader.close()
+    assert sum(r.station == 2 for r in records) >= 20 and frames >= 20

@@ -223,6 +223,7 @@ class FastrakClient:
                 lists[s] = tuple(items)
             if hemisphere is not None:
                 self.set_hemisphere(s, hemisphere)
+            self.send(f"I{s},0")  # no increment filter: every cycle reports every station, so frames complete
         if stylus_mouse_mode:
             self.send("e1,0")  # a stylus press is only reported (item 16); it neither polls nor pauses output
         self.set_units(units)
