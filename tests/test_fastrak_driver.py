@@ -243,3 +243,31 @@ def test_reader_clears_an_increment_left_on_the_device():
         finally:
             reader.close()
     assert sum(r.station == 2 for r in records) >= 20 and frames >= 20
+
+
+@pytest.mark.parametrize("mode", ["polled", "continuous"])
+def test_ascii_reader_rides_out_a_schedule_of_faults(mode):
+    spec = "garbage@0.6:200,truncate@1.0,cable@1.4:0.3,busy@2.6:0.3,garbage@3.8:50"
+    fault_times = [f.at_s for f in parse_faults(spec)]
+    with running_emulator(small_track((1, 2, 3)), faults=parse_faults(spec)) as emu:
+        reader = FastrakReader(emu.path, mode=mode, poll_hz=30.0, items=ITEMS, binary=False, **FAST)
+        frame_times = []
+        try:
+            end = time.monotonic() + 5.5
+            last = 0
+            records = []
+            while time.monotonic() < end:
+                records += run_reader(reader, 0.05)
+                n = reader.stats.frames
+                if n > last:
+                    frame_times.append(time.monotonic() - emu._t0)
+                    last = n
+            stats = reader.stats
+        finally:
+            reader.close()
+    # after every fault, complete frames come again by themselves before the next one
+    for at, nxt in zip(fault_times, fault_times[1:] + [5.5]):
+        assert any(at + 0.05 < t < nxt for t in frame_times), (at, nxt, stats)
+    assert frame_times[-1] > 5.0 and stats.reconnects >= 2
+    assert_only_sent_records(records, emu, ITEMS, False)
+    assert_kept_before_fault(records, emu, ITEMS, False, fault_times[0])
