@@ -282,7 +282,7 @@ MOCAP_NEW = ("masculine", "normal")                    # another actor (bandai2B
 
 
 def mocap_plan(take_number: int, task: str, style: str) -> TakeLabels | None:
-    """Labels for Bandai dataset-2 take ``take_number`` of a task role and style, thesis-style (4.2.3): original
+    """Labels for Bandai dataset-2 take (group) ``take_number`` of a task role and style, thesis-style (4.2.3): original
     styles' takes 1–3 are session 1 runs 1–3, take 4 is session 2 run 4 (highrot: take 1 is session 2 run 1); new
     styles' take 1 is session 2 run 1. Other takes are not used."""
     if style in MOCAP_ORIGINAL:
@@ -296,27 +296,59 @@ def mocap_plan(take_number: int, task: str, style: str) -> TakeLabels | None:
     return None
 
 
-def make_mocap_takes(mocap_root, folder, *, rate_hz: float | None = 30.0, progress: bool = True) -> Path:
-    """Takes from the Bandai dataset-2 BVH files under ``mocap_root`` following :func:`mocap_plan`."""
+def concat_motions(motions: list) -> "BodyMotion":
+    """Clips of one performer one after another as one motion (one run of a task made of several repetitions);
+    each clip keeps its own frame spacing, the next starts one frame after the last."""
+    from armnet.poses import BodyMotion
+
+    if len(motions) == 1:
+        return motions[0]
+    ts, t0 = [], 0.0
+    for m in motions:
+        dt = float(np.median(np.diff(m.t))) if len(m.t) > 1 else 1 / 30
+        ts.append(m.t - m.t[0] + t0)
+        t0 = ts[-1][-1] + dt
+    cat = lambda xs: np.concatenate(xs)  # noqa: E731
+    poses = lambda ps: Poses(cat([p.pos for p in ps]), cat([p.rot for p in ps]))  # noqa: E731
+    sides = motions[0].shoulder.keys()
+    return BodyMotion(cat(ts), poses([m.torso for m in motions]), poses([m.head for m in motions]),
+                      {s: cat([m.shoulder[s] for m in motions]) for s in sides},
+                      {s: cat([m.elbow[s] for m in motions]) for s in sides},
+                      {s: cat([m.wrist[s] for m in motions]) for s in sides},
+                      {s: poses([m.hand[s] for m in motions]) for s in sides},
+                      dict(motions[0].meta, clips=[str(m.meta.get("path", "")) for m in motions]))
+
+
+def make_mocap_takes(mocap_root, folder, *, rate_hz: float | None = 30.0, takes_per_run: int = 2,
+                     progress: bool = True) -> Path:
+    """Takes from the Bandai dataset-2 BVH files under ``mocap_root`` following :func:`mocap_plan`. The files of
+    one style and content, in take order, are grouped ``takes_per_run`` at a time into one run (the clips are a few
+    seconds each; the thesis's runs were a minute): group ``k`` plays the role of take number ``k``."""
     from armnet.mocap import load_bvh_body_motion, mocap_files
 
     folder = Path(folder)
-    todo = []
+    groups: dict[tuple, list] = {}
     for f in mocap_files(mocap_root):
         lab = f.labels
-        if lab.source != "bandai" or lab.content not in MOCAP_TASKS:
-            continue
-        task, sides = MOCAP_TASKS[lab.content]
-        tl = mocap_plan(lab.take, task, lab.style)
-        if tl is not None:
-            todo.append((f, replace(tl, notes=f"from {f.path.name}"), sides))
+        if lab.source == "bandai" and lab.content in MOCAP_TASKS:
+            groups.setdefault((lab.style, lab.content), []).append(f)
+    todo = []
+    for (style, content), files in sorted(groups.items()):
+        files = sorted(files, key=lambda f: f.labels.take)
+        task, sides = MOCAP_TASKS[content]
+        for k in range(len(files) // takes_per_run):
+            chunk = files[k * takes_per_run:(k + 1) * takes_per_run]
+            tl = mocap_plan(k + 1, task, style)
+            if tl is not None:
+                todo.append((chunk, replace(tl, notes="from " + " ".join(f.path.name for f in chunk)), sides))
     if not todo:
         raise TakeError(f"{mocap_root}: no Bandai dataset-2 files of {', '.join(MOCAP_TASKS)}")
-    for f, tl, sides in tqdm(todo, desc="mocap takes", disable=not progress, leave=False):
+    for chunk, tl, sides in tqdm(todo, desc="mocap takes", disable=not progress, leave=False):
         if (folder / f"{tl.name}.take").exists():
             continue
-        motion = load_bvh_body_motion(f.path)
-        write_motion_take(folder, motion, tl, sides=sides, rate_hz=rate_hz, source=f"mocap {f.path.name}")
+        motion = concat_motions([load_bvh_body_motion(f.path) for f in chunk])
+        write_motion_take(folder, motion, tl, sides=sides, rate_hz=rate_hz,
+                          source="mocap " + " ".join(f.path.name for f in chunk))
     return folder
 
 
@@ -456,6 +488,7 @@ class Options:
     example_new_user: str | None = None
     seed: int = 0
     threads: int | None = 1
+    restarts: int = 1
     progress: bool = True
     plots: bool = True
 
@@ -557,10 +590,24 @@ class Runner:
             return self.trained[key]
         check_disjoint(training=train, validation=val, **({"testing": test} if test else {}))
         kind = self.kind(hidden, spec)
-        seed = self.opts.seed + _seed(key) % 10_000
-        with torch_threads(self.opts.threads):
-            net, hist, summary = pipeline.train_kind(kind, train, val_arms=val, seed=seed, desc=key[:40],
-                                                     progress=self.opts.progress)
+        # a sigmoid MLP sometimes settles on a plateau (5.3: "it seems equally likely it could settle on a higher
+        # one"): when the lowest validation error explains less than 3/4 of the targets' variance, train again
+        # from other initial weights (up to ``restarts`` times) and keep the lowest validation error
+        s = armspec.get_spec(*kind.spec)
+        y_val = data.patterns(val, kind.layout, s).y
+        baseline = float(0.5 * ((y_val - y_val.mean(0)) ** 2).sum(1).mean())
+        best = None
+        for attempt in range(1 + max(self.opts.restarts, 0)):
+            seed = self.opts.seed + _seed(key, attempt) % 10_000
+            with torch_threads(self.opts.threads):
+                net, hist, summary = pipeline.train_kind(kind, train, val_arms=val, seed=seed, desc=key[:40],
+                                                         progress=self.opts.progress)
+            if best is None or hist.best_val < best[1].best_val:
+                best = (net, hist, summary)
+            if best[1].best_val < 0.25 * baseline:
+                break
+        net, hist, summary = best
+        summary = dict(summary, attempts=attempt + 1, val_baseline=baseline)
         t = Trained(key, shape_name(hidden), tuple(spec), train_set.name, net, kind, hist, summary)
         self.trained[key] = t
         if self.bar is not None:
@@ -945,6 +992,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--users", default=None, help="procedural original users (default ABCDEF)")
     p.add_argument("--new-users", default=None, help="procedural new users (default GHIJKLMN)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--restarts", type=int, default=1,
+                   help="extra trainings from new initial weights for a network stuck on a plateau")
     p.add_argument("--threads", type=int, default=1, help="torch threads while training (0: leave as is)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--no-progress", action="store_true")
@@ -964,6 +1013,8 @@ def options_from_args(args) -> Options:
     kw["experiments"] = tuple(int(x) for x in str(g("experiments", "1,2,3")).split(",") if x.strip())
     kw["seed"] = int(g("seed", 0) or 0)
     kw["threads"] = g("threads", 1) or None
+    if g("restarts") is not None:
+        kw["restarts"] = g("restarts")
     kw["progress"] = not g("no_progress", False)
     kw["plots"] = not g("no_plots", False)
     return Options.quick(**kw) if g("quick", False) else Options(**kw)
