@@ -189,6 +189,8 @@ class RigSolver:
             if idx[f"{side}_upper_arm"] not in g.ancestors(idx[f"{side}_forearm"]) or \
                     idx[f"{side}_forearm"] not in g.ancestors(idx[f"{side}_hand"]):
                 raise RigError(f"{side} arm bones are not a chain upper arm -> forearm -> hand")
+        if idx["root"] == chest:
+            raise RigError(f"root and chest must be different bones ({mapping['root']})")
         if chest not in g.ancestors(idx["head"]):
             raise RigError(f"head bone {mapping['head']} does not hang from the chest bone {mapping['chest']}")
         if idx["root"] != chest and idx["root"] not in g.ancestors(chest):
@@ -377,3 +379,293 @@ class RigSolver:
             targets[f"{s}_hand"] = origin + ms * np.einsum("nij,nj->ni", a_torso, ra.hand)
         return RigPose([g.names[b] for b in self.driven_bones], quats, root_loc,
                        [g.names[b] for b in self.chain], pose, targets, rig_arms)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# One live frame in plain Python floats. numpy's per-call overhead (microseconds per tiny array op, far more for
+# np.cross) dominates a single frame, so the live tick uses this scalar transcription of exactly the same math:
+# armnet.body.part_poses -> torso_frame -> armnet.arms.solve_arms (IK correction, place_hand) -> RigSolver.solve.
+# tests/blender/test_rig_pose.py checks it against the vectorised path frame by frame.
+
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _scale(a, k):
+    return (a[0] * k, a[1] * k, a[2] * k)
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _norm(a):
+    return (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) ** 0.5
+
+
+def _unit(a):
+    n = _norm(a)
+    return (a[0] / n, a[1] / n, a[2] / n) if n > 1e-12 else (0.0, 0.0, 0.0)
+
+
+def _mv(m, v):  # m: rows
+    return (m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2])
+
+
+def _mtv(m, v):  # m.T @ v
+    return (m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
+            m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
+            m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2])
+
+
+def _mm(a, b):
+    b0, b1, b2 = b
+    return tuple((r[0] * b0[0] + r[1] * b1[0] + r[2] * b2[0],
+                  r[0] * b0[1] + r[1] * b1[1] + r[2] * b2[1],
+                  r[0] * b0[2] + r[1] * b1[2] + r[2] * b2[2]) for r in a)
+
+
+def _t(m):
+    return ((m[0][0], m[1][0], m[2][0]), (m[0][1], m[1][1], m[2][1]), (m[0][2], m[1][2], m[2][2]))
+
+
+def _cols(x, y, z):
+    return ((x[0], y[0], z[0]), (x[1], y[1], z[1]), (x[2], y[2], z[2]))
+
+
+def _col(m, j):
+    return (m[0][j], m[1][j], m[2][j])
+
+
+def _mirror_m(m):  # M R M, M = diag(-1, 1, 1)
+    return ((m[0][0], -m[0][1], -m[0][2]), (-m[1][0], m[1][1], m[1][2]), (-m[2][0], m[2][1], m[2][2]))
+
+
+def _mirror_p(p):
+    return (-p[0], p[1], p[2])
+
+
+def _quat_matrix(q):
+    n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
+    if n <= 1e-12:
+        w, x, y, z = 0.0, 0.0, 0.0, 0.0
+    else:
+        w, x, y, z = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
+def _matrix_quat(r):
+    """As armnet.rotations.quaternion_from_matrix (largest-candidate branch, q0 >= 0)."""
+    m00, m11, m22 = r[0][0], r[1][1], r[2][2]
+    t = (1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22)
+    k = max(range(4), key=t.__getitem__)
+    s = max(t[k], 1e-12) ** 0.5 * 2.0
+    if k == 0:
+        q = (s / 4, (r[2][1] - r[1][2]) / s, (r[0][2] - r[2][0]) / s, (r[1][0] - r[0][1]) / s)
+    elif k == 1:
+        q = ((r[2][1] - r[1][2]) / s, s / 4, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s)
+    elif k == 2:
+        q = ((r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, s / 4, (r[1][2] + r[2][1]) / s)
+    else:
+        q = ((r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, s / 4)
+    n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
+    q = tuple(c / n for c in q) if n > 1e-12 else (0.0, 0.0, 0.0, 0.0)
+    return tuple(-c for c in q) if q[0] < 0 else q
+
+
+def _rotate_about(v, axis, angle):
+    import math
+
+    x, y, z = _unit(axis)
+    c, s = math.cos(angle), math.sin(angle)
+    C = 1.0 - c
+    m = ((c + x * x * C, x * y * C - z * s, x * z * C + y * s),
+         (y * x * C + z * s, c + y * y * C, y * z * C - x * s),
+         (z * x * C - y * s, z * y * C + x * s, c + z * z * C))
+    return _mv(m, v)
+
+
+def _cross_safe_axis(a, b, fallback=(0.0, 0.0, -1.0), second=(1.0, 0.0, 0.0)):
+    n = _cross(a, b)
+    if _norm(n) > 1e-9:
+        return _unit(n)
+    alt = _cross(b, fallback)
+    if _norm(alt) <= 1e-6:
+        alt = _cross(b, second)
+    return _unit(alt)
+
+
+def _ik_correct(s, elbow_pred, hand, ua, fa):
+    """armnet.ik.ik_correct for one frame."""
+    import math
+
+    sh = _sub(hand, s)
+    dist = _norm(sh)
+    axis = _unit(sh) if dist > 1e-12 else (0.0, -1.0, 0.0)
+    lo, hi = abs(ua - fa), ua + fa
+    d = min(max(dist, max(lo, 1e-9)), hi)
+    cos_t = min(max((d * d + ua * ua - fa * fa) / (2.0 * d * ua), -1.0), 1.0)
+    theta = math.acos(cos_t)
+    u = _unit(_sub(elbow_pred, s))
+    if u == (0.0, 0.0, 0.0):
+        u = _scale(axis, -1.0)
+    theta_pred = math.acos(min(max(_dot(u, axis), -1.0), 1.0))
+    normal = _cross_safe_axis(u, axis)
+    return _add(s, _scale(_rotate_about(u, normal, theta_pred - theta), ua))
+
+
+def _place_hand(elbow, hand, fa):
+    return _add(elbow, _scale(_unit(_sub(hand, elbow)), fa))
+
+
+def _forearm_frame(elbow, hand, hand_rot):
+    y = _unit(_sub(elbow, hand))
+    zh, xh = _col(hand_rot, 2), _col(hand_rot, 0)
+    x = _cross(y, zh)
+    if _norm(x) < 1e-6:
+        x = _sub(xh, _scale(y, _dot(xh, y)))
+    x = _unit(x)
+    return _cols(x, y, _cross(x, y))
+
+
+def _upper_arm_frame(s, elbow, hand, forearm_rot):
+    y = _unit(_sub(s, elbow))
+    es = _sub(elbow, s)
+    x = _cross(_sub(hand, elbow), es)
+    if _norm(x) < 1e-6 * _dot(es, es):
+        x = _col(forearm_rot, 0)
+    x = _unit(_sub(x, _scale(y, _dot(x, y))))
+    return _cols(x, y, _cross(x, y))
+
+
+def _tup(m) -> tuple:
+    m = np.asarray(m, float)
+    return tuple(tuple(float(v) for v in row) for row in m) if m.ndim == 2 else tuple(float(v) for v in m)
+
+
+class FastFrameSolver:
+    """The live path for one frame, scalar: sensor poses (transmitter frame, metres) of the calibrated stations
+    -> local pose quaternions of the rig's driven bones and the root location. ``predictor`` is any
+    :class:`armnet.arms.Predictor` (called once per arm with (1,3)/(1,3,3) arrays, as solve_arms does)."""
+
+    def __init__(self, solver: RigSolver, calibration, anchor: Poses):
+        self.solver = solver
+        self.calibration = calibration
+        self.meas = calibration.measurements
+        self.parts = {}
+        for station, part in calibration.stations.items():
+            off = calibration.offset(part)
+            corr = np.asarray(calibration.torso_correction) if part == "torso" else np.eye(3)
+            self.parts[station] = (part, _tup(corr @ off.axes), _tup(off.offset_m))
+        self.anchor_rt = _t(_tup(anchor.rot[0]))
+        self.anchor_p = _tup(anchor.pos[0])
+        m = self.meas
+        self.user = (_tup(m.shoulder), float(m.upper_arm_m), float(m.forearm_m))
+        self.rig = {s: (_tup(rm.shoulder), float(rm.upper_arm_m), float(rm.forearm_m))
+                    for s, rm in solver.rig_measurements.items()}
+        g = solver.geometry
+        self.K = _tup(solver.K)
+        self.ms = solver.motion_scale
+        # per driven bone: C = A_rest^T R_rest (pose = T @ C) and the local-rotation factors
+        self.C = {r: _tup(solver.rest_frames[r].T @ g.rest[solver.role_index[r], :3, :3])
+                  for r in solver.rest_frames}
+        self.bones = []  # (role, parent driven role or None, L = R_rest_b^T R_rest_p R_pose_p_rest-part, kind)
+        idx = solver.role_index
+        driven_set = {idx[r]: r for r in ("root", "chest", "head") + tuple(
+            f"{s}_{a}" for s in SIDES for a in ARM_ROLES)}
+        for b in solver.driven_bones:
+            role = solver.role_of[b]
+            rest_b = g.rest[b, :3, :3]
+            # the nearest driven ancestor a: q_b = R_rest_b^T R_rest_a R_pose_a^T R_pose_b
+            a = next((p for p in g.ancestors(b) if p in driven_set), None)
+            if a is None:
+                self.bones.append((role, None, _tup(rest_b.T)))
+            else:
+                self.bones.append((role, driven_set[a], _tup(rest_b.T @ g.rest[a, :3, :3])))
+        self.rest_rot = {r: _tup(g.rest[idx[r], :3, :3]) for r in ("root",)}
+        root = idx["root"]
+        rp = g.parents[root]
+        # the root's basis frame for its location: rest (no parent) or its parent's rest chain (kept at rest)
+        self.root_basis = _tup(g.rest[root, :3, :3] if rp < 0 else
+                               (g.rest[rp, :3, :3] @ (np.linalg.inv(g.rest[rp]) @ g.rest[root])[:3, :3]))
+        chest = g.rest[idx["chest"]]
+        self.chest_head = _tup(chest[:3, 3])
+        self.chest_C = self.C["chest"]
+        self.origin_in_chest = _tup((np.linalg.inv(chest) @ np.append(solver.origin_rest, 1.0))[:3])
+        self.origin_rest = _tup(solver.origin_rest)
+        self.head_in_chest = _tup((np.linalg.inv(chest) @ np.append(g.head(idx["head"]), 1.0))[:3])
+
+    def solve(self, sensors: dict, predictor, t=None) -> dict:
+        """``sensors``: station -> (pos (3,) metres, rot rows (3x3)), transmitter frame."""
+        parts = {}
+        for station, (p, r) in sensors.items():
+            spec = self.parts.get(station)
+            if spec is None:
+                continue
+            part, axes, off = spec
+            rot = _mm(r, axes)
+            parts[part] = (_add(p, _mv(rot, off)), rot)
+        pt, rt = parts["torso"]
+        rtt = _t(rt)
+        rel = {name: (_mv(rtt, _sub(p, pt)), _mm(rtt, r)) for name, (p, r) in parts.items()}
+        a_rt, a_p = self.anchor_rt, self.anchor_p
+        torso_rot = _mm(a_rt, rt)
+        torso_pos = _mv(a_rt, _sub(pt, a_p))
+        head_rot = _mm(a_rt, parts["head"][1]) if "head" in parts else torso_rot
+        A_t = _mm(self.K, torso_rot)
+        targets = {"chest": A_t, "head": _mm(self.K, head_rot)}
+        s_u, ua_u, fa_u = self.user
+        out_arms = {}
+        for side in SIDES:
+            hp, hr = rel[f"{side}_hand"]
+            if side == "left":
+                hp, hr = _mirror_p(hp), _mirror_m(hr)
+            pred = predictor.predict_elbow(np.array([hp]), np.array([hr]), self.meas, stream=side, t=t)
+            e_pred = tuple(float(v) for v in np.asarray(pred, float).reshape(3))
+            e1 = _ik_correct(s_u, e_pred, hp, ua_u, fa_u)
+            h1 = _place_hand(e1, hp, fa_u)
+            s_r, ua_r, fa_r = self.rig[side]
+            e2 = _ik_correct(s_r, e1, h1, ua_r, fa_r)
+            h2 = _place_hand(e2, h1, fa_r)
+            fore = _forearm_frame(e2, h2, hr)
+            upper = _upper_arm_frame(s_r, e2, h2, fore)
+            if side == "left":
+                fore, upper, hr = _mirror_m(fore), _mirror_m(upper), _mirror_m(hr)
+                e1, e2, h2 = _mirror_p(e1), _mirror_p(e2), _mirror_p(h2)
+            targets[f"{side}_upper_arm"] = _mm(A_t, upper)
+            targets[f"{side}_forearm"] = _mm(A_t, fore)
+            targets[f"{side}_hand"] = _mm(A_t, hr)
+            out_arms[side] = {"elbow_user": e1, "elbow": e2, "hand": h2, "elbow_pred": e_pred}
+        pose = {r: _mm(T, self.C[r]) for r, T in targets.items()}
+        quats = []
+        for role, parent, L in self.bones:
+            if role == "root":
+                quats.append((1.0, 0.0, 0.0, 0.0))
+                continue
+            if parent is None or parent == "root":
+                # ancestors up to the root keep their rest rotation: R_pose_a = R_rest_a
+                local = _mm(L, pose[role]) if parent is None else _mm(_mm(L, _t(self.rest_rot["root"])), pose[role])
+            else:
+                local = _mm(_mm(L, _t(pose[parent])), pose[role])
+            quats.append(_matrix_quat(local))
+        # root translation: the point between the rig's shoulders goes where the torso is
+        origin0 = _add(self.chest_head, _mv(pose["chest"], self.origin_in_chest))
+        want = _add(self.origin_rest, _scale(_mv(self.K, torso_pos), self.ms))
+        delta = _sub(want, origin0)
+        root_loc = _mtv(self.root_basis, delta)
+        head_head = _add(_add(self.chest_head, _mv(pose["chest"], self.head_in_chest)), delta)
+        return {"head_position": head_head, "quats": quats, "root_location": root_loc, "arms": out_arms, "torso_pos": torso_pos,
+                "torso_rot": torso_rot, "head_rot": head_rot, "origin": want, "A_torso": A_t, "pose": pose,
+                "parts": parts, "rel": rel}

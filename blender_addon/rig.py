@@ -61,6 +61,13 @@ class PoseWriter:
             if pb.rotation_mode != 'QUATERNION':
                 pb.rotation_mode = 'QUATERNION'
         self.root = pose.bones[root_name]
+        self.names = list(bone_names)
+
+    def write_lists(self, quats, root_location) -> None:
+        """Plain sequences (the live fast path)."""
+        for pb, q in zip(self.pbones, quats):
+            pb.rotation_quaternion = q
+        self.root.location = root_location
 
     def write(self, quats: np.ndarray, root_location: np.ndarray) -> None:
         for pb, q in zip(self.pbones, quats.tolist()):

@@ -20,7 +20,7 @@ import numpy as np
 from armnet.arms import sensor_elbows, solve_arms
 from armnet.body import Calibration, Measurements, SensorOffset, part_poses, torso_frame, upright_correction
 from armnet.poses import Poses
-from armnet.rig_pose import RigError, RigSolver, stage_anchor, to_stage
+from armnet.rig_pose import FastFrameSolver, RigError, RigSolver, stage_anchor, to_stage
 
 from . import rig as rigmod
 
@@ -65,7 +65,8 @@ class Live:
     camera_name: str = ""
     frames_applied: int = 0
     tick_ms: list = field(default_factory=list)
-    last: dict = field(default_factory=dict)   # the newest solve: parts, arms, rig pose (for tests, demo, bake)
+    fast: FastFrameSolver | None = None
+    last: dict = field(default_factory=dict)   # the newest frame and its solve (see _apply_frame)
 
 
 @dataclass
@@ -598,25 +599,61 @@ def solve_frame(dev: Device, live: Live, frame) -> dict:
 
 
 def _apply_frame(context, dev: Device, live: Live, frame) -> None:
-    out = solve_frame(dev, live, frame)
-    rp = out["rig"]
-    live.writer.write(rp.quats[0], rp.root_location[0])
-    live.last = out
+    """The newest frame onto the rig through armnet's scalar one-frame path (FastFrameSolver), which is the same
+    math as the vectorised solve_frame (checked in tests/blender/test_rig_pose.py)."""
+    if live.fast is None:
+        if live.anchor is None:
+            parts = part_poses(frame_poses(frame, dev.units), dev.calibration)
+            if "torso" not in parts:
+                raise SessionError("no torso sensor in the frame")
+            live.anchor = dev.anchor = dev.anchor or stage_anchor(parts["torso"])
+        live.fast = FastFrameSolver(live.solver, dev.calibration, live.anchor)
+    t = frame[max(frame)].arrival_s
+    res = live.fast.solve(frame_sensors(frame, dev.units), live.predictor, t=np.array([t]) if t == t else None)
+    live.writer.write_lists(res["quats"], res["root_location"])
+    live.last = {"t": float(t), "frame": frame, "fast": res, "quats": np.array(res["quats"]),
+                 "root_location": np.array(res["root_location"]), "bones": live.writer.names}
     if live.camera is not None:
-        _place_camera(live, rp)
+        _place_camera(live, res)
     if STATE.task_runtime is not None:
-        STATE.task_runtime.update(live, rp)
+        STATE.task_runtime.update(live, res)
 
 
-def _place_camera(live: Live, rp) -> None:
+def frame_sensors(frame, units: str) -> dict:
+    """station -> (position metres, rotation rows) from one frame's records (quaternion item 11, else numpy)."""
+    from armnet.fastrak.sensor_poses import metres_per_unit
+    from armnet.rig_pose import _quat_matrix
+
+    k = metres_per_unit(units)
+    out = {}
+    for station, r in frame.items():
+        v = r.values
+        p = v.get(2, (0.0, 0.0, 0.0))
+        if 11 in v:
+            out[station] = ((p[0] * k, p[1] * k, p[2] * k), _quat_matrix(v[11]))
+        else:
+            poses = frame_poses({station: r}, units)[station]
+            out[station] = (tuple(poses.pos[0]), tuple(map(tuple, poses.rot[0])))
+    return out
+
+
+def frame_detail(live: Live, predictor=None) -> dict:
+    """The newest frame through the vectorised path (solve_frame) with ``predictor`` (default: a fresh one of
+    the session's model): parts, torso-frame arms (armnet.arms.solve_arms) and the RigPose."""
+    dev = STATE.device
+    if predictor is None:
+        predictor, _ = load_model(bpy.context.scene.armnet.model_path)
+    probe = Live(predictor, "", live.solver, live.writer, live.armature, None, anchor=live.anchor)
+    return solve_frame(dev, probe, live.last["frame"])
+
+
+def _place_camera(live: Live, res: dict) -> None:
     from mathutils import Matrix
 
-    k = rp.chain.index(live.solver.mapping["head"])
-    m = rp.pose[0, k].copy()
-    a_head = m[:3, :3] @ live.solver.geometry.rest[live.solver.role_index["head"], :3, :3].T @ live.solver.K
+    a_head = np.array(live.fast.K) @ np.array(res["head_rot"])   # the head's anatomical frame, armature space
     cam = np.eye(4)
     cam[:3, :3] = a_head @ np.diag([-1.0, 1.0, -1.0])   # camera: X right, Y up, looking down -Z
-    eye = m[:3, 3] + a_head @ np.array([0.0, 0.08, 0.08]) * live.solver.motion_scale
+    eye = np.array(res["head_position"]) + a_head @ np.array([0.0, 0.08, 0.08]) * live.solver.motion_scale
     cam[:3, 3] = eye
     live.camera.matrix_world = live.armature.matrix_world @ Matrix(cam.tolist())
 

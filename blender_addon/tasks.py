@@ -154,24 +154,24 @@ class TaskRuntime:
         if rec is not None:
             rec.events.append(e)
 
-    def hand_points(self, live, rp, offset) -> dict[str, np.ndarray]:
-        """World points fixed in each hand frame (torso-frame offset ``offset`` in metres of the user)."""
+    def hand_points(self, live, res, offset) -> dict[str, np.ndarray]:
+        """World points fixed in each hand's anatomical frame (``offset`` in the user's metres, as
+        armnet.motion.palm_points) for a FastFrameSolver result."""
         mw = np.array(live.armature.matrix_world)
-        solver = live.solver
+        ms = live.solver.motion_scale
+        a_t = np.array(res["A_torso"])
+        origin = np.array(res["origin"])
         out = {}
         for side in ("right", "left"):
-            k = rp.chain.index(solver.mapping[f"{side}_hand"])
-            pose = rp.pose[0, k]
-            rest = solver.geometry.rest[solver.role_index[f"{side}_hand"], :3, :3]
-            a_hand = pose[:3, :3] @ rest.T @ solver.rest_frames[f"{side}_hand"]   # hand anatomical frame
-            # As armnet.motion.palm_points: the same offset in either hand's anatomical frame.
-            p = pose[:3, 3] + a_hand @ np.asarray(offset, float) * solver.motion_scale
+            hand = origin + ms * a_t @ np.array(res["arms"][side]["hand"])
+            a_hand = a_t @ np.array(res["rel"][f"{side}_hand"][1])
+            p = hand + a_hand @ np.asarray(offset, float) * ms
             out[side] = mw[:3, :3] @ p + mw[:3, 3]
         return out
 
-    def update(self, live, rp) -> None:
+    def update(self, live, res) -> None:
         if len(self.spheres):
-            palms = self.hand_points(live, rp, self.palm)
+            palms = self.hand_points(live, res, self.palm)
             for side, p in palms.items():
                 d = np.linalg.norm(self.centres - p, axis=1)
                 hit = self.alive & (d <= self.radii + self.contact * live.solver.motion_scale)
@@ -182,11 +182,11 @@ class TaskRuntime:
                     self.alive[i] = False
                     self._event("vanish", ob, side)
         if self.cylinders:
-            self._cylinders(live, rp)
+            self._cylinders(live, res)
 
-    def _cylinders(self, live, rp) -> None:
+    def _cylinders(self, live, res) -> None:
         grasp = bool(self.scene.armnet.grasp) or self._button()
-        grips = self.hand_points(live, rp, self.grip)
+        grips = self.hand_points(live, res, self.grip)
         if self.held is None and grasp:
             best = None
             for ob in self.cylinders:
@@ -197,7 +197,7 @@ class TaskRuntime:
                         best = (d, ob, side)
             if best is not None:
                 ob, side = best[1], best[2]
-                hm = self._hand_matrix(live, rp, side)
+                hm = self._hand_matrix(live, res, side)
                 self.held = (ob, side, hm.inverted() @ ob.matrix_world)
                 self._event("grasp", ob, side)
         elif self.held is not None and not grasp:
@@ -205,16 +205,20 @@ class TaskRuntime:
             self.held = None
         if self.held is not None:
             ob, side, rel = self.held
-            ob.matrix_world = self._hand_matrix(live, rp, side) @ rel
+            ob.matrix_world = self._hand_matrix(live, res, side) @ rel
             if self.target is not None and _visible(self.target):
-                tops = self.hand_points(live, rp, self.top)
+                tops = self.hand_points(live, res, self.top)
                 d = np.linalg.norm(np.array(self.target.matrix_world.translation[:]) - tops[side])
                 if d <= self.target["armnet_radius"] + self.touch_tol * live.solver.motion_scale:
                     self._event("touch", ob, side)
 
-    def _hand_matrix(self, live, rp, side):
-        k = rp.chain.index(live.solver.mapping[f"{side}_hand"])
-        return live.armature.matrix_world @ Matrix(rp.pose[0, k].tolist())
+    def _hand_matrix(self, live, res, side):
+        ms = live.solver.motion_scale
+        a_t = np.array(res["A_torso"])
+        m = np.eye(4)
+        m[:3, :3] = np.array(res["pose"][f"{side}_hand"])
+        m[:3, 3] = np.array(res["origin"]) + ms * a_t @ np.array(res["arms"][side]["hand"])
+        return live.armature.matrix_world @ Matrix(m.tolist())
 
     def _button(self) -> bool:
         """Stylus switch (item 16) on station 1, when the device reports it."""

@@ -26,9 +26,9 @@ def _start(scene, sess, rig):
     return sess.STATE.live, sess.STATE.device
 
 
-def _armnet_expected(dev, live):
+def _armnet_expected(sess, dev, live):
     """Elbows and hands from armnet alone for the frame the rig shows (torso frame, and the stage torso)."""
-    parts = live.last["parts"]
+    parts = sess.frame_detail(live, HeuristicPredictor())["parts"]
     arms = solve_arms(torso_frame(parts), dev.calibration.measurements, HeuristicPredictor())
     torso = to_stage(dev.anchor, parts["torso"])
     head = to_stage(dev.anchor, parts["head"])
@@ -48,7 +48,7 @@ def test_mixamo_rig_matches_armnet_elbows_and_hands(scene, sess):
     live, dev = _start(scene, sess, rig)
     assert scene.armnet.rig_convention == "Mixamo"
     assert live.solver.motion_scale == pytest.approx(1.0)
-    arms, torso, head = _armnet_expected(dev, live)
+    arms, torso, head = _armnet_expected(sess, dev, live)
     # the test's own rig frame: left +X, up +Z, forward -Y, point between the shoulders at (0, 0, 1.45)
     K = np.stack([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]], axis=-1)
     origin = np.array([0.0, 0.0, 1.45])
@@ -75,7 +75,7 @@ def test_rigify_metarig_hands_land_on_sensors(scene, sess):
     rig = metarig()
     live, dev = _start(scene, sess, rig)
     assert scene.armnet.rig_convention.startswith("Rigify")
-    arms, torso, head = _armnet_expected(dev, live)
+    arms, torso, head = _armnet_expected(sess, dev, live)
     solver = live.solver
     pb = rig.pose.bones
     for side, sfx in (("right", "R"), ("left", "L")):
@@ -100,7 +100,7 @@ def test_scale_to_user_and_first_person_camera(scene, sess):
     s.head_camera = cam
     live, dev = _start(scene, sess, rig)
     assert rig.scale[0] == pytest.approx(1.0 / live.solver.motion_scale)
-    arms, torso, head = _armnet_expected(dev, live)
+    arms, torso, head = _armnet_expected(sess, dev, live)
     pb = rig.pose.bones
     # world distances are now the user's metres
     for side, sfx in (("right", "R"), ("left", "L")):

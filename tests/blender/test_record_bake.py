@@ -23,8 +23,8 @@ def _run_live(sess, seconds: float):
     while time.monotonic() < end and sess.STATE.device is not None:
         if sess.live_tick(bpy.context):
             live = sess.STATE.live
-            seen.append((live.last["t"], live.last["rig"].quats[0].copy(), live.last["rig"].root_location[0].copy(),
-                         live.last["rig"].bones))
+            seen.append((live.last["t"], live.last["quats"].copy(), live.last["root_location"].copy(),
+                         live.last["bones"]))
         time.sleep(0.003)
     return seen
 
