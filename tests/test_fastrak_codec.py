@@ -233,3 +233,14 @@ def test_real_capture_in_odd_chunks_gives_the_same_records():
     bits = parse_all(StreamParser(layouts={s: CAPTURE_LIST for s in range(1, 5)}), data, chunk=13)
     assert [(r.station, r.values) for r in whole] == [(r.station, r.values) for r in bits]
     assert len(whole) > 3000
+
+
+def test_records_are_stamped_with_the_arrival_of_their_last_byte():
+    layout = Layout((2, 11, 0), binary=True)
+    a = layout.encode(1, " ", {2: (1.0, 2.0, 3.0), 11: (1.0, 0.0, 0.0, 0.0)})
+    b = layout.encode(2, " ", {2: (4.0, 5.0, 6.0), 11: (0.0, 1.0, 0.0, 0.0)})
+    p = StreamParser(binary=True, layouts={1: (2, 11, 0), 2: (2, 11, 0)})
+    assert p.feed(a[:10], 100.0) == [] and p.feed(a[10:], 101.0) == []  # a waits for confirmation...
+    first = p.feed(b, 105.0)
+    assert [(r.station, r.arrival_s) for r in first] == [(1, 101.0)]   # ...but keeps its own arrival time
+    assert [(r.station, r.arrival_s) for r in p.flush_idle()] == [(2, 105.0)]

@@ -86,10 +86,7 @@ class FastrakClient:
             self.serial.timeout = max_wait_s
         data = self.serial.read(max(1, self.serial.in_waiting))
         now = time.time()
-        if data:
-            out += self.parser.feed(data, now)
-        else:
-            out += self.parser.flush_idle(now)
+        out += self.parser.feed(data, now) if data else self.parser.flush_idle()
         return out
 
     def read_records(self, timeout_s: float) -> list[Record]:

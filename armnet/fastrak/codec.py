@@ -11,6 +11,7 @@ mode. Values stay in device units (inches or cm, degrees); :mod:`armnet.fastrak.
 
 from __future__ import annotations
 
+import collections
 import functools
 import re
 import struct
@@ -415,6 +416,8 @@ class StreamParser:
         self._layouts: dict[int, Layout] = {}
         self._rebuild()
         self._buf = bytearray()
+        self._base = 0  # stream offset of _buf[0]
+        self._arrivals: collections.deque[tuple[int, float]] = collections.deque()  # (chunk end offset, time)
         self.counts = ParserCounts()
 
     def _rebuild(self) -> None:
@@ -436,18 +439,29 @@ class StreamParser:
     def reset(self) -> None:
         """Forget buffered bytes (after a flush or reconnect)."""
         self.counts.skipped_bytes += len(self._buf)
+        self._base += len(self._buf)
         self._buf.clear()
+        self._arrivals.clear()
 
     def feed(self, data: bytes, arrival_s: float = float("nan")) -> list[Record | Readback]:
-        """Parse ``data`` after whatever is buffered; returns the intact records completed by it, in order."""
+        """Parse ``data`` (which arrived at ``arrival_s``) after whatever is buffered; returns the intact records
+        completed so far, in order, each stamped with the arrival time of the chunk that held its last byte."""
         self._buf += data
-        return self._scan(arrival_s, idle=False)
+        self._arrivals.append((self._base + len(self._buf), arrival_s))
+        return self._scan(idle=False)
 
-    def flush_idle(self, arrival_s: float = float("nan")) -> list[Record | Readback]:
-        """The line has been quiet: accept a buffered unterminated record that is complete and intact."""
-        return self._scan(arrival_s, idle=True)
+    def flush_idle(self) -> list[Record | Readback]:
+        """The line has been quiet: accept a buffered record not ending in CR LF that is complete and intact."""
+        return self._scan(idle=True)
 
-    def _scan(self, arrival_s: float, idle: bool) -> list[Record | Readback]:
+    def _arrival(self, end: int) -> float:
+        """Arrival time of the chunk holding buffer byte ``end - 1``."""
+        arrivals, at = self._arrivals, self._base + end
+        while len(arrivals) > 1 and arrivals[0][0] < at:
+            arrivals.popleft()
+        return arrivals[0][1] if arrivals else float("nan")
+
+    def _scan(self, idle: bool) -> list[Record | Readback]:
         buf = self._buf
         out: list[Record | Readback] = []
         pos, n = 0, len(buf)
@@ -464,7 +478,7 @@ class StreamParser:
                 end = pos + layout.length
                 if end > n:
                     break  # wait for the rest
-                rec = layout.decode(buf, pos, arrival_s)
+                rec = layout.decode(buf, pos, self._arrival(end))
                 if rec is not None and not layout.terminated:
                     confirmed = self._confirmed_by_next(end)
                     if confirmed is None and not idle:
@@ -488,7 +502,7 @@ class StreamParser:
                 end = _readback_end(buf, pos)
                 if end is None:
                     break
-                rb = _decode_readback(bytes(buf[pos:end]), arrival_s) if end > 0 else None
+                rb = _decode_readback(bytes(buf[pos:end]), self._arrival(end)) if end > 0 else None
                 if rb is None:
                     pos = self._skip(pos)
                     continue
@@ -498,9 +512,12 @@ class StreamParser:
             else:
                 pos = self._skip(pos)
         del buf[:pos]
+        self._base += pos
         if len(buf) > 4 * self._max_len:  # cannot happen with sane layouts; bound memory on pathological input
-            self.counts.skipped_bytes += len(buf) - self._max_len
-            del buf[:len(buf) - self._max_len]
+            cut = len(buf) - self._max_len
+            self.counts.skipped_bytes += cut
+            del buf[:cut]
+            self._base += cut
         return out
 
     def _confirmed_by_next(self, pos: int) -> bool | None:
@@ -527,8 +544,3 @@ class StreamParser:
                 nxt = i
         self.counts.skipped_bytes += nxt - pos
         return nxt
-
-
-def encode_records(layouts: dict[int, Layout], records: Iterable[Record]) -> bytes:
-    """Concatenated bytes of ``records``, each in its station's layout (for tests and the emulator)."""
-    return b"".join(layouts[r.station].encode(r.station, r.status, r.values) for r in records)
