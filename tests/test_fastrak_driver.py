@@ -174,6 +174,8 @@ def test_reader_recovers_from_a_pulled_cable(tmp_path, own_link):
     records, stats, emu, frames_after = run_with_fault("cable@0.9:0.4", link=link)
     assert emu.path == link if own_link else emu.path.endswith("tty")
     assert frames_after >= 10 and stats.reconnects >= 1 and emu.stats.reconnects == 1
+    assert "link lost" in stats.last_error or "connecting" in stats.last_error
+    assert 0.2 < stats.last_error_age_s < 4.0  # the error is reported, and it is history now
     assert_only_sent_records(records, emu, ITEMS, True)
     assert_kept_before_fault(records, emu, ITEMS, True, FAULT_AT)
 

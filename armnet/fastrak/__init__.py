@@ -25,7 +25,7 @@ Public API (device units stay in records; :mod:`.sensor_poses` is the one place 
     reset_wait_s, ...)`` — a thread owns the port. Non-blocking for the consumer (e.g. a Blender timer):
     ``latest_frame() -> dict[int, Record] | None``, ``drain_records() -> list[Record]``, ``stats``
     (``ReaderStats``: connected, rate_hz, frames, records, damaged, dropped, reconnects, stations, units,
-    last_error), ``setup``, ``close()``. Reconnects by itself with escalating resets (as VRPN does).
+    last_error, last_error_age_s), ``setup``, ``close()``. Reconnects by itself with escalating resets (as VRPN does).
 
 ``armnet.fastrak.sensor_poses``
     ``records_to_poses(records, units) -> dict[int, Poses]`` (inches/cm -> metres; quaternion, direction

@@ -46,7 +46,8 @@ class ReaderStats:
     reconnects: int
     stations: tuple[int, ...]
     units: str
-    last_error: str
+    last_error: str             # the most recent problem, kept after recovery (see last_error_age_s)
+    last_error_age_s: float = float("inf")  # seconds since last_error was set
 
 
 class FastrakReader:
@@ -80,6 +81,7 @@ class FastrakReader:
         self._dropped = 0
         self._reconnects = 0
         self._last_error = ""
+        self._last_error_at = float("-inf")
         self._setup: DeviceSetup | None = None
         self._frame_times: collections.deque[float] = collections.deque(maxlen=1024)
         self._thread = threading.Thread(target=self._run, name="fastrak-reader", daemon=True)
@@ -122,7 +124,7 @@ class FastrakReader:
             setup = self._setup
             return ReaderStats(self._connected, rate, self._frames, self._record_count, self._damaged,
                                self._dropped, self._reconnects, tuple(setup.stations) if setup else (),
-                               self.units, self._last_error)
+                               self.units, self._last_error, now - self._last_error_at)
 
     def close(self, timeout_s: float = 3.0) -> None:
         """Stop the thread and close the port (waits at most ``timeout_s``)."""
@@ -140,6 +142,7 @@ class FastrakReader:
     def _error(self, message: str) -> None:
         with self._lock:
             self._last_error = message
+            self._last_error_at = time.monotonic()
 
     def _run(self) -> None:
         level = 2 if self._reset_first else 0
