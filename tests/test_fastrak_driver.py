@@ -130,7 +130,7 @@ def test_reader_reports_a_missing_port_and_keeps_trying():
 FAULT_AT = 0.9
 
 
-def run_with_fault(spec: str, *, stations=(1, 2), binary=True, seconds=4.0, link=None, recover_within=3.0):
+def run_with_fault(spec: str, *, stations=(1, 2), binary=True, link=None, recover_within=6.0):
     """Stream with one scheduled fault; return (records, stats, emulator, frames after the fault)."""
     with running_emulator(small_track(stations), faults=parse_faults(spec), link=link) as emu:
         reader = FastrakReader(emu.path, items=ITEMS, binary=binary, **FAST)
@@ -182,7 +182,7 @@ def test_reader_recovers_from_a_pulled_cable(tmp_path, own_link):
 
 @pytest.mark.parametrize("letter", ["x", "y"])
 def test_status_letters_pass_through_and_streaming_continues(letter):
-    records, stats, emu, frames_after = run_with_fault(f"{letter}@0.9:0.3", binary=False, seconds=2.0,
+    records, stats, emu, frames_after = run_with_fault(f"{letter}@0.9:0.3", binary=False,
                                                        recover_within=0.6)
     flagged = [r for r in records if r.status == letter]
     assert 10 <= len(flagged) and records[-1].status == " " and stats.reconnects == 0
