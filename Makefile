@@ -59,4 +59,4 @@ test-blender: extension
 
 # The Blender half of the main job (the lead's `demo` calls this script): writes out/demo.blend.
 demo-blender: extension
-	$(VENV)-bpy45/bin/python -P tools/demo_blender.py --out out
+	$(VENV)-bpy45/bin/python -P tools/demo_blender.py --out out --no-build
