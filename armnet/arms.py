@@ -13,7 +13,7 @@ import numpy as np
 from armnet.body import SIDES, Measurements, elbow_from_upper_arm_sensor
 from armnet.ik import forearm_frame, ik_correct, mirror_points, mirror_rotations, place_hand, upper_arm_frame
 from armnet.poses import Poses
-from armnet.rotations import apply
+from armnet.rotations import apply, norm
 
 
 class Predictor(Protocol):
@@ -64,7 +64,7 @@ def solve_arm(hand: Poses, measurements: Measurements, elbow_pred: np.ndarray, i
     s = measurements.shoulder
     elbow = ik_correct(s, elbow_pred, hand.pos, measurements.upper_arm_m, measurements.forearm_m) if ik \
         else np.asarray(elbow_pred, dtype=float)
-    reach = np.linalg.norm(hand.pos - s, axis=-1)
+    reach = norm(hand.pos - s)
     reachable = (reach <= measurements.upper_arm_m + measurements.forearm_m) & \
         (reach >= abs(measurements.upper_arm_m - measurements.forearm_m))
     hand_pos = place_hand(elbow, hand.pos, measurements.forearm_m)

@@ -40,7 +40,7 @@ import numpy as np
 
 from armnet.body import Measurements
 from armnet.ik import ik_circle
-from armnet.rotations import dot, euler_zyx_from_matrix, normalize
+from armnet.rotations import cross, dot, euler_zyx_from_matrix, normalize
 
 TWO_PI = 2.0 * np.pi
 SWIVEL_POLE = normalize(np.array([-0.2, -0.5, 0.85]))  # a typical right-arm shoulder->hand direction
@@ -99,12 +99,12 @@ def swivel_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     ``r`` is ``SWIVEL_POLE_REF`` carried from ``SWIVEL_POLE`` to ``axis`` by the minimal rotation (Rodrigues with
     ``w = pole x axis``), then made exactly normal to the axis."""
-    w = np.cross(SWIVEL_POLE, axis)
+    w = cross(SWIVEL_POLE, axis)
     c = dot(SWIVEL_POLE, axis)[..., None]
-    wr = np.cross(w, np.broadcast_to(SWIVEL_POLE_REF, w.shape))
-    r = SWIVEL_POLE_REF + wr + np.cross(w, wr) / np.maximum(1.0 + c, 1e-9)
+    wr = cross(w, np.broadcast_to(SWIVEL_POLE_REF, w.shape))
+    r = SWIVEL_POLE_REF + wr + cross(w, wr) / np.maximum(1.0 + c, 1e-9)
     r = normalize(r - dot(r, axis)[..., None] * axis)
-    return r, np.cross(axis, r)
+    return r, cross(axis, r)
 
 
 def swivel_from_elbow(shoulder, elbow, hand) -> np.ndarray:

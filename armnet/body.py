@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from armnet.poses import Poses
-from armnet.rotations import apply, normalize
+from armnet.rotations import apply, cross, normalize
 
 PARTS = ("torso", "head", "right_hand", "left_hand", "right_upper_arm", "left_upper_arm")
 SIDES = ("right", "left")
@@ -115,6 +115,9 @@ class SensorOffset:
         return cls(np.asarray(d["axes"], dtype=float), np.asarray(d["offset_m"], dtype=float))
 
 
+DEFAULT_OFFSET = SensorOffset()
+
+
 @dataclass(frozen=True)
 class Calibration:
     """Everything that interprets raw sensor poses: measurements, per-part offsets, the torso correction [C]
@@ -134,7 +137,7 @@ class Calibration:
         object.__setattr__(self, "torso_correction", np.asarray(self.torso_correction, dtype=float).reshape(3, 3))
 
     def offset(self, part: str) -> SensorOffset:
-        return self.offsets.get(part) or SensorOffset()
+        return self.offsets.get(part) or DEFAULT_OFFSET
 
     def to_dict(self) -> dict:
         return {
@@ -173,7 +176,7 @@ def upright_correction(initial_sensor_rot: np.ndarray, axes: np.ndarray = DEFAUL
     forward = normalize(forward - np.dot(forward, up) * up)
     if not np.any(forward):
         raise ValueError("torso sensor's forward axis is vertical at initialisation: cannot find its heading")
-    upright = np.stack([np.cross(up, forward), up, forward], axis=-1)
+    upright = np.stack([cross(up, forward), up, forward], axis=-1)
     initial = _mean_rotation(rot)
     return initial.T @ upright @ axes.T
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from armnet.rotations import cross_safe_axis, dot, normalize, rotate_about
+from armnet.rotations import cross, cross_safe_axis, dot, norm, normalize, rotate_about
 
 MIRROR = np.diag([-1.0, 1.0, 1.0])  # the torso's YZ plane: x -> -x (2.5.3)
 
@@ -43,7 +43,7 @@ def ik_circle(shoulder, hand, upper_arm_m, forearm_m, fallback_axis=(0.0, -1.0, 
     hand = np.asarray(hand, dtype=float)
     shoulder = np.broadcast_to(np.asarray(shoulder, dtype=float), hand.shape)
     sh = hand - shoulder
-    dist = np.linalg.norm(sh, axis=-1)
+    dist = norm(sh)
     axis = normalize(sh)
     axis = np.where(dist[..., None] > 1e-12, axis, np.asarray(fallback_axis, dtype=float))
     lo, hi = abs(upper_arm_m - forearm_m), upper_arm_m + forearm_m
@@ -88,11 +88,11 @@ def forearm_frame(elbow, hand, hand_rot) -> np.ndarray:
     """
     y = normalize(np.asarray(elbow) - np.asarray(hand))
     zh, xh = np.asarray(hand_rot)[..., :, 2], np.asarray(hand_rot)[..., :, 0]
-    x = np.cross(y, zh)
-    bad = np.linalg.norm(x, axis=-1, keepdims=True) < 1e-6
+    x = cross(y, zh)
+    bad = norm(x)[..., None] < 1e-6
     x_alt = xh - dot(xh, y)[..., None] * y
     x = normalize(np.where(bad, x_alt, x))
-    return np.stack([x, y, np.cross(x, y)], axis=-1)
+    return np.stack([x, y, cross(x, y)], axis=-1)
 
 
 def upper_arm_frame(shoulder, elbow, hand, forearm_rot) -> np.ndarray:
@@ -100,10 +100,9 @@ def upper_arm_frame(shoulder, elbow, hand, forearm_rot) -> np.ndarray:
     (no hinge) the forearm's X axis. The thesis predicts no upper-arm roll (2.5.3); this is the natural one."""
     shoulder = np.broadcast_to(np.asarray(shoulder, dtype=float), np.shape(elbow))
     y = normalize(shoulder - elbow)
-    x = np.cross(np.asarray(hand) - elbow, elbow - shoulder)
-    bad = np.linalg.norm(x, axis=-1, keepdims=True) < 1e-6 * np.linalg.norm(elbow - shoulder, axis=-1,
-                                                                               keepdims=True) ** 2
+    x = cross(np.asarray(hand) - elbow, elbow - shoulder)
+    bad = norm(x)[..., None] < 1e-6 * dot(elbow - shoulder, elbow - shoulder)[..., None]
     xf = forearm_rot[..., :, 0]
     x = np.where(bad, xf, x)
     x = normalize(x - dot(x, y)[..., None] * y)
-    return np.stack([x, y, np.cross(x, y)], axis=-1)
+    return np.stack([x, y, cross(x, y)], axis=-1)

@@ -10,20 +10,41 @@ import numpy as np
 EPS = 1e-12
 
 
+# The live loop runs these for one frame at a time, where numpy's general-purpose np.cross/np.linalg.norm cost
+# more in argument handling than in arithmetic; these last-axis versions do the same sums with less overhead.
+
+def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot products along the last axis (any length: vectors and quaternions)."""
+    return np.multiply(a, b).sum(axis=-1)
+
+
+def norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean lengths along the last axis."""
+    return np.sqrt(dot(v, v))
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products along the last axis (broadcasting like np.cross)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def normalize(v: np.ndarray) -> np.ndarray:
     """Unit vectors along the last axis; zero vectors stay zero (never NaN)."""
     v = np.asarray(v, dtype=float)
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return np.divide(v, n, out=np.zeros_like(v), where=n > EPS)
-
-
-def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.sum(np.asarray(a) * np.asarray(b), axis=-1)
+    return v / np.maximum(norm(v)[..., None], EPS)
 
 
 def apply(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``rot @ v`` for stacks: rot (...,3,3), v (...,3)."""
-    return np.einsum("...ij,...j->...i", rot, v)
+    return (rot @ np.asarray(v, dtype=float)[..., None])[..., 0]
 
 
 def transpose(rot: np.ndarray) -> np.ndarray:
@@ -159,7 +180,7 @@ def matrix_from_sixd(d6: np.ndarray) -> np.ndarray:
     d6 = np.asarray(d6, dtype=float)
     a = normalize(d6[..., :3])
     b = normalize(d6[..., 3:] - dot(a, d6[..., 3:])[..., None] * a)
-    return np.stack([a, b, np.cross(a, b)], axis=-1)
+    return np.stack([a, b, cross(a, b)], axis=-1)
 
 
 def orthonormalize(rot: np.ndarray) -> np.ndarray:
@@ -174,7 +195,7 @@ def frame_from_axes(y_axis: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
     """Right-handed frames with Y along ``y_axis`` and X as close as possible to ``x_hint`` (columns X, Y, Z)."""
     y = normalize(y_axis)
     x = normalize(x_hint - dot(x_hint, y)[..., None] * y)
-    z = np.cross(x, y)
+    z = cross(x, y)
     return np.stack([x, y, z], axis=-1)
 
 
@@ -182,8 +203,8 @@ def frame_from_axes(y_axis: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
 def cross_safe_axis(a: np.ndarray, b: np.ndarray, fallback=(0.0, 0.0, -1.0), second=(1.0, 0.0, 0.0)) -> np.ndarray:
     """Unit normal ``a x b``; where a and b are (anti)parallel, ``b x fallback`` (or ``b x second`` where b is
     along the fallback too), so the result is always a unit vector perpendicular to b."""
-    n = np.cross(a, b)
-    alt = np.cross(b, np.asarray(fallback, dtype=float))
-    alt2 = np.cross(b, np.asarray(second, dtype=float))
-    alt = np.where(np.linalg.norm(alt, axis=-1, keepdims=True) > 1e-6, alt, alt2)
-    return normalize(np.where(np.linalg.norm(n, axis=-1, keepdims=True) > 1e-9, n, alt))
+    n = cross(a, b)
+    alt = cross(b, np.asarray(fallback, dtype=float))
+    alt2 = cross(b, np.asarray(second, dtype=float))
+    alt = np.where(norm(alt)[..., None] > 1e-6, alt, alt2)
+    return normalize(np.where(norm(n)[..., None] > 1e-9, n, alt))
