@@ -18,7 +18,7 @@ from training.train import plot_curves
 
 KIND = "window"
 HELD_OUT = ("bandai2B", "cmu14")   # one Bandai actor (styles masculine, normal) and one CMU subject
-AUGMENT = {"proportions": 2, "noise": 1}
+AUGMENT: dict = {}  # proportion/noise augmentation measured no better on held-out performers (docs/training.md)
 SEED = 0
 NAME = "armnet-default-window-v1"
 

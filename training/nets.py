@@ -51,3 +51,16 @@ class ArmMLP(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net((x - self.x_mean) / self.x_std)
+
+
+class Ensemble(nn.Module):
+    """The mean output of several trained networks of the same input and output layout (one ONNX graph).
+    For ``swivel`` outputs the mean (cos, sin) is decoded by its angle, i.e. a circular mean."""
+
+    def __init__(self, members: list[nn.Module]):
+        super().__init__()
+        self.members = nn.ModuleList(members)
+        self.shape = f"{len(members)}x[{members[0].shape}]"
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.stack([m(x) for m in self.members]).mean(0)

@@ -133,6 +133,23 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
     return net, hist, summary
 
 
+def train_ensemble(kind: Kind, train_arms: list[Arm], seeds=(0, 1, 2), desc: str = "train", **kw) -> tuple[torch.nn.Module, list, dict]:
+    """``len(seeds)`` networks of ``kind`` (each with its own seeded split and initialisation) averaged into one
+    :class:`training.nets.Ensemble`; returns (ensemble, histories, summary of the first with all seeds)."""
+    from training.nets import Ensemble
+
+    nets, hists, summaries = [], [], []
+    for seed in seeds:
+        net, hist, summary = train_kind(kind, train_arms, seed=seed, desc=f"{desc} seed {seed}", **kw)
+        nets.append(net)
+        hists.append(hist)
+        summaries.append(summary)
+    summary = dict(summaries[0], seeds=list(seeds), members=len(nets), shape=Ensemble(nets).shape,
+                   best_val_loss=[s["best_val_loss"] for s in summaries], epochs=[s["epochs"] for s in summaries],
+                   best_epoch=[s["best_epoch"] for s in summaries], seconds=sum(s["seconds"] for s in summaries))
+    return Ensemble(nets).eval(), hists, summary
+
+
 def export_kind(net: torch.nn.Module, kind: Kind, path, name: str, check_arms: list[Arm] | None = None,
                 training: dict | None = None, errors: dict | None = None, frame_rate_hz: float = 30.0) -> Path:
     """Export with metadata; checked against PyTorch on real inputs from ``check_arms`` when given."""
