@@ -232,9 +232,14 @@ def connect(context, port: str | None = None, baud: int | None = None) -> Device
                            retry_delay_s=0.3)
     dev = Device(port=port if port != EMULATOR else f"Emulator ({reader_port})", reader=reader, units="inches",
                  calibration=calibration, emulator=emulator, capture=capture)
-    if capture is not None:  # the emulated subject's rest: the first sample of the motion
-        first = {st: p[:1] for st, p in capture.track.stations.items()}
-        dev.anchor = stage_anchor(part_poses(first, calibration)["torso"])
+    if capture is not None:
+        # The emulated subject's rest (armnet.motion: torso upright at torso_rest_origin, facing world +Z, the
+        # world's axes) in the transmitter frame: what a sit-upright initialisation would have taken.
+        from armnet.motion import torso_rest_origin
+
+        tx = capture.transmitter
+        rest = torso_rest_origin(calibration.measurements)
+        dev.anchor = Poses((tx.rot[0].T @ (rest - tx.pos[0]))[None], tx.rot[0].T[None])
     STATE.device = dev
     STATE.last_error = ""
     notify("INFO", f"Connecting to {dev.port} at {baud} baud")

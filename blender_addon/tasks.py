@@ -133,7 +133,8 @@ class TaskRuntime:
         self.grip = GRIP_CENTER
         self.top = CYLINDER_TOP
         self.contact = HAND_CONTACT_M
-        self.touch_tol = TOUCH_TOLERANCE_M
+        # Live frames come at 30 Hz: twice the generator's tolerance so a brief touch is not missed between frames.
+        self.touch_tol = 2.0 * TOUCH_TOLERANCE_M
         coll = bpy.data.collections.get(COLLECTION)
         objs = list(coll.objects) if coll else []
         self.spheres = [o for o in objs if o.get(KIND) == "sphere"]
@@ -200,6 +201,8 @@ class TaskRuntime:
                 hm = self._hand_matrix(live, res, side)
                 self.held = (ob, side, hm.inverted() @ ob.matrix_world)
                 self._event("grasp", ob, side)
+                if self.target is not None:  # a new turn: the target sphere is back
+                    self.target.hide_viewport = self.target.hide_render = False
         elif self.held is not None and not grasp:
             self._event("release", self.held[0], self.held[1])
             self.held = None
@@ -211,6 +214,7 @@ class TaskRuntime:
                 d = np.linalg.norm(np.array(self.target.matrix_world.translation[:]) - tops[side])
                 if d <= self.target["armnet_radius"] + self.touch_tol * live.solver.motion_scale:
                     self._event("touch", ob, side)
+                    self.target.hide_viewport = self.target.hide_render = True  # touched: it vanishes
 
     def _hand_matrix(self, live, res, side):
         ms = live.solver.motion_scale

@@ -10,7 +10,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 import pytest
-from conftest import metarig, mixamo_rig, world
+from conftest import metarig, mixamo_rig, wait_frames, world
 
 from armnet.body import THESIS_USERS
 from armnet.takes import open_take
@@ -194,3 +194,40 @@ def test_bake_on_rigify_metarig_with_progress(scene, sess, tmp_path):
     for j, bone in enumerate(names):
         q = _keyed_quat(curves, bone, frame)
         assert min(np.abs(q - q_live[j]).max(), np.abs(q + q_live[j]).max()) < 2e-4
+
+
+def test_rot_task_cylinder_grasped_carried_and_touched_onto_the_sphere(scene, sess):
+    """The rot scene: five cylinders and a target sphere; holding Grasp while the emulated hand closes on a
+    cylinder picks it up, it moves with the hand, and its top touching the sphere makes the sphere vanish."""
+    rig = mixamo_rig(THESIS_USERS["B"])
+    s = scene.armnet
+    s.armature = rig
+    s.take_task = s.emulator_task = "rot"
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    assert bpy.ops.armnet.connect() == {'FINISHED'}
+    assert bpy.ops.armnet.build_task() == {'FINISHED'}
+    objs = bpy.data.collections["ArmNet Task"].objects
+    cylinders = sorted((o for o in objs if o.get("armnet_kind") == "cylinder"), key=lambda o: o.name)
+    target = next(o for o in objs if o.get("armnet_kind") == "target")
+    assert len(cylinders) == 5
+    assert bpy.ops.armnet.live_start() == {'FINISHED'}
+    dev = sess.STATE.device
+    events = dev.capture.motion.meta["events"]
+    grasp = next(e for e in events if e["kind"] == "grasp")
+    touch = next(e for e in events if e["kind"] == "touch" and e["t"] > grasp["t"])
+    held = cylinders[grasp["object"]]
+    start = np.array(held.matrix_world.translation)
+    end = time.monotonic() + touch["t"] + 5.0
+    while time.monotonic() < end and dev.emulator.elapsed_s < touch["t"] + 0.4:
+        s.grasp = grasp["t"] + 0.1 <= dev.emulator.elapsed_s
+        sess.live_tick(bpy.context)
+        time.sleep(0.003)
+    kinds = [(e["kind"], e["object"]) for e in sess.STATE.task_runtime.events]
+    assert ("grasp", held.name) in kinds, kinds
+    assert np.linalg.norm(np.array(held.matrix_world.translation) - start) > 0.05, "the cylinder did not move"
+    assert ("touch", held.name) in kinds, kinds
+    assert target.hide_viewport
+    s.grasp = False
+    sess.live_tick(bpy.context)
+    assert wait_frames(sess, 3) == 3
+    assert sess.STATE.task_runtime.held is None and sess.STATE.task_runtime.events[-1]["kind"] == "release"
