@@ -75,9 +75,11 @@ def reencode(rec: Record, items, binary: bool) -> bytes:
 
 
 def nearest_sample_error(track: SensorTrack, station: int, pos_m: np.ndarray, rot: np.ndarray) -> tuple[float, float]:
-    """Smallest position error (m) over the track's samples of ``station`` and the rotation error (Frobenius)
-    at that sample: how well a reported pose matches some true pose."""
+    """Position error (m) and rotation error (Frobenius) against the true sample that matches best (position
+    plus 1 cm per unit of rotation error, so slow-moving stretches cannot pair a pose with its neighbour):
+    how well a reported pose matches some true pose."""
     poses = track.stations[station]
     d = np.linalg.norm(poses.pos - pos_m, axis=1)
-    i = int(np.argmin(d))
-    return float(d[i]), float(np.linalg.norm(poses.rot[i] - rot))
+    r = np.linalg.norm(poses.rot - rot, axis=(1, 2))
+    i = int(np.argmin(d + 0.01 * r))
+    return float(d[i]), float(r[i])

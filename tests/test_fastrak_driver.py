@@ -273,3 +273,20 @@ def test_ascii_reader_rides_out_a_schedule_of_faults(mode):
     assert frame_times[-1] > 5.0 and stats.reconnects >= 2
     assert_only_sent_records(records, emu, ITEMS, False)
     assert_kept_before_fault(records, emu, ITEMS, False, fault_times[0])
+
+
+def test_data_around_a_readback_is_kept():
+    with running_emulator(small_track((1, 2))) as emu:
+        with FastrakClient(emu.path, command_gap_s=0.005) as client:
+            client.configure(binary=True)
+            client.start_continuous()
+            time.sleep(0.2)
+            client.send(b"S", gap_s=0.1)  # the status record arrives in the middle of streaming data
+            status = client.wait_readback("S")
+            records = client.read_records(0.1)
+            client.stop_continuous()
+    sent = [d for _, _, d, ok in emu.sent_log if ok]
+    got = [reencode(r, ITEMS, True) for r in records]
+    assert status.kind == "S" and len(got) >= 20
+    start = sent.index(got[0])
+    assert sent[start:start + len(got)] == got  # nothing lost before or after the readback

@@ -20,6 +20,12 @@ from .codec import (
     parse_output_list, parse_status,
 )
 
+try:
+    import termios
+    _TTY_ERRORS: tuple[type[BaseException], ...] = (OSError, termios.error)
+except ImportError:  # Windows: pyserial raises only SerialException / OSError there
+    _TTY_ERRORS = (OSError,)
+
 DEFAULT_ITEMS = (2, 11, 1)  # position, quaternion, CR LF: strong framing and an unambiguous rotation
 COMMAND_GAP_S = 0.05        # VRPN leaves 50 ms between configuration commands
 STREAMING_READBACKS = frozenset("E")  # while streaming only error records are expected besides data
@@ -104,12 +110,13 @@ class FastrakClient:
         self.parser.readback_kinds = frozenset((kind, "E"))
         try:
             while time.monotonic() < end:
-                for item in self.read():
-                    if isinstance(item, Readback) and item.kind == kind:
+                items = self.read()
+                for i, item in enumerate(items):
+                    if isinstance(item, Readback) and item.kind in (kind, "E"):
+                        kept += items[i + 1:]  # what came after it is kept too
+                        if item.kind == "E":
+                            raise FastrakError(f"device rejected a command: {_describe_error(item)}")
                         return item
-                    if isinstance(item, Readback) and item.kind == "E":
-                        err = _describe_error(item)
-                        raise FastrakError(f"device rejected a command: {err}")
                     kept.append(item)
         finally:
             self._pending = kept + self._pending
@@ -125,9 +132,15 @@ class FastrakClient:
         """Known quiet state without a reset: stop continuous output, resume if suspended, drop what came."""
         self.send(b"c", gap_s=0.0)
         self.send(b"\x11", gap_s=settle_s)
-        self.serial.reset_input_buffer()
+        self._flush_input()
         self.parser.reset()
         self._pending.clear()
+
+    def _flush_input(self) -> None:
+        try:
+            self.serial.reset_input_buffer()
+        except _TTY_ERRORS as exc:  # e.g. a pty whose other end hung up: termios.error is not an OSError
+            raise serial.SerialException(f"flushing {self.port} failed: {exc}") from None
 
     def break_query(self) -> None:
         """A lone CR ends any half-sent command (VRPN's first escalation step)."""
@@ -136,7 +149,7 @@ class FastrakClient:
     def reset(self, wait_s: float = RESET_WAIT_S) -> None:
         """``^Y``: re-initialise as at power-up, then wait out the self-test without sending anything."""
         self.send(b"\x19", gap_s=wait_s)
-        self.serial.reset_input_buffer()
+        self._flush_input()
         self.parser.reset()
         self._pending.clear()
 

@@ -630,6 +630,8 @@ class Emulator:
             station = int(f.arg) if f.arg else max(self._active() or [1])
             self._present.discard(station)
         elif f.kind == "cable":
+            if os.path.islink(self.link):  # the port vanishes first, so no host reopens a pty number another
+                os.unlink(self.link)       # program may be handed while this one is unplugged
             self._close_pty()
             self._out.clear()
             self._unplugged_until = now + (1.0 if f.arg is None else f.arg)

@@ -22,7 +22,7 @@ from typing import Sequence
 
 import serial
 
-from .client import DEFAULT_ITEMS, RESET_WAIT_S, DeviceSetup, FastrakClient, FastrakError
+from .client import DEFAULT_ITEMS, RESET_WAIT_S, DeviceSetup, FastrakClient
 from .codec import Record
 
 RESET_STEPS = ("c and a flush", "a lone CR, c and a flush", "^Y and its self-test wait")  # by escalation level
@@ -158,7 +158,7 @@ class FastrakReader:
                 first = False
                 got_frame = self._stream(client)
                 level = 0 if got_frame else min(level + 1, 2)
-            except (serial.SerialException, OSError, FastrakError, ValueError) as exc:
+            except Exception as exc:  # noqa: BLE001 - the thread must outlive any failure of port or device
                 stage = "connecting to" if client is None else "link lost on"
                 if self._frames > frames_before:
                     level = 0  # it worked until now: start gently
