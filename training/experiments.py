@@ -488,7 +488,7 @@ class Options:
     example_new_user: str | None = None
     seed: int = 0
     threads: int | None = 1
-    restarts: int = 1
+    restarts: int = 2
     progress: bool = True
     plots: bool = True
 
@@ -590,17 +590,19 @@ class Runner:
             return self.trained[key]
         check_disjoint(training=train, validation=val, **({"testing": test} if test else {}))
         kind = self.kind(hidden, spec)
-        # a sigmoid MLP sometimes settles on a plateau (5.3: "it seems equally likely it could settle on a higher
-        # one"): when the lowest validation error explains less than 3/4 of the targets' variance, train again
-        # from other initial weights (up to ``restarts`` times) and keep the lowest validation error
+        # a sigmoid MLP sometimes settles on a plateau or saturates (5.3: "it seems equally likely it could settle
+        # on a higher one"): when the lowest validation error explains less than 3/4 of the targets' variance,
+        # train again from other initial weights with half the learning rate (up to ``restarts`` times) and keep
+        # the lowest validation error
         s = armspec.get_spec(*kind.spec)
         y_val = data.patterns(val, kind.layout, s).y
         baseline = float(0.5 * ((y_val - y_val.mean(0)) ** 2).sum(1).mean())
         best = None
         for attempt in range(1 + max(self.opts.restarts, 0)):
             seed = self.opts.seed + _seed(key, attempt) % 10_000
+            k = kind if attempt == 0 else replace(kind, config=replace(kind.config, lr=kind.config.lr / 2**attempt))
             with torch_threads(self.opts.threads):
-                net, hist, summary = pipeline.train_kind(kind, train, val_arms=val, seed=seed, desc=key[:40],
+                net, hist, summary = pipeline.train_kind(k, train, val_arms=val, seed=seed, desc=key[:40],
                                                          progress=self.opts.progress)
             if best is None or hist.best_val < best[1].best_val:
                 best = (net, hist, summary)
@@ -888,7 +890,7 @@ class Runner:
             self.tables.append(C.distribution_table("c3_errors", f"Experiment 3: elbow error distribution (cm) — "
                                                     f"{sname}", dist_rows))
         # figures 7.1-7.4: scenarios 3a and 3b on the example new user's rotation take
-        new = coll.new_users()
+        new = [u for u in coll.new_users() if any(task == "rot" for task, _ in diff_tests(u))]
         ex = self.opts.example_new_user or (new[1] if len(new) > 1 else (new[0] if new else None))
         if ex:
             rot = [test for task, test in diff_tests(ex) if task == "rot"]
@@ -992,7 +994,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--users", default=None, help="procedural original users (default ABCDEF)")
     p.add_argument("--new-users", default=None, help="procedural new users (default GHIJKLMN)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--restarts", type=int, default=1,
+    p.add_argument("--restarts", type=int, default=2,
                    help="extra trainings from new initial weights for a network stuck on a plateau")
     p.add_argument("--threads", type=int, default=1, help="torch threads while training (0: leave as is)")
     p.add_argument("--no-plots", action="store_true")
