@@ -131,11 +131,11 @@ class Emulator:
 
     def stop(self) -> None:
         self._stop.set()
+        if self.link and os.path.islink(self.link):
+            os.unlink(self.link)  # first, as for a pulled cable: no host may reopen a pty number about to be reused
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         self._close_pty()
-        if self.link and os.path.islink(self.link):
-            os.unlink(self.link)
         if self._link_dir is not None:
             shutil.rmtree(self._link_dir, ignore_errors=True)
             self._link_dir = None
