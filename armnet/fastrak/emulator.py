@@ -136,6 +136,8 @@ class Emulator:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         self._close_pty()
+        if self.link and os.path.islink(self.link):  # a replug raced with the stop
+            os.unlink(self.link)
         if self._link_dir is not None:
             shutil.rmtree(self._link_dir, ignore_errors=True)
             self._link_dir = None
