@@ -76,6 +76,8 @@ class Emulator:
         if link is None:
             self._link_dir = tempfile.mkdtemp(prefix="armnet-fastrak-")
             link = os.path.join(self._link_dir, "tty")
+        elif os.path.lexists(link) and not os.path.islink(link):
+            raise ValueError(f"--link {link} exists and is not a symlink; not replacing it")
         self.link = link
         self.device = ""
         self.loop = loop
@@ -131,13 +133,11 @@ class Emulator:
 
     def stop(self) -> None:
         self._stop.set()
-        if self.link and os.path.islink(self.link):
-            os.unlink(self.link)  # first, as for a pulled cable: no host may reopen a pty number about to be reused
+        self._remove_link()  # first, as for a pulled cable: no host may reopen a pty number about to be reused
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         self._close_pty()
-        if self.link and os.path.islink(self.link):  # a replug raced with the stop
-            os.unlink(self.link)
+        self._remove_link()  # again, in case a replug raced with the stop
         if self._link_dir is not None:
             shutil.rmtree(self._link_dir, ignore_errors=True)
             self._link_dir = None
@@ -168,6 +168,13 @@ class Emulator:
         os.symlink(self.device, tmp)
         os.replace(tmp, self.link)  # atomic: a host never sees the link missing or half made
         self.path = self.link
+
+    def _remove_link(self) -> None:
+        try:
+            if os.path.islink(self.link):
+                os.unlink(self.link)
+        except FileNotFoundError:
+            pass
 
     def _close_pty(self) -> None:
         for fd in (self._master, self._slave):
@@ -632,8 +639,7 @@ class Emulator:
             station = int(f.arg) if f.arg else max(self._active() or [1])
             self._present.discard(station)
         elif f.kind == "cable":
-            if os.path.islink(self.link):  # the port vanishes first, so no host reopens a pty number another
-                os.unlink(self.link)       # program may be handed while this one is unplugged
+            self._remove_link()  # the port vanishes first: no host reopens a pty number another program may get
             self._close_pty()
             self._out.clear()
             self._unplugged_until = now + (1.0 if f.arg is None else f.arg)
