@@ -73,12 +73,9 @@ class Emulator:
         self.baud = baud
         self.busy_s = busy_s
         self._link_dir = None
-        if link is None:
-            self._link_dir = tempfile.mkdtemp(prefix="armnet-fastrak-")
-            link = os.path.join(self._link_dir, "tty")
-        elif os.path.lexists(link) and not os.path.islink(link):
+        if link is not None and os.path.lexists(link) and not os.path.islink(link):
             raise ValueError(f"--link {link} exists and is not a symlink; not replacing it")
-        self.link = link
+        self.link = link  # None: made in a private temporary directory by start()
         self.device = ""
         self.loop = loop
         self.stats = EmulatorStats()
@@ -123,6 +120,9 @@ class Emulator:
     # --- lifecycle --------------------------------------------------------------------------------------------
     def start(self) -> str:
         """Open the pty, start the device thread; returns the path a host should open."""
+        if self.link is None:
+            self._link_dir = tempfile.mkdtemp(prefix="armnet-fastrak-")
+            self.link = os.path.join(self._link_dir, "tty")
         self._open_pty()
         self._t0 = time.monotonic()
         if self._power_on_busy:
@@ -171,7 +171,7 @@ class Emulator:
 
     def _remove_link(self) -> None:
         try:
-            if os.path.islink(self.link):
+            if self.link and os.path.islink(self.link):
                 os.unlink(self.link)
         except FileNotFoundError:
             pass
