@@ -320,7 +320,7 @@ def load_model(path: str | None):
     if not path:
         p = prefs()
         path = bpy.path.abspath(p.default_model) if p and p.default_model else None
-    else:
+    elif path != "heuristic":  # armnet.model's name for its no-network fallback
         path = bpy.path.abspath(path)
     try:
         if path is None and not default_model_path().exists():
@@ -338,6 +338,9 @@ def model_info(path: str | None) -> dict:
     """The declared specification and training summary of a model file, cached by path and mtime."""
     from armnet.model import ModelFileError, default_model_path, read_metadata
 
+    if path == "heuristic":
+        return {"path": path, "name": "heuristic", "spec": "none (no network)", "features": "hand pose",
+                "training": {"note": "armnet's rule-based fallback, weaker than the shipped network"}, "errors": {}}
     p = bpy.path.abspath(path) if path else None
     if not p:
         pr = prefs()

@@ -15,9 +15,10 @@ from armnet.model import HeuristicPredictor
 from armnet.rig_pose import to_stage
 
 
-def _start(scene, sess, rig):
+def _start(scene, sess, rig, model="heuristic"):
     s = scene.armnet
     s.armature = rig
+    s.model_path = model  # "heuristic": armnet's stateless fallback, so armnet can redo the frame here exactly
     assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
     assert bpy.ops.armnet.connect() == {'FINISHED'}
     assert bpy.ops.armnet.live_start() == {'FINISHED'}, sess.STATE.status
@@ -69,6 +70,32 @@ def test_mixamo_rig_matches_armnet_elbows_and_hands(scene, sess):
     r = np.array(pb["mixamorig:Head"].matrix)[:3, :3] @ np.array(rig.data.bones["mixamorig:Head"].matrix_local)[:3, :3].T
     np.testing.assert_allclose(r, K @ head.rot[0] @ K.T, atol=1e-4)
     assert sess.STATE.status[0] == "INFO"
+
+
+def test_mixamo_rig_with_the_shipped_model(scene, sess):
+    """The shipped (temporal) network: downstream of its prediction the rig shows armnet's IK correction of
+    the predicted elbow (armnet.ik, computed here) and the hand on its sensor."""
+    from armnet.ik import ik_correct, mirror_points, place_hand
+
+    user = THESIS_USERS["B"]
+    rig = mixamo_rig(user)
+    live, dev = _start(scene, sess, rig, model="")
+    assert "heuristic" not in live.model_label
+    res = live.last["fast"]
+    torso = to_stage(dev.anchor, sess.frame_detail(live, HeuristicPredictor())["parts"]["torso"])
+    K = np.stack([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]], axis=-1)
+    origin = np.array([0.0, 0.0, 1.45])
+    for side, name in (("right", "Right"), ("left", "Left")):
+        hand = np.array(res["rel"][f"{side}_hand"][0])
+        pred = np.array(res["arms"][side]["elbow_pred"])  # canonical (right-arm) space, as the network sees it
+        canon = (lambda p: p) if side == "right" else mirror_points
+        h = canon(hand)[None]
+        e = ik_correct(user.shoulder, pred[None], h, user.upper_arm_m, user.forearm_m)
+        h_placed = place_hand(e, h, user.forearm_m)
+        elbow = _to_world(rig, K, origin, 1.0, torso, canon(e[0]))
+        np.testing.assert_allclose(world(rig, rig.pose.bones[f"mixamorig:{name}ForeArm"].head), elbow, atol=2e-4)
+        np.testing.assert_allclose(world(rig, rig.pose.bones[f"mixamorig:{name}Hand"].head),
+                                   _to_world(rig, K, origin, 1.0, torso, canon(h_placed[0])), atol=2e-4)
 
 
 def test_rigify_metarig_hands_land_on_sensors(scene, sess):
@@ -126,3 +153,21 @@ def test_rig_with_missing_bones_is_reported_not_raised(scene, sess):
         bpy.ops.armnet.live_start()
     assert sess.STATE.live is None
     assert sess.STATE.status[0] == "ERROR" and "NoSuchBone" in sess.STATE.status[1]
+
+
+def test_loading_a_file_stops_the_session_cleanly(scene, sess, tmp_path):
+    rig = mixamo_rig(THESIS_USERS["B"])
+    live, dev = _start(scene, sess, rig)
+    assert bpy.ops.armnet.record_start() == {'FINISHED'}
+    take_path = sess.STATE.recording.path
+    assert wait_frames(sess, 5) == 5
+    blend = tmp_path / "other.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    assert sess.STATE.device is None and sess.STATE.live is None and sess.STATE.recording is None
+    assert "file is being loaded" in sess.STATE.status[1]
+    assert not [t for t in __import__("threading").enumerate() if t.name.startswith("fastrak")]
+    from armnet.takes import open_take
+
+    assert open_take(take_path).complete
+    assert sess.live_tick(bpy.context) is False  # the timer finds nothing to do

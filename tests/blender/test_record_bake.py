@@ -47,6 +47,7 @@ def recorded(scene, sess):
     s = scene.armnet
     s.armature = rig
     s.take_user, s.take_task, s.emulator_task = "B", "rand", "rand"
+    s.model_path = "heuristic"  # stateless: bake and live must agree exactly frame by frame
     assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
     assert bpy.ops.armnet.connect() == {'FINISHED'}
     assert bpy.ops.armnet.build_task() == {'FINISHED'}
