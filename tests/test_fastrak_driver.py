@@ -112,6 +112,11 @@ def test_client_reports_errors_and_silence_clearly():
             assert client.status().version == "1.1.7"
             with pytest.raises(ValueError):
                 client.set_output_list(1, (2, 52))
+            client.send("Q1,x", gap_s=0.0)  # rejected, but not what the next query waits on: noted, and it goes on
+            assert client.output_list(1) == (2, 4, 1)
+            assert any("Q1,x" in e and "-2" in e for e in client.errors)
+            with pytest.raises(FastrakError, match="O7"):
+                client.query("O7", "O")  # an error answering the query itself is raised
 
 
 def test_reader_reports_a_missing_port_and_keeps_trying():

@@ -63,6 +63,7 @@ class FastrakClient:
                                             timeout=read_timeout_s, xonxoff=False, rtscts=False, dsrdtr=False)
         self.parser = StreamParser(readback_kinds=STREAMING_READBACKS)
         self._pending: list[Record | Readback] = []
+        self.errors: list[str] = []  # command errors the device reported for commands nobody waited on
         self.units = "inches"
         self.stations: list[int] = []
 
@@ -103,8 +104,11 @@ class FastrakClient:
             out += [r for r in self.read() if isinstance(r, Record)]
         return out
 
-    def wait_readback(self, kind: str, timeout_s: float = 1.0) -> Readback:
-        """The next readback of ``kind``; an error record raises FastrakError; data records are kept."""
+    def wait_readback(self, kind: str, timeout_s: float = 1.0, command: str | None = None) -> Readback:
+        """The next readback of ``kind``; data records that come meanwhile are kept for :meth:`read`.
+
+        An error record raises FastrakError if it answers ``command`` (or any, when ``command`` is None);
+        errors for earlier commands are noted in :attr:`errors` and the wait goes on."""
         end = time.monotonic() + timeout_s
         kept: list[Record | Readback] = []
         self.parser.readback_kinds = frozenset((kind, "E"))
@@ -112,12 +116,17 @@ class FastrakClient:
             while time.monotonic() < end:
                 items = self.read()
                 for i, item in enumerate(items):
-                    if isinstance(item, Readback) and item.kind in (kind, "E"):
-                        kept += items[i + 1:]  # what came after it is kept too
-                        if item.kind == "E":
-                            raise FastrakError(f"device rejected a command: {_describe_error(item)}")
+                    if isinstance(item, Readback) and item.kind == "E":
+                        text = _describe_error(item)
+                        if command is None or _error_command(item) == command:
+                            kept += items[i + 1:]  # what came after it is kept too
+                            raise FastrakError(f"device rejected a command: {text}")
+                        self.errors.append(text)
+                    elif isinstance(item, Readback) and item.kind == kind:
+                        kept += items[i + 1:]
                         return item
-                    kept.append(item)
+                    else:
+                        kept.append(item)
         finally:
             self._pending = kept + self._pending
             self.parser.readback_kinds = STREAMING_READBACKS
@@ -125,7 +134,7 @@ class FastrakClient:
 
     def query(self, command: str, kind: str, timeout_s: float = 1.0) -> Readback:
         self.send(command, gap_s=0.0)
-        return self.wait_readback(kind, timeout_s)
+        return self.wait_readback(kind, timeout_s, command=command)
 
     # --- device operations ------------------------------------------------------------------------------------
     def quiet(self, settle_s: float = 0.1) -> None:
@@ -238,7 +247,8 @@ class FastrakClient:
             self.send("e1,0")  # a stylus press is only reported (item 16); it neither polls nor pauses output
         self.set_units(units)
         self.set_binary(binary)
-        return DeviceSetup(active, lists, units, binary, st, None if hemisphere is None else tuple(hemisphere))
+        return DeviceSetup(active, lists, units, binary, st, None if hemisphere is None else tuple(hemisphere),
+                           list(self.errors))
 
     def close(self) -> None:
         """Stop continuous output (best effort) and close the port."""
@@ -259,6 +269,13 @@ class FastrakClient:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _error_command(rb: Readback) -> str | None:
+    try:
+        return parse_error(rb).command
+    except ValueError:
+        return None
 
 
 def _describe_error(rb: Readback) -> str:
