@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 export ARMNET_MOCAP_DIR ?= $(abspath ../shared/mocap)
 export ARMNET_FASTRAK_CAPTURE ?= $(abspath ../shared/reference/fastrak_capture/real_ascii_capture.raw)
 
-.PHONY: venv test test-core demo bench extension clean
+.PHONY: venv test test-core test-core-np1 demo bench clean
 
 venv: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
@@ -22,6 +22,10 @@ test-core-np1: bpy-envs
 	$(VENV)-bpy45/bin/python -P -m pytest -q tests --ignore=tests/blender
 
 test: test-core test-core-np1 test-blender
+
+# The main job: build and install the extension into headless Blender 4.5, stream the emulated FASTRAK (built-in
+# thesis task motion) through the real serial path with the shipped model, record a take, bake it, out/demo.blend.
+demo: demo-blender
 
 bench: venv
 	@for f in benchmarks/bench_*.py; do echo "# $$f"; $(BIN)/python $$f || exit 1; done
