@@ -478,7 +478,9 @@ class StreamParser:
                 end = pos + layout.length
                 if end > n:
                     break  # wait for the rest
-                rec = layout.decode(buf, pos, self._arrival(end))
+                arrivals = self._arrivals  # the chunk holding the record's last byte (usually the only one)
+                t = arrivals[0][1] if len(arrivals) == 1 else self._arrival(end)
+                rec = layout._decoder(buf, pos, end, t)  # header already checked: '0' and a known station
                 if rec is not None and not layout.terminated:
                     confirmed = self._confirmed_by_next(end)
                     if confirmed is None and not idle:
