@@ -132,17 +132,28 @@ def main(argv=None) -> int:
     for side, e in errors.items():
         print(f"elbow_error_{side}_cm_mean={100 * e.mean():.2f} median={100 * np.median(e):.2f} "
               f"rms={100 * np.sqrt((e ** 2).mean()):.2f} n={len(e)}")
+    for side, e in _elbow_errors(dev, samples, baseline=True).items():
+        print(f"elbow_error_{side}_cm_mean_heuristic_baseline={100 * e.mean():.2f}")
     print(f"blend={blend}")
     return 0
 
 
-def _elbow_errors(dev, samples) -> dict:
+def _elbow_errors(dev, samples, baseline: bool = False) -> dict:
     """Network elbows (after IK, torso frame) against the elbows of the emulated upper-arm sensors at the
-    motion sample each live frame came from (matched on the torso and hand sensor positions)."""
+    motion sample each live frame came from (matched on the torso and hand sensor positions). ``baseline``:
+    the same frames through armnet's no-network heuristic instead, for comparison."""
     import numpy as np
 
-    from armnet.arms import sensor_elbows
+    from armnet.arms import sensor_elbows, solve_arms
     from armnet.body import part_poses, torso_frame
+    from armnet.model import HeuristicPredictor
+    from armnet.poses import Poses
+
+    if baseline:
+        rel = {p: Poses(np.array([smp[0][p][0] for smp in samples]), np.array([smp[0][p][1] for smp in samples]))
+               for p in ("torso", "right_hand", "left_hand")}
+        arms = solve_arms(torso_frame(rel), dev.calibration.measurements, HeuristicPredictor())
+        samples = [(smp[0], {side: arms[side].elbow[i] for side in arms}) for i, smp in enumerate(samples)]
 
     cap = dev.capture
     cal = cap.calibration
