@@ -113,6 +113,10 @@ def test_record_command_writes_a_take_from_the_emulator(tmp_path):
         record_cli.add_arguments(parser)
         args = parser.parse_args(["--port", emu.path, "--out", str(out), "--seconds", "1.0", "--items", "2,11,16,1"])
         assert record_cli.run(args) == 0
+        inches = tmp_path / "B-rot-3.take"
+        args = parser.parse_args(["--port", emu.path, "--out", str(inches), "--seconds", "0.5", "--units", "inches",
+                                  "--format", "ascii", "--mode", "polled"])
+        assert record_cli.run(args) == 0
     take = open_take(out)
     assert take.complete and take.name == "B-rot-2" and take.units == "cm"
     assert take.stations == {1: "torso", 2: "head", 3: "right_hand"}
@@ -121,6 +125,10 @@ def test_record_command_writes_a_take_from_the_emulator(tmp_path):
     poses = records_to_poses(recs, take.units)
     for s in (1, 2, 3):
         assert nearest_sample_error(emu.track, s, poses[s].pos[-1], poses[s].rot[-1])[0] < 1e-5
+    from armnet.fastrak.motion_source import load_motion
+    replay = load_motion(str(inches))  # a take in inches ("in" in its header) plays back in metres
+    assert len(replay) >= 10
+    assert nearest_sample_error(emu.track, 2, replay.stations[2].pos[-1], replay.stations[2].rot[-1])[0] < 3e-4
 
 
 def test_record_command_fails_clearly_without_a_device(tmp_path):

@@ -17,8 +17,8 @@ from armnet.rotations import euler_deg_from_matrix, matrix_from_euler_deg, matri
 
 from .codec import Record
 
-#: metres per device length unit
-METRES_PER_UNIT = {"inches": 0.0254, "cm": 0.01}
+#: metres per device length unit ("in" is the take files' spelling of inches)
+METRES_PER_UNIT = {"inches": 0.0254, "in": 0.0254, "cm": 0.01}
 #: the ASCII item codes a pose is written as, and the order rotations are read back (best first)
 POSE_CODES = (2, 4, 5, 6, 7, 11)
 
@@ -27,7 +27,7 @@ def metres_per_unit(units: str) -> float:
     try:
         return METRES_PER_UNIT[units]
     except KeyError:
-        raise ValueError(f"FASTRAK units must be 'inches' or 'cm', not {units!r}") from None
+        raise ValueError(f"FASTRAK units must be 'inches' (or 'in') or 'cm', not {units!r}") from None
 
 
 def values_to_poses(values: dict[int, np.ndarray], units: str) -> Poses:
