@@ -157,25 +157,23 @@ class TaskRuntime:
 
     def hand_points(self, live, res, offset) -> dict[str, np.ndarray]:
         """World points fixed in each hand's anatomical frame (``offset`` in the user's metres, as
-        armnet.motion.palm_points) for a FastFrameSolver result."""
+        armnet.motion.palm_points) for a FastFrameSolver result; both hands in one batch."""
         mw = np.array(live.armature.matrix_world)
         ms = live.solver.motion_scale
         a_t = np.array(res["A_torso"])
-        origin = np.array(res["origin"])
-        out = {}
-        for side in ("right", "left"):
-            hand = origin + ms * a_t @ np.array(res["arms"][side]["hand"])
-            a_hand = a_t @ np.array(res["rel"][f"{side}_hand"][1])
-            p = hand + a_hand @ np.asarray(offset, float) * ms
-            out[side] = mw[:3, :3] @ p + mw[:3, 3]
-        return out
+        hands = np.array([res["arms"]["right"]["hand"], res["arms"]["left"]["hand"]])
+        rots = np.array([res["rel"]["right_hand"][1], res["rel"]["left_hand"][1]])
+        p = np.array(res["origin"]) + ms * (hands @ a_t.T + (rots @ np.asarray(offset, float)) @ a_t.T)
+        w = p @ mw[:3, :3].T + mw[:3, 3]
+        return {"right": w[0], "left": w[1]}
 
     def update(self, live, res) -> None:
-        if len(self.spheres):
+        if self.alive.any():
             palms = self.hand_points(live, res, self.palm)
+            reach = self.radii + self.contact * live.solver.motion_scale
             for side, p in palms.items():
                 d = np.linalg.norm(self.centres - p, axis=1)
-                hit = self.alive & (d <= self.radii + self.contact * live.solver.motion_scale)
+                hit = self.alive & (d <= reach)
                 for i in np.flatnonzero(hit):
                     ob = self.spheres[i]
                     ob.hide_viewport = True
