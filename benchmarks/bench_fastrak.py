@@ -7,6 +7,8 @@
 - ``parse_binary_records_per_s``: the same for binary ``2,11,1`` records.
 - ``emulator_rate_ratio``: per-station record rate a :class:`FastrakReader` receives over a pty in continuous
   mode divided by the nominal 120/N Hz, worst of N = 1..4 (each also printed). Target 0.97-1.03.
+- ``reader_latency_ms_p50`` / ``_p99``: from the emulator writing a record to the pty to the reader having it
+  parsed (the wire time of a real line, about 3 ms for these 33 bytes at 115200 baud, comes on top).
 """
 
 from __future__ import annotations
@@ -52,7 +54,9 @@ def parse_rate(data: bytes, items, binary: bool, repeats: int = 3) -> tuple[floa
     return best_cpu, best_wall
 
 
-def emulator_rate(stations: int, seconds: float = 3.0) -> float:
+def emulator_rate(stations: int, seconds: float = 3.0) -> tuple[float, np.ndarray]:
+    """Station 1's received rate (Hz) and each record's latency (s) from the emulator writing it to the reader
+    having it (both clocks of this process: the emulator logs monotonic time, records carry time.time())."""
     t = np.arange(0.0, 10.0, 1 / 120)
     track = SensorTrack(t, {s: Poses(np.stack([0.5 + 0.1 * np.sin(t), 0.1 * np.cos(t), 0.3 + 0 * t], 1),
                                      matrix_from_euler_zyx(t, 0 * t, 0 * t)) for s in range(1, stations + 1)})
@@ -64,10 +68,15 @@ def emulator_rate(stations: int, seconds: float = 3.0) -> float:
         reader.drain_records()
         time.sleep(seconds)
         recs = [r for r in reader.drain_records() if r.station == 1]
+        wall_minus_mono = time.time() - time.monotonic()
     finally:
         reader.close()
         emu.stop()
-    return (len(recs) - 1) / (recs[-1].arrival_s - recs[0].arrival_s)
+    layout = Layout((2, 11, 1), True)
+    sent_at = {data: t for t, _, data, ok in emu.sent_log if ok}
+    latency = np.array([r.arrival_s - wall_minus_mono - sent_at[layout.encode(r.station, r.status, r.values)]
+                        for r in recs])
+    return (len(recs) - 1) / (recs[-1].arrival_s - recs[0].arrival_s), latency
 
 
 def main() -> None:
@@ -78,12 +87,16 @@ def main() -> None:
     print(f"parse_records_per_wall_s={wall:.0f}")
     cpu, wall = parse_rate(synthetic_stream((2, 11, 1), True), (2, 11, 1), True)
     print(f"parse_binary_records_per_s={cpu:.0f}")
-    ratios = []
+    ratios, latencies = [], []
     for n in (1, 2, 3, 4):
-        ratio = emulator_rate(n) / (120.0 / n)
-        ratios.append(ratio)
-        print(f"emulator_rate_ratio_{n}_stations={ratio:.4f}")
+        rate, latency = emulator_rate(n)
+        ratios.append(rate / (120.0 / n))
+        latencies.append(latency)
+        print(f"emulator_rate_ratio_{n}_stations={ratios[-1]:.4f}")
     print(f"emulator_rate_ratio={max(ratios, key=lambda r: abs(r - 1.0)):.4f}")  # the worst of the four
+    lat = np.concatenate(latencies) * 1000.0
+    print(f"reader_latency_ms_p50={np.percentile(lat, 50):.2f}")
+    print(f"reader_latency_ms_p99={np.percentile(lat, 99):.2f}")
 
 
 if __name__ == "__main__":
