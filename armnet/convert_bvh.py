@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from armnet.progress import progress
 from armnet import takes
 from armnet.mocap import labels_from_name, load_bvh_body_motion
 from armnet.virtual_sensors import Imperfections, VirtualCapture, sensor_track
@@ -74,7 +75,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if len(args.bvh) > 1 and Path(args.out).suffix == takes.TAKE_SUFFIX:
         raise ValueError("several BVH files need --out to be a folder")
-    for i, bvh in enumerate(args.bvh):
+    files = list(args.bvh)
+    for i, bvh in enumerate(progress(files, label="convert-bvh") if len(files) > 1 else files):
         path = convert(bvh, args.out, arm=args.arm, imperfect=not args.perfect, seed=args.seed + i,
                        rig=args.rig, rate_hz=args.rate_hz)
         print(path)
