@@ -3,7 +3,8 @@
 - ``live_tick_ms_median``: median main-thread time of ``live_tick`` for ticks that applied a new frame (both
   arms, torso and head, including the bone writes), on a live emulator session through the real serial path.
   Target <= 1.0 ms.
-- ``live_apply_ms_median``: the same frame solved and written again and again (no I/O waits at all).
+- ``live_solve_ms_median``: the solver thread's time per frame (every frame: network, IK, rig pose), off the
+  main thread; ``live_apply_ms_median``: solve and bone writes of one frame done synchronously, repeated.
 - ``bake_speedup_vs_keyframe_insert``: the add-on's bulk F-curve write against one ``keyframe_insert`` per key,
   same keys. Target >= 20.
 
@@ -63,6 +64,7 @@ def main() -> int:
         time.sleep(0.002)
     dev = sess.STATE.device
     frame = dev.last_frame
+    solve = list(live.worker.solve_ms)
     apply = []
     for _ in range(500):
         t0 = time.perf_counter()
@@ -70,6 +72,7 @@ def main() -> int:
         apply.append((time.perf_counter() - t0) * 1e3)
     print(f"live_tick_ms_median={np.median(ticks[20:]):.3f}")
     print(f"live_tick_ms_p95={np.percentile(ticks[20:], 95):.3f}")
+    print(f"live_solve_ms_median={np.median(solve[20:]):.3f}")
     print(f"live_apply_ms_median={np.median(apply[50:]):.3f}")
     print(f"live_frames_measured={len(ticks)}")
     print(f"live_model={live.model_label.replace(' ', '_')}")

@@ -9,6 +9,7 @@ One session at a time, held in :data:`STATE`. Every failure becomes a :class:`Se
 from __future__ import annotations
 
 import json
+import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -66,7 +67,9 @@ class Live:
     frames_applied: int = 0
     tick_ms: list = field(default_factory=list)
     fast: FastFrameSolver | None = None
-    last: dict = field(default_factory=dict)   # the newest frame and its solve (see _apply_frame)
+    worker: object | None = None               # SolveThread
+    applied_seq: int = 0
+    last: dict = field(default_factory=dict)   # the newest frame and its solve (see live_tick)
 
 
 @dataclass
@@ -88,6 +91,7 @@ class State:
     timer_running: bool = False
     model_cache: dict = field(default_factory=dict)
     task_runtime: object | None = None
+    rec_lock: object = field(default_factory=threading.Lock)   # the take writer between the solver thread and us
 
 
 STATE = State()
@@ -410,6 +414,8 @@ def start_live(context) -> Live:
     STATE.live = Live(predictor, label, solver, writer, arm, camera, anchor=ensure_anchor(dev),
                       armature_name=arm.name, camera_name=camera.name if camera is not None else "")
     s.live_running = True
+    STATE.live.worker = SolveThread(dev, STATE.live)
+    STATE.live.worker.start()
     notify("INFO", f"Live on {arm.name} with {label}")
     ensure_timer()
     return STATE.live
@@ -418,6 +424,8 @@ def start_live(context) -> Live:
 def stop_live(reason: str = "") -> None:
     live = STATE.live
     STATE.live = None
+    if live is not None and live.worker is not None:
+        live.worker.stop()
     try:
         bpy.context.scene.armnet.live_running = False
     except Exception:
@@ -475,8 +483,10 @@ def start_recording(context) -> Recording:
                                    {"pos": anchor.pos[0].tolist(), "rot": anchor.rot[0].tolist()}})
     except (TakeError, OSError) as exc:
         raise SessionError(f"cannot start take {path.name}: {exc}") from None
-    dev.reader.drain_records()  # the take starts now
-    STATE.recording = Recording(writer, path)
+    with STATE.rec_lock:
+        if STATE.live is None:
+            dev.reader.drain_records()  # the take starts now (while live, the solver thread drains)
+        STATE.recording = Recording(writer, path)
     s.recording = True
     s.last_take = str(path)
     notify("INFO", f"Recording {path.name}")
@@ -484,8 +494,9 @@ def start_recording(context) -> Recording:
 
 
 def stop_recording() -> Path | None:
-    rec = STATE.recording
-    STATE.recording = None
+    with STATE.rec_lock:
+        rec = STATE.recording
+        STATE.recording = None
     try:
         bpy.context.scene.armnet.recording = False
     except Exception:
@@ -494,7 +505,7 @@ def stop_recording() -> Path | None:
         return None
     dev = STATE.device
     try:
-        if dev is not None:
+        if dev is not None and STATE.live is None:
             rest = dev.reader.drain_records()
             if rest:
                 rec.rows = rec.writer.append(rest)
@@ -512,6 +523,73 @@ def stop_recording() -> Path | None:
     return rec.path
 
 
+class SolveThread(threading.Thread):
+    """While live: drains every record from the reader (appending them to the take when recording), groups them
+    into complete frames exactly as the reader does, and solves EVERY frame with the FastFrameSolver, so a
+    temporal network sees all frames whatever the UI's rate. Touches no Blender data; the main thread's
+    live_tick only writes the newest result onto the bones. A failure is kept in ``error`` for live_tick."""
+
+    def __init__(self, dev: Device, live: Live):
+        super().__init__(name="armnet-solve", daemon=True)
+        self.dev, self.live = dev, live
+        self.stop_event = threading.Event()
+        self.latest = None          # (seq, frame, result, t)
+        self.seq = 0
+        self.error: BaseException | None = None
+        self.solve_ms: list = []
+        setup = dev.reader.setup
+        self.stations = tuple(sorted(setup.stations)) if setup else tuple(sorted(dev.calibration.stations))
+
+    def run(self) -> None:
+        cur: dict = {}
+        last = 0
+        try:
+            while not self.stop_event.is_set():
+                records = self.dev.reader.drain_records()
+                if not records:
+                    self.stop_event.wait(0.002)
+                    continue
+                with STATE.rec_lock:
+                    rec = STATE.recording
+                    if rec is not None:
+                        rec.rows = rec.writer.append(records)
+                done = None
+                for r in records:
+                    if r.station <= last:
+                        cur = {}
+                    last = r.station
+                    cur[r.station] = r
+                    if r.station == self.stations[-1] and all(st in cur for st in self.stations):
+                        done, cur = cur, {}
+                        self._solve(done)
+        except BaseException as exc:  # reported by live_tick on the main thread
+            self.error = exc
+
+    def _solve(self, frame) -> None:
+        t0 = time.perf_counter()
+        dev, live = self.dev, self.live
+        if live.fast is None:
+            if live.anchor is None:
+                parts = part_poses(frame_poses(frame, dev.units), dev.calibration)
+                if "torso" not in parts:
+                    raise SessionError("no torso sensor in the frame")
+                live.anchor = dev.anchor = dev.anchor or stage_anchor(parts["torso"])
+            live.fast = FastFrameSolver(live.solver, dev.calibration, live.anchor)
+        t = frame[max(frame)].arrival_s
+        res = live.fast.solve(frame_sensors(frame, dev.units), live.predictor,
+                              t=np.array([t]) if t == t else None)
+        self.seq += 1
+        self.latest = (self.seq, frame, res, float(t))
+        self.solve_ms.append((time.perf_counter() - t0) * 1e3)
+        if len(self.solve_ms) > 2000:
+            del self.solve_ms[:1000]
+
+    def stop(self) -> None:
+        self.stop_event.set()
+        if self.is_alive() and threading.current_thread() is not self:
+            self.join(2.0)
+
+
 # ------------------------------------------------------------------------------------------------------- tick
 def live_tick(context=None) -> bool:
     """One step on the main thread: drain records (to the take), apply the newest frame. True if a frame was
@@ -522,17 +600,25 @@ def live_tick(context=None) -> bool:
         return False
     t0 = time.perf_counter()
     try:
-        records = dev.reader.drain_records()
-        rec = STATE.recording
-        if rec is not None and records:
-            rec.rows = rec.writer.append(records)
+        live = STATE.live
+        if live is None:  # no solver thread: the records are ours
+            records = dev.reader.drain_records()
+            with STATE.rec_lock:
+                rec = STATE.recording
+                if rec is not None and records:
+                    rec.rows = rec.writer.append(records)
+        elif live.worker is not None and live.worker.error is not None:
+            raise live.worker.error
         now = time.monotonic()
         frame = dev.reader.latest_frame()
         stats = dev.reader.stats
         if stats.damaged > dev.damaged_reported:
             dev.damaged_reported = stats.damaged
             notify("WARNING", f"{stats.damaged} damaged bytes/records from {dev.port} skipped; stream resynced")
-        if frame is None or frame is dev.last_frame:
+        if frame is not None and frame is not dev.last_frame:
+            dev.last_frame, dev.last_frame_at = frame, now
+            dev.frames_seen += 1
+        else:
             since = now - (dev.last_frame_at or dev.started)
             limit = LOST_TIMEOUT_S if dev.frames_seen else CONNECT_TIMEOUT_S
             if since > limit:
@@ -542,13 +628,14 @@ def live_tick(context=None) -> bool:
                 if STATE.recording is not None:
                     taken = f"; take {STATE.recording.path.name} kept ({STATE.recording.rows} records)"
                 disconnect(f"!Device {dev.port} {what} (no frame for {since:.1f} s){err}{taken}")
-            return False
-        dev.last_frame, dev.last_frame_at = frame, now
-        dev.frames_seen += 1
-        live = STATE.live
+                return False
         if live is None:
             return False
-        _apply_frame(context, dev, live, frame)
+        latest = live.worker.latest if live.worker is not None else None
+        if latest is None or latest[0] == live.applied_seq:
+            return False
+        live.applied_seq = latest[0]
+        _write_result(live, latest[1], latest[2], latest[3])
         live.frames_applied += 1
         live.tick_ms.append((time.perf_counter() - t0) * 1e3)
         if len(live.tick_ms) > 2000:
@@ -618,6 +705,11 @@ def _apply_frame(context, dev: Device, live: Live, frame) -> None:
         live.fast = FastFrameSolver(live.solver, dev.calibration, live.anchor)
     t = frame[max(frame)].arrival_s
     res = live.fast.solve(frame_sensors(frame, dev.units), live.predictor, t=np.array([t]) if t == t else None)
+    _write_result(live, frame, res, t)
+
+
+def _write_result(live: Live, frame, res: dict, t: float) -> None:
+    """A solved frame onto the rig (main thread): bone writes, head camera, task-scene contacts."""
     live.writer.write_lists(res["quats"], res["root_location"])
     live.last = {"t": float(t), "frame": frame, "fast": res, "quats": np.array(res["quats"]),
                  "root_location": np.array(res["root_location"]), "bones": live.writer.names}

@@ -28,7 +28,8 @@ def _registered() -> dict:
         "panels": [p for p in PANELS if hasattr(bpy.types, f"ARMNET_PT_{p}")],
         "handlers": [h for name in ("load_pre", "undo_post", "redo_post") for h in getattr(bpy.app.handlers, name)
                      if getattr(h, "__module__", "").startswith(ext.MODULE)],
-        "threads": [t.name for t in threading.enumerate() if t.name.startswith(("fastrak", "take-flush"))],
+        "threads": [t.name for t in threading.enumerate()
+                    if t.name.startswith(("fastrak", "take-flush", "armnet-solve"))],
     }
 
 

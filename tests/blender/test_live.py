@@ -166,7 +166,7 @@ def test_loading_a_file_stops_the_session_cleanly(scene, sess, tmp_path):
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     assert sess.STATE.device is None and sess.STATE.live is None and sess.STATE.recording is None
     assert "file is being loaded" in sess.STATE.status[1]
-    assert not [t for t in __import__("threading").enumerate() if t.name.startswith("fastrak")]
+    assert not [t for t in __import__("threading").enumerate() if t.name.startswith(("fastrak", "armnet-solve"))]
     from armnet.takes import open_take
 
     assert open_take(take_path).complete
