@@ -169,32 +169,39 @@ def test_baked_action_exports_to_bvh_and_fbx(recorded, sess, scene, tmp_path):
     assert fbx.stat().st_size > 10_000
 
 
-def test_bake_on_rigify_metarig_with_progress(scene, sess, tmp_path):
-    """Baking the same kind of take onto another rig (the Rigify metarig): hand keys land where the live solve
-    puts them."""
+def test_bake_on_rigify_metarig_with_the_shipped_model(scene, sess, tmp_path):
+    """The same on the Rigify metarig with the shipped temporal network: once the network's history window
+    lies inside the take, every keyed pose equals the live one (the solver thread fed it every frame)."""
     rig = metarig()
     s = scene.armnet
     s.armature = rig
+    s.model_path = ""
     assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
     assert bpy.ops.armnet.connect() == {'FINISHED'}
     assert bpy.ops.armnet.live_start() == {'FINISHED'}
+    history_s = float(getattr(sess.STATE.live.predictor, "history_s", 0.0))
+    assert "heuristic" not in sess.STATE.live.model_label
     assert bpy.ops.armnet.record_start() == {'FINISHED'}
-    live = _run_live(sess, 3.0)
+    live = _run_live(sess, history_s + 3.0)
     assert bpy.ops.armnet.record_stop() == {'FINISHED'}
-    assert len(live) > 20
+    assert len(live) > 30
     assert bpy.ops.armnet.bake() == {'FINISHED'}
     assert rig.animation_data.action is not None
-    # the last live frame equals the key at its time
     from conftest import ext
 
     curves = {(fc.data_path, fc.array_index): fc for fc in ext.submodule("compat").fcurves(rig.animation_data.action)}
     take = open_take(s.bake_take)
     t, _ = ext.submodule("bake").frames_from_records(take.to_records(), [1, 2, 3, 4])
-    t_live, q_live, _, names = live[-2]
-    frame = scene.frame_start + (t_live - t[0]) * scene.render.fps
-    for j, bone in enumerate(names):
-        q = _keyed_quat(curves, bone, frame)
-        assert min(np.abs(q - q_live[j]).max(), np.abs(q + q_live[j]).max()) < 2e-4
+    compared = 0
+    for t_live, q_live, _, names in live:
+        if t_live < t[0] + history_s + 0.1 or t_live > t[-1]:
+            continue
+        frame = scene.frame_start + (t_live - t[0]) * scene.render.fps
+        for j, bone in enumerate(names):
+            q = _keyed_quat(curves, bone, frame)
+            assert min(np.abs(q - q_live[j]).max(), np.abs(q + q_live[j]).max()) < 2e-4, (bone, t_live - t[0])
+        compared += 1
+    assert compared > 20
 
 
 def test_rot_task_cylinder_grasped_carried_and_touched_onto_the_sphere(scene, sess):
