@@ -159,6 +159,9 @@ class ARMNET_PT_live(_Panel, bpy.types.Panel):
             if live.tick_ms:
                 ms = sorted(live.tick_ms[-200:])
                 layout.label(text=f"tick {ms[len(ms) // 2]:.2f} ms (median)")
+            if live.worker is not None and live.worker.solve_ms:
+                ms = sorted(live.worker.solve_ms[-200:])
+                layout.label(text=f"solve {ms[len(ms) // 2]:.2f} ms per frame (solver thread)")
         layout.prop(s, "live_running", text="Running")
         _status(layout)
 

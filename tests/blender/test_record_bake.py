@@ -239,3 +239,28 @@ def test_rot_task_cylinder_grasped_carried_and_touched_onto_the_sphere(scene, se
     sess.live_tick(bpy.context)
     assert wait_frames(sess, 3) == 3
     assert sess.STATE.task_runtime.held is None and sess.STATE.task_runtime.events[-1]["kind"] == "release"
+
+
+def test_task_scenes_rand_rot_highrot(scene, sess):
+    """The three thesis scenes in front of the rig: the sphere grid, five cylinders and a target sphere, and the
+    raised variant whose cylinders stand higher."""
+    rig = mixamo_rig(THESIS_USERS["B"])
+    s = scene.armnet
+    s.armature = rig
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    heights = {}
+    for task in ("rand", "rot", "highrot"):
+        s.take_task = task
+        assert bpy.ops.armnet.build_task() == {'FINISHED'}
+        objs = list(bpy.data.collections["ArmNet Task"].objects)
+        kinds = [o["armnet_kind"] for o in objs]
+        if task == "rand":
+            assert set(kinds) == {"sphere"} and len(kinds) > 20
+            # in front of the rig (it faces -Y) and around shoulder height
+            c = np.array([o.matrix_world.translation for o in objs])
+            assert np.median(c[:, 1]) < 0 and 0.8 < np.median(c[:, 2]) < 1.8
+        else:
+            assert kinds.count("cylinder") == 5 and kinds.count("target") == 1
+            heights[task] = np.mean([o.matrix_world.translation.z for o in objs if o["armnet_kind"] == "cylinder"])
+    assert heights["highrot"] > heights["rot"] + 0.05
+    assert len(bpy.data.collections) == 1  # rebuilt, not stacked
