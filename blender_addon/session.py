@@ -29,7 +29,8 @@ EMULATOR = "EMULATOR"
 LIVE_PARTS = ("torso", "head", "right_hand", "left_hand")
 DEFAULT_STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
 TAKE_UNITS = {"inches": "in", "cm": "cm"}
-CONNECT_TIMEOUT_S = 8.0     # no first frame within this: "device not answering"
+CONNECT_TIMEOUT_S = 8.0     # emulator: no first frame within this is "device not answering"
+CONNECT_TIMEOUT_DEVICE_S = 30.0  # a real FASTRAK may need the reader's ^Y reset (about 10 s self-test) first
 LOST_TIMEOUT_S = 3.0        # no new frame for this long during a session: the device is lost, the session ends
 
 
@@ -51,6 +52,7 @@ class Device:
     last_frame_at: float = 0.0
     frames_seen: int = 0
     damaged_reported: int = 0
+    connect_timeout_s: float = CONNECT_TIMEOUT_S
 
 
 @dataclass
@@ -236,6 +238,7 @@ def connect(context, port: str | None = None, baud: int | None = None) -> Device
                            retry_delay_s=0.3)
     dev = Device(port=port if port != EMULATOR else f"Emulator ({reader_port})", reader=reader, units="inches",
                  calibration=calibration, emulator=emulator, capture=capture)
+    dev.connect_timeout_s = CONNECT_TIMEOUT_S if emulator is not None else CONNECT_TIMEOUT_DEVICE_S
     if capture is not None:
         # The emulated subject's rest (armnet.motion: torso upright at torso_rest_origin, facing world +Z, the
         # world's axes) in the transmitter frame: what a sit-upright initialisation would have taken.
@@ -620,7 +623,7 @@ def live_tick(context=None) -> bool:
             dev.frames_seen += 1
         else:
             since = now - (dev.last_frame_at or dev.started)
-            limit = LOST_TIMEOUT_S if dev.frames_seen else CONNECT_TIMEOUT_S
+            limit = LOST_TIMEOUT_S if dev.frames_seen else dev.connect_timeout_s
             if since > limit:
                 what = "stopped answering" if dev.frames_seen else "is not answering"
                 err = f": {stats.last_error}" if stats.last_error else ""

@@ -60,6 +60,7 @@ def test_installed_from_zip_uses_bundled_wheels(addon):
     assert Path(addon.__file__).is_relative_to(Path(bpy.utils.user_resource('EXTENSIONS')))
     for pkg in ("onnxruntime", "serial", "armnet", "flatbuffers", "google/protobuf"):
         assert (site / pkg).is_dir(), pkg
+    assert (site / "armnet" / "data" / "default_model.onnx").is_file(), "the shipped model comes in the wheel"
     # The bundled wheels work on their own: a Python with only them and numpy (as Blender ships it) on its path.
     numpy_dir = Path(np.__file__).parent.parent
     shim = Path(os.environ["BLENDER_USER_RESOURCES"]) / "numpy-only"
