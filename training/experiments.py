@@ -273,7 +273,7 @@ def make_procedural_takes(folder, *, original=tuple("ABCDEF"), new=tuple("GHIJKL
 
 # mocap: motion contents as the thesis's task roles, with the arms that do the work
 MOCAP_TASKS = {
-    "raise-up-both-hands": ("rand", ("right", "left")),   # the broad sweep from rest to overhead: the random task's role
+    "raise-up-both-hands": ("rand", ("right", "left")),   # the broad sweep, rest to overhead: the random task's role
     "wave-right-hand": ("rot", ("right",)),               # the structured task
     "wave-both-hands": ("highrot", ("right", "left")),    # a variation of the structured task, both arms raised
 }
@@ -296,7 +296,7 @@ def mocap_plan(take_number: int, task: str, style: str) -> TakeLabels | None:
     return None
 
 
-def concat_motions(motions: list) -> "BodyMotion":
+def concat_motions(motions: list):
     """Clips of one performer one after another as one motion (one run of a task made of several repetitions);
     each clip keeps its own frame spacing, the next starts one frame after the last."""
     from armnet.poses import BodyMotion
@@ -705,24 +705,30 @@ class Runner:
             tab = C.exp1_summary(key, title, [shape_name(h) for h in shapes], set_names, best, unit)
             tab.note = self._wrap_note(sets, spec)
             self.tables.append(tab)
-            # figures 5.1-5.3 / 5.7-5.8: the largest network on the first set
+            # figures 5.1-5.3 / 5.7-5.8: the largest network on the set whose gathered yaw wraps most often
             big = max(shapes, key=lambda h: (len(h), sum(h)))
-            ds, train, val, test = sets[0]
+            ds, train, val, test = max(sets, key=lambda st: self._wraps([st], GATHERED)[0])
             t = self.trained[f"exp1/{tag}/{shape_name(big)}/{ds.name}"]
             self.plot_example(t, test, f"{ds.name} (10% test)", f"exp1_{tag}_{shape_name(big)}_{ds.name}",
                               f"Experiment 1 {tag}")
         self.tables.append(C.distribution_table("c1_errors", "Experiment 1: elbow error on the 10% test part "
                                                 "(cm; 4.1.3)", dist_rows))
 
-    def _wrap_note(self, sets, spec) -> str:
-        """How often the target yaw wraps (jumps by more than half its range between consecutive frames)."""
+    @staticmethod
+    def _wraps(sets, spec) -> tuple[int, int]:
+        """(frames where the target yaw jumps by more than half its range, frames) over the sets' arms."""
         s = armspec.get_spec(*spec)
         jumps = frames = 0
-        for ds, train, val, test in sets:
+        for ds, *_ in sets:
             for a in ds.arms:
                 y = s.encode(a.elbow, a.hand_pos, a.measurements)[:, 1]
                 jumps += int((np.abs(np.diff(y)) > 0.5).sum())
                 frames += len(y)
+        return jumps, frames
+
+    def _wrap_note(self, sets, spec) -> str:
+        """How often the target yaw wraps (jumps by more than half its range between consecutive frames)."""
+        jumps, frames = self._wraps(sets, spec)
         return (f"{spec[0]} targets: the yaw wraps between 0 and 1 at {jumps} of {frames} frames of these sets "
                 f"(sets: {', '.join(ds.name + ' = ' + ' '.join(ds.takes) for ds, *_ in sets)}).")
 
