@@ -151,3 +151,20 @@ def test_mocap_arms_load_labelled_and_clean():
         np.testing.assert_allclose(np.linalg.norm(a.elbow - a.shoulder, axis=1), a.measurements.upper_arm_m,
                                    atol=0.01)
         assert a.shoulder[0] < 0     # right shoulder (left arms are mirrored) at -X
+
+
+def test_ensemble_is_the_mean_of_its_members_and_exports(tmp_path):
+    from training.export import export, metadata
+    from training.nets import ArmMLP, Ensemble
+
+    torch.manual_seed(3)
+    lay = ("hand6d", 1, {})
+    members = [ArmMLP(10, (8,), 2), ArmMLP(10, (8,), 2)]
+    x = torch.randn(50, 10)
+    for m in members:
+        m.set_normalisation(x * (1 + torch.rand(1)))
+    ens = Ensemble(members).eval()
+    with torch.no_grad():
+        torch.testing.assert_close(ens(x), (members[0](x) + members[1](x)) / 2)
+    path = export(ens, metadata(lay, armspec.get_spec("swivel", 1), "e", ""), tmp_path / "e.onnx", x.numpy())
+    assert OnnxPredictor(path).run(x.numpy()).shape == (50, 2)

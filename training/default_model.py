@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from armnet import model as armodel
@@ -19,12 +20,13 @@ from training.train import plot_curves
 KIND = "window"
 HELD_OUT = ("bandai2B", "cmu14")   # one Bandai actor (styles masculine, normal) and one CMU subject
 AUGMENT: dict = {}  # proportion/noise augmentation measured no better on held-out performers (docs/training.md)
-SEED = 0
+SEEDS = (0, 1, 2)                  # an ensemble of three seeded networks, averaged inside one ONNX graph
+LAGS_S = None                      # None: armnet.features.DEFAULT_LAGS_S
 NAME = "armnet-default-window-v1"
 
 
 def train_default(mocap_dir, out: Path | None = None, report_dir: Path = Path("out/training/default"),
-                  held_out=HELD_OUT, seed: int = SEED, progress: bool = True) -> dict:
+                  held_out=HELD_OUT, seeds=SEEDS, progress: bool = True) -> dict:
     """Train, export and measure the default model; returns the report (also written next to the model)."""
     out = Path(out) if out else armodel.default_model_path()
     report_dir = Path(report_dir)
@@ -35,8 +37,10 @@ def train_default(mocap_dir, out: Path | None = None, report_dir: Path = Path("o
     if not train_arms:
         raise ValueError(f"{mocap_dir}: no BVH files to train on")
     kind = pipeline.get_kind(KIND)
-    net, hist, summary = pipeline.train_kind(kind, train_arms, seed=seed, augment=AUGMENT, progress=progress,
-                                             desc="default model")
+    if LAGS_S is not None:
+        kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": list(LAGS_S)}))
+    net, hists, summary = pipeline.train_ensemble(kind, train_arms, seeds=seeds, augment=AUGMENT,
+                                                  progress=progress, desc="default model")
     performers = sorted({a.labels["performer"] for a in train_arms})
     training = dict(summary, kind=KIND, description=kind.description, performers=performers,
                     files=len({a.labels["file"] for a in train_arms}), frames_per_arm=sum(len(a) for a in train_arms) // 2,
@@ -54,10 +58,11 @@ def train_default(mocap_dir, out: Path | None = None, report_dir: Path = Path("o
             evaluate.plot_arm(res[0], report_dir / f"held_out_{group}.png", f"default model on {res[0].arm.labels['take']}"
                               f" ({res[0].arm.labels['side']} arm, never seen)")
     path = pipeline.export_kind(net, kind, out, NAME, train_arms, training, errors)
-    plot_curves(hist, report_dir / "curves.png", f"default model {summary['shape']}",
-                "mean loss per pattern (radius-weighted swivel SSE/2)")
+    for seed, hist in zip(seeds, hists):
+        plot_curves(hist, report_dir / f"curves_seed{seed}.png", f"default model member {seed}",
+                    "mean loss per pattern (radius-weighted swivel SSE/2)")
     report = {"model": out.name, "name": NAME, "training": training, "errors_held_out": errors,
-              "history": hist.as_dict(), "seconds_total": round(time.time() - t0, 1)}
+              "history": [h.as_dict() for h in hists], "seconds_total": round(time.time() - t0, 1)}
     path.with_suffix(".json").write_text(json.dumps(report, indent=1, sort_keys=True))
     tmp.unlink(missing_ok=True)
     return report
