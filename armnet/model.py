@@ -35,7 +35,6 @@ is the "IK with a fixed elbow direction" baseline.
 from __future__ import annotations
 
 import json
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +54,7 @@ class ModelFileError(ValueError):
 
 def default_model_path() -> Path:
     """The shipped default model inside the package (``armnet/data/default_model.onnx``)."""
-    return Path(str(resources.files("armnet") / "data" / DEFAULT_MODEL))
+    return Path(__file__).resolve().parent / "data" / DEFAULT_MODEL
 
 
 # --------------------------------------------------------------------------------------------- arm specifications

@@ -134,3 +134,18 @@ def test_shipped_default_model_loads_and_declares_its_training():
     arm = synthetic_arms(1, seed=2, seconds=2)[0]
     elbow = pred.predict_elbow(arm.hand_pos, arm.hand_rot, arm.measurements, stream="right", t=arm.t)
     assert elbow.shape == (len(arm), 3) and np.isfinite(elbow).all()
+
+
+@pytest.mark.skipif(not __import__("os").environ.get("ARMNET_MOCAP_DIR"), reason="ARMNET_MOCAP_DIR not set")
+def test_shipped_model_beats_the_heuristic_on_a_performer_it_never_saw():
+    import os
+
+    from training import evaluate, pipeline
+
+    pred = armodel.load_predictor()
+    group = pred.meta["training"]["held_out"][-1]
+    assert group not in pred.meta["training"]["performers"]
+    arms = pipeline.load_mocap_arms(os.environ["ARMNET_MOCAP_DIR"], performers=(group,))
+    shipped = evaluate.summary(evaluate.run(pred, arms))["with_ik"]["mean_cm"]
+    heuristic = evaluate.summary(evaluate.run(armodel.HeuristicPredictor(), arms))["with_ik"]["mean_cm"]
+    assert shipped < heuristic
