@@ -245,12 +245,13 @@ class HeuristicPredictor:
     Rule: the forearm follows the hand. In the anatomical hand frame the forearm runs from the wrist along the
     hand's +Y axis, and a wrist rarely bends far, so the elbow is guessed at ``wrist + l_la * dir`` with ``dir``
     the hand's +Y axis pulled ``down_weight`` towards straight down and ``out_weight`` outwards (elbows hang and
-    flare slightly away from the body). IK correction then keeps that bend plane and fixes the angle."""
+    flare away from the body). IK correction then keeps that bend plane and fixes the angle. The two weights were
+    chosen by a grid search on the default model's training performers only (docs/training.md)."""
 
     temporal = False
     name = "heuristic"
 
-    def __init__(self, down_weight: float = 0.35, out_weight: float = 0.15):
+    def __init__(self, down_weight: float = 0.3, out_weight: float = 0.7):
         self.bias = np.array([-out_weight, -down_weight, 0.0])
 
     def reset(self) -> None:

@@ -110,10 +110,12 @@ def test_temporal_predictor_streams_frame_by_frame_like_a_batch(tmp_path):
     np.testing.assert_allclose(pred.predict_elbow(arm.hand_pos, arm.hand_rot, arm.measurements), batch, atol=1e-6)
 
 
-def test_heuristic_beats_a_fixed_elbow_direction_and_both_land_the_hand():
+def test_heuristic_rule_beats_a_fixed_elbow_direction_and_both_land_the_hand():
+    """Without its mocap-fitted pulls the rule is "the forearm follows the hand", which synthetic arms (wrist bent
+    at most 0.25 rad) nearly obey; the default pulls are fitted to real mocap and measured in bench_accuracy."""
     arms = synthetic_arms(3, seed=5)
     errs = {}
-    for p in (armodel.HeuristicPredictor(), armodel.FixedDirectionPredictor((0, -1, 0))):
+    for p in (armodel.HeuristicPredictor(0.0, 0.0), armodel.FixedDirectionPredictor((0, -1, 0))):
         d = []
         for a in arms:
             solved = solve_arm(Poses(a.hand_pos, a.hand_rot), a.measurements,
