@@ -443,6 +443,9 @@ def split_blocks(arms: list[Arm], share: float, rng: np.random.Generator, block_
         return list(arms), []
     k = min(max(int(round(share * len(pool))), 1), len(pool) - 1) if len(pool) > 1 else 0
     chosen = {pool[j] for j in rng.choice(len(pool), size=k, replace=False)}
+    if k and not any((blocks[i] == b).sum() > 1 for i, b in chosen):
+        # only one-frame remnants (the end of a take) were drawn: hold out the largest block instead
+        chosen = {max(pool, key=lambda ib: (blocks[ib[0]] == ib[1]).sum())}
     rest, held = [], []
     for i, (a, blk) in enumerate(zip(arms, blocks)):
         is_held = np.isin(blk, [b for (j, b) in chosen if j == i])
