@@ -8,9 +8,9 @@ export ARMNET_FASTRAK_CAPTURE ?= $(abspath ../shared/reference/fastrak_capture/r
 .PHONY: venv test test-core test-core-np1 demo bench clean
 
 venv: $(VENV)/.installed
-$(VENV)/.installed: pyproject.toml
+$(VENV)/.installed: pyproject.toml training/pyproject.toml
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q -e '.[train,dev]'
+	$(BIN)/pip install -q -e '.[dev]' -e ./training
 	touch $@
 
 # Core and training tests on numpy 2 (the training environment).
