@@ -104,6 +104,7 @@ def build_armnet_wheel(expected: str | None) -> Path:
     out = BUILD / "armnet-wheel"
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
+    shutil.rmtree(ROOT / "build" / "lib", ignore_errors=True)  # setuptools' staging: stale modules would ship
     run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out), str(ROOT)])
     built = sorted(out.glob("armnet-*.whl"))
     if len(built) != 1:
