@@ -43,6 +43,12 @@ class ArmPoses:
     hand_rot: np.ndarray
     reachable: np.ndarray
 
+    def rows(self, index) -> "ArmPoses":
+        """Some frames (a slice or index array along N)."""
+        return ArmPoses(self.shoulder[index], self.elbow[index], self.hand[index], self.elbow_pred[index],
+                        self.upper_arm_rot[index], self.forearm_rot[index], self.hand_rot[index],
+                        self.reachable[index])
+
     def in_frame(self, parent: Poses) -> "ArmPoses":
         """These torso-frame poses expressed in the torso's parent (e.g. the world or the transmitter frame)."""
         p = lambda v: apply(parent.rot, v) + parent.pos  # noqa: E731
@@ -61,17 +67,23 @@ def canonical_hand(parts: dict[str, Poses], side: str) -> Poses:
 
 def solve_arm(hand: Poses, measurements: Measurements, elbow_pred: np.ndarray, ik: bool = True) -> ArmPoses:
     """A right arm from its hand and a predicted elbow: IK correction (2.5.2) then both segment frames."""
-    s = measurements.shoulder
-    elbow = ik_correct(s, elbow_pred, hand.pos, measurements.upper_arm_m, measurements.forearm_m) if ik \
-        else np.asarray(elbow_pred, dtype=float)
+    return solve_arm_on(hand, measurements.shoulder, measurements.upper_arm_m, measurements.forearm_m, elbow_pred,
+                        ik=ik)
+
+
+def solve_arm_on(hand: Poses, shoulder, upper_arm_m, forearm_m, elbow_pred: np.ndarray, ik: bool = True) -> ArmPoses:
+    """:func:`solve_arm` with the shoulder (3,) or (N,3) and the segment lengths (float or (N,)) given directly,
+    so several arms of different proportions go through one batch."""
+    s = np.asarray(shoulder, dtype=float)
+    elbow = ik_correct(s, elbow_pred, hand.pos, upper_arm_m, forearm_m) if ik else np.asarray(elbow_pred, dtype=float)
     reach = norm(hand.pos - s)
-    reachable = (reach <= measurements.upper_arm_m + measurements.forearm_m) & \
-        (reach >= abs(measurements.upper_arm_m - measurements.forearm_m))
-    hand_pos = place_hand(elbow, hand.pos, measurements.forearm_m)
+    reachable = (reach <= upper_arm_m + forearm_m) & (reach >= np.abs(upper_arm_m - forearm_m))
+    hand_pos = place_hand(elbow, hand.pos, forearm_m)
     forearm = forearm_frame(elbow, hand_pos, hand.rot)
     upper = upper_arm_frame(s, elbow, hand_pos, forearm)
-    shoulder = np.broadcast_to(s, elbow.shape).copy()
-    return ArmPoses(shoulder, elbow, hand_pos, np.asarray(elbow_pred, dtype=float), upper, forearm, hand.rot, reachable)
+    shoulder_n = np.broadcast_to(s, elbow.shape).copy()
+    return ArmPoses(shoulder_n, elbow, hand_pos, np.asarray(elbow_pred, dtype=float), upper, forearm, hand.rot,
+                    reachable)
 
 
 def mirror_arm(arm: ArmPoses) -> ArmPoses:
@@ -84,14 +96,20 @@ def mirror_arm(arm: ArmPoses) -> ArmPoses:
 def solve_arms(parts: dict[str, Poses], measurements: Measurements, predictor: Predictor,
                sides=SIDES, ik: bool = True, t: np.ndarray | None = None) -> dict[str, ArmPoses]:
     """Both arms (torso frame) from torso-frame parts that include ``right_hand``/``left_hand``; ``t`` (N,)
-    seconds for temporal models."""
+    seconds for temporal models. The network runs per arm (its history is per arm); the IK and segment frames
+    of all arms run as one batch (as right arms, the left mirrored there and back)."""
+    present = [side for side in sides if f"{side}_hand" in parts]
+    if not present:
+        return {}
+    hands = [canonical_hand(parts, side) for side in present]
+    preds = [np.asarray(predictor.predict_elbow(h.pos, h.rot, measurements, stream=side, t=t), dtype=float)
+             for side, h in zip(present, hands)]
+    n = len(hands[0])
+    both = solve_arm(Poses(np.concatenate([h.pos for h in hands]), np.concatenate([h.rot for h in hands])),
+                     measurements, np.concatenate(preds).reshape(-1, 3), ik=ik)
     arms = {}
-    for side in sides:
-        if f"{side}_hand" not in parts:
-            continue
-        hand = canonical_hand(parts, side)
-        pred = predictor.predict_elbow(hand.pos, hand.rot, measurements, stream=side, t=t)
-        arm = solve_arm(hand, measurements, pred, ik=ik)
+    for i, side in enumerate(present):
+        arm = both.rows(slice(i * n, (i + 1) * n))
         arms[side] = arm if side == "right" else mirror_arm(arm)
     return arms
 

@@ -1,6 +1,7 @@
 """Two-bone arm geometry: the thesis's IK correction (2.5.2), the exact swivel solve, forearm roll (A.4), mirroring.
 
-All in the (right-arm) torso frame, metres and radians, vectorised over frames. ``shoulder`` may be (3,) or (N,3).
+All in the (right-arm) torso frame, metres and radians, vectorised over frames. ``shoulder`` may be (3,) or (N,3);
+segment lengths a float or (N,) (several arms in one batch).
 """
 
 from __future__ import annotations
@@ -46,9 +47,9 @@ def ik_circle(shoulder, hand, upper_arm_m, forearm_m, fallback_axis=(0.0, -1.0, 
     dist = norm(sh)
     axis = normalize(sh)
     axis = np.where(dist[..., None] > 1e-12, axis, np.asarray(fallback_axis, dtype=float))
-    lo, hi = abs(upper_arm_m - forearm_m), upper_arm_m + forearm_m
+    lo, hi = np.abs(upper_arm_m - forearm_m), upper_arm_m + forearm_m
     reachable = (dist <= hi) & (dist >= lo)
-    d = np.clip(dist, max(lo, 1e-9), hi)
+    d = np.clip(dist, np.maximum(lo, 1e-9), hi)
     cos_t = np.clip((d**2 + upper_arm_m**2 - forearm_m**2) / (2.0 * d * upper_arm_m), -1.0, 1.0)
     theta = np.arccos(cos_t)
     center = shoulder + axis * (upper_arm_m * cos_t)[..., None]
@@ -71,12 +72,12 @@ def ik_correct(shoulder, elbow_pred, hand, upper_arm_m, forearm_m) -> np.ndarray
     theta_pred = np.arccos(np.clip(dot(u, c.axis), -1.0, 1.0))
     normal = cross_safe_axis(u, c.axis)
     u_new = rotate_about(u, normal, theta_pred - c.upper_arm_angle)
-    return shoulder + upper_arm_m * u_new
+    return shoulder + np.asarray(upper_arm_m, dtype=float)[..., None] * u_new
 
 
 def place_hand(elbow, hand, forearm_m) -> np.ndarray:
     """The hand at forearm length from the elbow towards the target (equal to the target when reachable)."""
-    return elbow + forearm_m * normalize(np.asarray(hand) - elbow)
+    return elbow + np.asarray(forearm_m, dtype=float)[..., None] * normalize(np.asarray(hand) - elbow)
 
 
 def forearm_frame(elbow, hand, hand_rot) -> np.ndarray:

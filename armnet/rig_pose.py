@@ -3,8 +3,9 @@
 The add-on reads a rig's rest pose into :class:`RigGeometry` (bone names, parents, rest matrices in armature
 space, i.e. Blender's ``Bone.matrix_local``) and a role mapping (:mod:`armnet.rig_names`); :class:`RigSolver` then
 turns frames of torso/head poses and :class:`armnet.arms.ArmPoses` into local pose quaternions (Blender's
-``PoseBone.rotation_quaternion``, w first) and a root location, vectorised over N frames. The same call serves
-one live frame and a whole take for the bake.
+``PoseBone.rotation_quaternion``, w first) and a root location, vectorised over N frames. :func:`solve_body` runs
+the whole path from sensor poses (part poses, torso frame, arms, rig); the same call serves one live frame (N=1,
+on the add-on's solver thread) and a whole take for the bake.
 
 Frames and decisions (written here, tested in tests/blender/test_rig_pose.py):
 
@@ -41,8 +42,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from armnet.arms import ArmPoses, solve_arm
-from armnet.body import SIDES, Measurements
+from armnet.arms import ArmPoses, mirror_arm, solve_arm_on, solve_arms
+from armnet.body import SIDES, Measurements, part_poses, torso_frame
 from armnet.ik import forearm_frame, mirror_points, mirror_rotations, upper_arm_frame
 from armnet.poses import Poses
 from armnet.rig_names import REQUIRED
@@ -156,7 +157,10 @@ class RigPose:
     """The solve for N frames. ``quats`` (N,D,4) local pose quaternions (w,x,y,z) of ``bones`` (D names, the
     driven ones), ``root_location`` (N,3) the root's local location; ``pose`` (N,R,4,4) armature-space pose
     matrices of ``chain`` (R names: driven bones and their ancestors) as Blender will compute them;
-    ``targets``: armature-space positions the rig should reach: ``{side}_elbow`` / ``{side}_hand`` (N,3)."""
+    ``targets``: armature-space positions the rig should reach: ``{side}_elbow`` / ``{side}_hand`` (N,3);
+    ``arms``: the arms solved again on the rig (torso frame, user metres, :meth:`RigSolver.rig_arms`);
+    ``frames``: armature-space anatomical frames (N,3,3) of ``chest``, ``head`` and ``{side}_{upper_arm,forearm,
+    hand}``; ``origin`` (N,3): the point between the rig's shoulders (the torso frame's origin), armature space."""
 
     bones: list[str]
     quats: np.ndarray
@@ -165,6 +169,23 @@ class RigPose:
     pose: np.ndarray
     targets: dict[str, np.ndarray]
     arms: dict[str, ArmPoses]
+    frames: dict[str, np.ndarray] = field(default_factory=dict)
+    origin: np.ndarray | None = None
+    scale: float = 1.0      # the solver's motion_scale (armature units per user metre)
+
+    def matrix(self, bone: str) -> np.ndarray:
+        """The armature-space pose matrices (N,4,4) of ``bone`` (one of ``chain``)."""
+        return self.pose[:, self.chain.index(bone)]
+
+    def points(self, role: str, offset) -> np.ndarray:
+        """Armature-space points (N,3) fixed in an arm part's anatomical frame: ``offset`` (3,) in the user's
+        metres in that frame, from the part's joint (``{side}_hand`` -> the hand target), e.g. a palm point."""
+        side, part = role.split("_", 1)
+        joint = {"hand": "hand", "forearm": "elbow"}.get(part)
+        if joint is None:
+            raise ValueError(f"no joint point for {role!r}")
+        return self.targets[f"{side}_{joint}"] + self.scale * np.einsum("nij,j->ni", self.frames[role],
+                                                                        np.asarray(offset, float))
 
 
 class RigSolver:
@@ -256,8 +277,26 @@ class RigSolver:
         self.role_of = {}
         for r in driven:
             self.role_of.setdefault(idx[r], r)
+        self.driven_k = np.array([self.chain_pos[b] for b in self.driven_bones])
+        self.driven_has_parent = np.array([g.parents[b] >= 0 for b in self.driven_bones])
+        self.driven_parent_k = np.array([self.chain_pos[g.parents[b]] if g.parents[b] >= 0 else 0
+                                         for b in self.driven_bones])
+        self.driven_rest_factor = np.stack([g.rest[b, :3, :3].T @ g.rest[g.parents[b], :3, :3]
+                                            if g.parents[b] >= 0 else g.rest[b, :3, :3].T
+                                            for b in self.driven_bones])
+        self.driven_names = [g.names[b] for b in self.driven_bones]
+        self.chain_names = [g.names[b] for b in self.chain]
         self.rel = np.stack([np.linalg.inv(g.rest[g.parents[b]]) @ g.rest[b] if g.parents[b] >= 0 else g.rest[b]
                              for b in self.chain])
+        # per chain bone: its parent's chain position (-1: none), the driven role it carries (None: it follows
+        # its parent at rest) and A_rest.T @ R_rest, which carries the rest frame onto the target frame
+        self.chain_steps = []
+        for b in self.chain:
+            role = self.role_of.get(b)
+            role = role if role in self.rest_frames else None
+            pk = self.chain_pos[g.parents[b]] if g.parents[b] >= 0 else -1
+            carry = self.rest_frames[role].T @ g.rest[b, :3, :3] if role is not None else None
+            self.chain_steps.append((pk, role, carry))
         root = idx["root"]
         self.moves_with_root = np.array([b == root or root in g.ancestors(b) for b in self.chain])
         self.origin_in_chest = np.linalg.inv(g.rest[chest]) @ np.append(self.origin_rest, 1.0)
@@ -296,20 +335,18 @@ class RigSolver:
 
     # -------------------------------------------------------------------------------------------------- solve
     def rig_arms(self, arms: dict[str, ArmPoses]) -> dict[str, ArmPoses]:
-        """armnet's arms (torso frame) solved again on the rig's shoulders and lengths (user metric)."""
-        out = {}
-        for s in SIDES:
-            a = arms[s]
-            if s == "right":
-                hand = Poses(a.hand, a.hand_rot)
-                out[s] = solve_arm(hand, self.rig_measurements[s], a.elbow)
-            else:
-                hand = Poses(mirror_points(a.hand), mirror_rotations(a.hand_rot))
-                r = solve_arm(hand, self.rig_measurements[s], mirror_points(a.elbow))
-                out[s] = ArmPoses(mirror_points(r.shoulder), mirror_points(r.elbow), mirror_points(r.hand),
-                                  mirror_points(r.elbow_pred), mirror_rotations(r.upper_arm_rot),
-                                  mirror_rotations(r.forearm_rot), mirror_rotations(r.hand_rot), r.reachable)
-        return out
+        """armnet's arms (torso frame) solved again on the rig's shoulders and lengths (user metric); both arms
+        in one batch as right arms (the left mirrored there and back)."""
+        right, left = arms["right"], mirror_arm(arms["left"])
+        n = len(right.hand)
+        m = [self.rig_measurements[s] for s in SIDES]
+        both = solve_arm_on(Poses(np.concatenate([right.hand, left.hand]),
+                                  np.concatenate([right.hand_rot, left.hand_rot])),
+                            np.repeat([m[0].shoulder, m[1].shoulder], n, axis=0),
+                            np.repeat([m[0].upper_arm_m, m[1].upper_arm_m], n),
+                            np.repeat([m[0].forearm_m, m[1].forearm_m], n),
+                            np.concatenate([right.elbow, left.elbow]))
+        return {"right": both.rows(slice(0, n)), "left": mirror_arm(both.rows(slice(n, 2 * n)))}
 
     def solve(self, torso: Poses, head: Poses | None, arms: dict[str, ArmPoses]) -> RigPose:
         """``torso``/``head``: part poses in the stage frame (N); ``arms``: :func:`armnet.arms.solve_arms`
@@ -328,17 +365,14 @@ class RigSolver:
         R = len(self.chain)
         pose = np.zeros((n, R, 4, 4))
         pose[:, :, 3, 3] = 1.0
-        for k, b in enumerate(self.chain):
-            rest = g.rest[b]
-            p = g.parents[b]
-            role = self.role_of.get(b)
-            if p >= 0:
-                inherited = pose[:, self.chain_pos[p]] @ self.rel[k]   # the pose with an identity basis
+        for k, (pk, role, carry) in enumerate(self.chain_steps):
+            if pk >= 0:
+                inherited = pose[:, pk] @ self.rel[k]   # the pose with an identity basis
             else:
-                inherited = np.broadcast_to(rest, (n, 4, 4))
-            if role in targets_rot:
-                pose[:, k, :3, :3] = targets_rot[role] @ self.rest_frames[role].T @ rest[:3, :3]
-                pose[:, k, :3, 3] = inherited[:, :3, 3]
+                inherited = self.rel[k]                 # a root bone: its rest matrix
+            if role is not None:
+                pose[:, k, :3, :3] = targets_rot[role] @ carry
+                pose[:, k, :3, 3] = inherited[..., :3, 3]
             else:
                 pose[:, k] = inherited
 
@@ -351,18 +385,12 @@ class RigSolver:
         moved[:, :, :3, 3] += delta[:, None, :]
         pose[:, self.moves_with_root] = moved
 
-        driven_q = []
-        for b in self.driven_bones:
-            k = self.chain_pos[b]
-            p = g.parents[b]
-            rest = g.rest[b]
-            if p < 0:
-                local = rest[:3, :3].T @ pose[:, k, :3, :3]
-            else:
-                pp = pose[:, self.chain_pos[p], :3, :3]
-                local = (rest[:3, :3].T @ g.rest[p, :3, :3]) @ np.swapaxes(pp, 1, 2) @ pose[:, k, :3, :3]
-            driven_q.append(quaternion_from_matrix(local))
-        quats = np.stack(driven_q, axis=1)
+        # local = R_rest.T @ R_rest_parent @ R_pose_parent.T @ R_pose, all driven bones in one batch
+        rot = pose[:, :, :3, :3]
+        parent_rot = np.where(self.driven_has_parent[None, :, None, None], rot[:, self.driven_parent_k],
+                              np.eye(3))
+        local = self.driven_rest_factor @ np.swapaxes(parent_rot, -1, -2) @ rot[:, self.driven_k]
+        quats = quaternion_from_matrix(local)
         rk = self.chain_pos[self.role_index["root"]]
         rp_ = g.parents[self.role_index["root"]]
         if rp_ < 0:
@@ -377,295 +405,54 @@ class RigSolver:
             ra = rig_arms[s]
             targets[f"{s}_elbow"] = origin + ms * np.einsum("nij,nj->ni", a_torso, ra.elbow)
             targets[f"{s}_hand"] = origin + ms * np.einsum("nij,nj->ni", a_torso, ra.hand)
-        return RigPose([g.names[b] for b in self.driven_bones], quats, root_loc,
-                       [g.names[b] for b in self.chain], pose, targets, rig_arms)
+        frames = targets_rot
+        return RigPose(self.driven_names, quats, root_loc, self.chain_names, pose, targets, rig_arms, frames,
+                       origin, ms)
+
+
 
 
 # --------------------------------------------------------------------------------------------------------------
-# One live frame in plain Python floats. numpy's per-call overhead (microseconds per tiny array op, far more for
-# np.cross) dominates a single frame, so the live tick uses this scalar transcription of exactly the same math:
-# armnet.body.part_poses -> torso_frame -> armnet.arms.solve_arms (IK correction, place_hand) -> RigSolver.solve.
-# tests/blender/test_rig_pose.py checks it against the vectorised path frame by frame.
+# The whole path from sensor poses to bone rotations, for one live frame (N=1) or a whole take (the bake).
 
-def _sub(a, b):
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+LIVE_PARTS_REQUIRED = ("torso", "right_hand", "left_hand")
 
 
-def _add(a, b):
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+@dataclass
+class BodySolve:
+    """Everything one solve produced, N frames: ``parts`` (transmitter frame), ``torso_frame`` (every part
+    relative to the torso), ``arms`` (:func:`armnet.arms.solve_arms`, torso frame, user metres), ``torso`` and
+    ``head`` (stage frame of ``anchor``), ``rig`` (the bone rotations) and ``t`` (N,) seconds or None."""
+
+    anchor: Poses
+    parts: dict[str, Poses]
+    torso_frame: dict[str, Poses]
+    arms: dict[str, ArmPoses]
+    torso: Poses
+    head: Poses | None
+    rig: RigPose
+    t: np.ndarray | None
 
 
-def _scale(a, k):
-    return (a[0] * k, a[1] * k, a[2] * k)
-
-
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _norm(a):
-    return (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) ** 0.5
-
-
-def _unit(a):
-    n = _norm(a)
-    return (a[0] / n, a[1] / n, a[2] / n) if n > 1e-12 else (0.0, 0.0, 0.0)
-
-
-def _mv(m, v):  # m: rows
-    return (m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
-            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
-            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2])
-
-
-def _mtv(m, v):  # m.T @ v
-    return (m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
-            m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
-            m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2])
-
-
-def _mm(a, b):
-    b0, b1, b2 = b
-    return tuple((r[0] * b0[0] + r[1] * b1[0] + r[2] * b2[0],
-                  r[0] * b0[1] + r[1] * b1[1] + r[2] * b2[1],
-                  r[0] * b0[2] + r[1] * b1[2] + r[2] * b2[2]) for r in a)
-
-
-def _t(m):
-    return ((m[0][0], m[1][0], m[2][0]), (m[0][1], m[1][1], m[2][1]), (m[0][2], m[1][2], m[2][2]))
-
-
-def _cols(x, y, z):
-    return ((x[0], y[0], z[0]), (x[1], y[1], z[1]), (x[2], y[2], z[2]))
-
-
-def _col(m, j):
-    return (m[0][j], m[1][j], m[2][j])
-
-
-def _mirror_m(m):  # M R M, M = diag(-1, 1, 1)
-    return ((m[0][0], -m[0][1], -m[0][2]), (-m[1][0], m[1][1], m[1][2]), (-m[2][0], m[2][1], m[2][2]))
-
-
-def _mirror_p(p):
-    return (-p[0], p[1], p[2])
-
-
-def _quat_matrix(q):
-    n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
-    if n <= 1e-12:
-        w, x, y, z = 0.0, 0.0, 0.0, 0.0
-    else:
-        w, x, y, z = q[0] / n, q[1] / n, q[2] / n, q[3] / n
-    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
-
-
-def _matrix_quat(r):
-    """As armnet.rotations.quaternion_from_matrix (largest-candidate branch, q0 >= 0)."""
-    m00, m11, m22 = r[0][0], r[1][1], r[2][2]
-    t = (1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22)
-    k = max(range(4), key=t.__getitem__)
-    s = max(t[k], 1e-12) ** 0.5 * 2.0
-    if k == 0:
-        q = (s / 4, (r[2][1] - r[1][2]) / s, (r[0][2] - r[2][0]) / s, (r[1][0] - r[0][1]) / s)
-    elif k == 1:
-        q = ((r[2][1] - r[1][2]) / s, s / 4, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s)
-    elif k == 2:
-        q = ((r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, s / 4, (r[1][2] + r[2][1]) / s)
-    else:
-        q = ((r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, s / 4)
-    n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
-    q = tuple(c / n for c in q) if n > 1e-12 else (0.0, 0.0, 0.0, 0.0)
-    return tuple(-c for c in q) if q[0] < 0 else q
-
-
-def _rotate_about(v, axis, angle):
-    import math
-
-    x, y, z = _unit(axis)
-    c, s = math.cos(angle), math.sin(angle)
-    C = 1.0 - c
-    m = ((c + x * x * C, x * y * C - z * s, x * z * C + y * s),
-         (y * x * C + z * s, c + y * y * C, y * z * C - x * s),
-         (z * x * C - y * s, z * y * C + x * s, c + z * z * C))
-    return _mv(m, v)
-
-
-def _cross_safe_axis(a, b, fallback=(0.0, 0.0, -1.0), second=(1.0, 0.0, 0.0)):
-    n = _cross(a, b)
-    if _norm(n) > 1e-9:
-        return _unit(n)
-    alt = _cross(b, fallback)
-    if _norm(alt) <= 1e-6:
-        alt = _cross(b, second)
-    return _unit(alt)
-
-
-def _ik_correct(s, elbow_pred, hand, ua, fa):
-    """armnet.ik.ik_correct for one frame."""
-    import math
-
-    sh = _sub(hand, s)
-    dist = _norm(sh)
-    axis = _unit(sh) if dist > 1e-12 else (0.0, -1.0, 0.0)
-    lo, hi = abs(ua - fa), ua + fa
-    d = min(max(dist, max(lo, 1e-9)), hi)
-    cos_t = min(max((d * d + ua * ua - fa * fa) / (2.0 * d * ua), -1.0), 1.0)
-    theta = math.acos(cos_t)
-    u = _unit(_sub(elbow_pred, s))
-    if u == (0.0, 0.0, 0.0):
-        u = _scale(axis, -1.0)
-    theta_pred = math.acos(min(max(_dot(u, axis), -1.0), 1.0))
-    normal = _cross_safe_axis(u, axis)
-    return _add(s, _scale(_rotate_about(u, normal, theta_pred - theta), ua))
-
-
-def _place_hand(elbow, hand, fa):
-    return _add(elbow, _scale(_unit(_sub(hand, elbow)), fa))
-
-
-def _forearm_frame(elbow, hand, hand_rot):
-    y = _unit(_sub(elbow, hand))
-    zh, xh = _col(hand_rot, 2), _col(hand_rot, 0)
-    x = _cross(y, zh)
-    if _norm(x) < 1e-6:
-        x = _sub(xh, _scale(y, _dot(xh, y)))
-    x = _unit(x)
-    return _cols(x, y, _cross(x, y))
-
-
-def _upper_arm_frame(s, elbow, hand, forearm_rot):
-    y = _unit(_sub(s, elbow))
-    es = _sub(elbow, s)
-    x = _cross(_sub(hand, elbow), es)
-    if _norm(x) < 1e-6 * _dot(es, es):
-        x = _col(forearm_rot, 0)
-    x = _unit(_sub(x, _scale(y, _dot(x, y))))
-    return _cols(x, y, _cross(x, y))
-
-
-def _tup(m) -> tuple:
-    m = np.asarray(m, float)
-    return tuple(tuple(float(v) for v in row) for row in m) if m.ndim == 2 else tuple(float(v) for v in m)
-
-
-class FastFrameSolver:
-    """The live path for one frame, scalar: sensor poses (transmitter frame, metres) of the calibrated stations
-    -> local pose quaternions of the rig's driven bones and the root location. ``predictor`` is any
-    :class:`armnet.arms.Predictor` (called once per arm with (1,3)/(1,3,3) arrays, as solve_arms does)."""
-
-    def __init__(self, solver: RigSolver, calibration, anchor: Poses):
-        self.solver = solver
-        self.calibration = calibration
-        self.meas = calibration.measurements
-        self.parts = {}
-        for station, part in calibration.stations.items():
-            off = calibration.offset(part)
-            corr = np.asarray(calibration.torso_correction) if part == "torso" else np.eye(3)
-            self.parts[station] = (part, _tup(corr @ off.axes), _tup(off.offset_m))
-        self.anchor_rt = _t(_tup(anchor.rot[0]))
-        self.anchor_p = _tup(anchor.pos[0])
-        m = self.meas
-        self.user = (_tup(m.shoulder), float(m.upper_arm_m), float(m.forearm_m))
-        self.rig = {s: (_tup(rm.shoulder), float(rm.upper_arm_m), float(rm.forearm_m))
-                    for s, rm in solver.rig_measurements.items()}
-        g = solver.geometry
-        self.K = _tup(solver.K)
-        self.ms = solver.motion_scale
-        # per driven bone: C = A_rest^T R_rest (pose = T @ C) and the local-rotation factors
-        self.C = {r: _tup(solver.rest_frames[r].T @ g.rest[solver.role_index[r], :3, :3])
-                  for r in solver.rest_frames}
-        self.bones = []  # (role, parent driven role or None, L = R_rest_b^T R_rest_p R_pose_p_rest-part, kind)
-        idx = solver.role_index
-        driven_set = {idx[r]: r for r in ("root", "chest", "head") + tuple(
-            f"{s}_{a}" for s in SIDES for a in ARM_ROLES)}
-        for b in solver.driven_bones:
-            role = solver.role_of[b]
-            rest_b = g.rest[b, :3, :3]
-            # the nearest driven ancestor a: q_b = R_rest_b^T R_rest_a R_pose_a^T R_pose_b
-            a = next((p for p in g.ancestors(b) if p in driven_set), None)
-            if a is None:
-                self.bones.append((role, None, _tup(rest_b.T)))
-            else:
-                self.bones.append((role, driven_set[a], _tup(rest_b.T @ g.rest[a, :3, :3])))
-        self.rest_rot = {r: _tup(g.rest[idx[r], :3, :3]) for r in ("root",)}
-        root = idx["root"]
-        rp = g.parents[root]
-        # the root's basis frame for its location: rest (no parent) or its parent's rest chain (kept at rest)
-        self.root_basis = _tup(g.rest[root, :3, :3] if rp < 0 else
-                               (g.rest[rp, :3, :3] @ (np.linalg.inv(g.rest[rp]) @ g.rest[root])[:3, :3]))
-        chest = g.rest[idx["chest"]]
-        self.chest_head = _tup(chest[:3, 3])
-        self.chest_C = self.C["chest"]
-        self.origin_in_chest = _tup((np.linalg.inv(chest) @ np.append(solver.origin_rest, 1.0))[:3])
-        self.origin_rest = _tup(solver.origin_rest)
-        self.head_in_chest = _tup((np.linalg.inv(chest) @ np.append(g.head(idx["head"]), 1.0))[:3])
-
-    def solve(self, sensors: dict, predictor, t=None) -> dict:
-        """``sensors``: station -> (pos (3,) metres, rot rows (3x3)), transmitter frame."""
-        parts = {}
-        for station, (p, r) in sensors.items():
-            spec = self.parts.get(station)
-            if spec is None:
-                continue
-            part, axes, off = spec
-            rot = _mm(r, axes)
-            parts[part] = (_add(p, _mv(rot, off)), rot)
-        pt, rt = parts["torso"]
-        rtt = _t(rt)
-        rel = {name: (_mv(rtt, _sub(p, pt)), _mm(rtt, r)) for name, (p, r) in parts.items()}
-        a_rt, a_p = self.anchor_rt, self.anchor_p
-        torso_rot = _mm(a_rt, rt)
-        torso_pos = _mv(a_rt, _sub(pt, a_p))
-        head_rot = _mm(a_rt, parts["head"][1]) if "head" in parts else torso_rot
-        A_t = _mm(self.K, torso_rot)
-        targets = {"chest": A_t, "head": _mm(self.K, head_rot)}
-        s_u, ua_u, fa_u = self.user
-        out_arms = {}
-        for side in SIDES:
-            hp, hr = rel[f"{side}_hand"]
-            if side == "left":
-                hp, hr = _mirror_p(hp), _mirror_m(hr)
-            pred = predictor.predict_elbow(np.array([hp]), np.array([hr]), self.meas, stream=side, t=t)
-            e_pred = tuple(float(v) for v in np.asarray(pred, float).reshape(3))
-            e1 = _ik_correct(s_u, e_pred, hp, ua_u, fa_u)
-            h1 = _place_hand(e1, hp, fa_u)
-            s_r, ua_r, fa_r = self.rig[side]
-            e2 = _ik_correct(s_r, e1, h1, ua_r, fa_r)
-            h2 = _place_hand(e2, h1, fa_r)
-            fore = _forearm_frame(e2, h2, hr)
-            upper = _upper_arm_frame(s_r, e2, h2, fore)
-            if side == "left":
-                fore, upper, hr = _mirror_m(fore), _mirror_m(upper), _mirror_m(hr)
-                e1, e2, h2 = _mirror_p(e1), _mirror_p(e2), _mirror_p(h2)
-            targets[f"{side}_upper_arm"] = _mm(A_t, upper)
-            targets[f"{side}_forearm"] = _mm(A_t, fore)
-            targets[f"{side}_hand"] = _mm(A_t, hr)
-            out_arms[side] = {"elbow_user": e1, "elbow": e2, "hand": h2, "elbow_pred": e_pred}
-        pose = {r: _mm(T, self.C[r]) for r, T in targets.items()}
-        quats = []
-        for role, parent, L in self.bones:
-            if role == "root":
-                quats.append((1.0, 0.0, 0.0, 0.0))
-                continue
-            if parent is None or parent == "root":
-                # ancestors up to the root keep their rest rotation: R_pose_a = R_rest_a
-                local = _mm(L, pose[role]) if parent is None else _mm(_mm(L, _t(self.rest_rot["root"])), pose[role])
-            else:
-                local = _mm(_mm(L, _t(pose[parent])), pose[role])
-            quats.append(_matrix_quat(local))
-        # root translation: the point between the rig's shoulders goes where the torso is
-        origin0 = _add(self.chest_head, _mv(pose["chest"], self.origin_in_chest))
-        want = _add(self.origin_rest, _scale(_mv(self.K, torso_pos), self.ms))
-        delta = _sub(want, origin0)
-        root_loc = _mtv(self.root_basis, delta)
-        head_head = _add(_add(self.chest_head, _mv(pose["chest"], self.head_in_chest)), delta)
-        return {"head_position": head_head, "quats": quats, "root_location": root_loc, "arms": out_arms, "torso_pos": torso_pos,
-                "torso_rot": torso_rot, "head_rot": head_rot, "origin": want, "A_torso": A_t, "pose": pose,
-                "parts": parts, "rel": rel}
+def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, predictor,
+               anchor: Poses | None = None, t: np.ndarray | None = None) -> BodySolve:
+    """Sensor poses by station (transmitter frame, metres, N frames) -> bone rotations of ``solver``'s rig:
+    :func:`armnet.body.part_poses` -> :func:`armnet.body.torso_frame` -> :func:`armnet.arms.solve_arms` (with
+    ``predictor``; ``t`` (N,) seconds for temporal models, non-finite times are dropped) ->
+    :meth:`RigSolver.solve`. ``anchor``: the stage frame (None: from the first frame's torso). The live session
+    calls it once per frame, the bake once per take."""
+    parts = part_poses(sensor_poses, calibration)
+    missing = [p for p in LIVE_PARTS_REQUIRED if p not in parts]
+    if missing:
+        raise ValueError(f"no {', '.join(missing)} sensor in the frame (stations {sorted(sensor_poses)})")
+    if anchor is None:
+        anchor = stage_anchor(parts["torso"][:1])
+    if t is not None:
+        t = np.asarray(t, float).reshape(-1)
+        if not np.all(np.isfinite(t)):
+            t = None
+    tf = torso_frame(parts)
+    arms = solve_arms(tf, calibration.measurements, predictor, t=t)
+    torso = to_stage(anchor, parts["torso"])
+    head = to_stage(anchor, parts["head"]) if "head" in parts else None
+    return BodySolve(anchor, parts, tf, arms, torso, head, solver.solve(torso, head, arms), t)

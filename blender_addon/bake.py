@@ -9,10 +9,9 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from armnet.arms import solve_arms
-from armnet.body import Calibration, part_poses, torso_frame
+from armnet.body import Calibration
 from armnet.poses import Poses
-from armnet.rig_pose import continuous_quaternions, stage_anchor, to_stage
+from armnet.rig_pose import continuous_quaternions, solve_body
 
 from . import compat
 from .session import SessionError
@@ -47,7 +46,8 @@ def anchor_from_header(header: dict) -> Poses | None:
 
 
 def solve_take(path, solver, predictor, calibration: Calibration | None = None) -> dict:
-    """All frames of a take through the live path: times (N,), rig pose (N frames)."""
+    """All frames of a take through the live path (:func:`armnet.rig_pose.solve_body`, one call for N frames):
+    times (N,), rig pose (N frames)."""
     from armnet.fastrak.sensor_poses import records_to_poses
     from armnet.takes import TakeError, open_take
 
@@ -66,15 +66,13 @@ def solve_take(path, solver, predictor, calibration: Calibration | None = None) 
     if not frames:
         raise SessionError(f"take {take.name} has no complete frame")
     flat = [r for f in frames for r in (f[s] for s in sorted(stations))]
-    poses = records_to_poses(flat, units)
-    parts = part_poses(poses, calibration)
-    anchor = anchor_from_header(take.header) or stage_anchor(parts["torso"][:1])
     predictor.reset()
-    arms = solve_arms(torso_frame(parts), calibration.measurements, predictor, t=t)
-    torso = to_stage(anchor, parts["torso"])
-    head = to_stage(anchor, parts["head"]) if "head" in parts else None
-    rp = solver.solve(torso, head, arms)
-    return {"t": t, "rig": rp, "take": take, "parts": parts, "arms": arms}
+    try:
+        body = solve_body(solver, records_to_poses(flat, units), calibration, predictor,
+                          anchor=anchor_from_header(take.header), t=t)
+    except ValueError as exc:
+        raise SessionError(f"take {take.name}: {exc}") from None
+    return {"t": t, "rig": body.rig, "take": take, "parts": body.parts, "arms": body.arms, "solve": body}
 
 
 def scene_frames(scene, t: np.ndarray) -> np.ndarray:

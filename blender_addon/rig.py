@@ -63,13 +63,8 @@ class PoseWriter:
         self.root = pose.bones[root_name]
         self.names = list(bone_names)
 
-    def write_lists(self, quats, root_location) -> None:
-        """Plain sequences (the live fast path)."""
-        for pb, q in zip(self.pbones, quats):
-            pb.rotation_quaternion = q
-        self.root.location = root_location
-
     def write(self, quats: np.ndarray, root_location: np.ndarray) -> None:
+        """One frame: ``quats`` (D,4) in the order of ``bone_names``, ``root_location`` (3,)."""
         for pb, q in zip(self.pbones, quats.tolist()):
             pb.rotation_quaternion = q
         self.root.location = root_location.tolist()

@@ -18,10 +18,10 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from armnet.arms import sensor_elbows, solve_arms
+from armnet.arms import sensor_elbows
 from armnet.body import Calibration, Measurements, SensorOffset, part_poses, torso_frame, upright_correction
 from armnet.poses import Poses
-from armnet.rig_pose import FastFrameSolver, RigError, RigSolver, stage_anchor, to_stage
+from armnet.rig_pose import BodySolve, RigError, RigSolver, solve_body, stage_anchor
 
 from . import rig as rigmod
 
@@ -68,7 +68,6 @@ class Live:
     camera_name: str = ""
     frames_applied: int = 0
     tick_ms: list = field(default_factory=list)
-    fast: FastFrameSolver | None = None
     worker: object | None = None               # SolveThread
     applied_seq: int = 0
     last: dict = field(default_factory=dict)   # the newest frame and its solve (see live_tick)
@@ -528,8 +527,9 @@ def stop_recording() -> Path | None:
 
 class SolveThread(threading.Thread):
     """While live: drains every record from the reader (appending them to the take when recording), groups them
-    into complete frames exactly as the reader does, and solves EVERY frame with the FastFrameSolver, so a
-    temporal network sees all frames whatever the UI's rate. Touches no Blender data; the main thread's
+    into complete frames exactly as the reader does, and solves EVERY frame through armnet's vectorised path
+    for one frame (:func:`armnet.rig_pose.solve_body`, the bake's path for N frames), so a temporal network
+    sees all frames whatever the UI's rate. Touches no Blender data; the main thread's
     live_tick only writes the newest result onto the bones. A failure is kept in ``error`` for live_tick."""
 
     def __init__(self, dev: Device, live: Live):
@@ -570,19 +570,9 @@ class SolveThread(threading.Thread):
 
     def _solve(self, frame) -> None:
         t0 = time.perf_counter()
-        dev, live = self.dev, self.live
-        if live.fast is None:
-            if live.anchor is None:
-                parts = part_poses(frame_poses(frame, dev.units), dev.calibration)
-                if "torso" not in parts:
-                    raise SessionError("no torso sensor in the frame")
-                live.anchor = dev.anchor = dev.anchor or stage_anchor(parts["torso"])
-            live.fast = FastFrameSolver(live.solver, dev.calibration, live.anchor)
-        t = frame[max(frame)].arrival_s
-        res = live.fast.solve(frame_sensors(frame, dev.units), live.predictor,
-                              t=np.array([t]) if t == t else None)
+        body = solve_frame(self.dev, self.live, frame)
         self.seq += 1
-        self.latest = (self.seq, frame, res, float(t))
+        self.latest = (self.seq, frame, body, float(frame[max(frame)].arrival_s))
         self.solve_ms.append((time.perf_counter() - t0) * 1e3)
         if len(self.solve_ms) > 2000:
             del self.solve_ms[:1000]
@@ -657,92 +647,45 @@ def live_tick(context=None) -> bool:
 
 
 def frame_poses(frame, units: str) -> dict[int, Poses]:
-    """A complete frame (station -> Record) as one pose per station, metres (fast path for one frame)."""
-    from armnet.fastrak.sensor_poses import metres_per_unit
-    from armnet.rotations import matrix_from_quaternion
+    """A complete frame (station -> Record) as one pose per station, metres."""
+    from armnet.fastrak.sensor_poses import records_to_poses
 
-    scale = metres_per_unit(units)
-    out = {}
-    for station, r in frame.items():
-        v = r.values
-        pos = np.asarray(v.get(2, (0.0, 0.0, 0.0)), float)[None] * scale
-        if 11 in v:
-            rot = matrix_from_quaternion(np.asarray(v[11], float))[None]
-        else:
-            from armnet.fastrak.sensor_poses import records_to_poses
-
-            out[station] = records_to_poses([r], units)[station]
-            continue
-        out[station] = Poses(pos, rot)
-    return out
+    return records_to_poses([frame[k] for k in sorted(frame)], units)
 
 
-def solve_frame(dev: Device, live: Live, frame) -> dict:
-    cal = dev.calibration
-    poses = frame_poses(frame, dev.units)
-    parts = part_poses(poses, cal)
-    for part in ("torso", "right_hand", "left_hand"):
-        if part not in parts:
-            raise SessionError(f"no {part} sensor in the frame (stations {sorted(poses)})")
+def solve_frame(dev: Device, live: Live, frame) -> BodySolve:
+    """One complete frame through armnet's path (:func:`armnet.rig_pose.solve_body`, N=1); the first frame
+    without a stage anchor sets it. The frame's time is its last record's arrival."""
+    try:
+        body = solve_body(live.solver, frame_poses(frame, dev.units), dev.calibration, live.predictor,
+                          anchor=live.anchor or dev.anchor, t=np.array([frame[max(frame)].arrival_s]))
+    except ValueError as exc:
+        raise SessionError(str(exc)) from None
     if live.anchor is None:
-        live.anchor = dev.anchor = dev.anchor or stage_anchor(parts["torso"])
-    tf = torso_frame(parts)
-    t = np.array([frame[max(frame)].arrival_s])  # the frame is complete when its last record arrived
-    arms = solve_arms(tf, cal.measurements, live.predictor, t=t if np.all(np.isfinite(t)) else None)
-    torso = to_stage(live.anchor, parts["torso"])
-    head = to_stage(live.anchor, parts["head"]) if "head" in parts else None
-    rp = live.solver.solve(torso, head, arms)
-    return {"parts": parts, "torso_frame": tf, "arms": arms, "rig": rp, "torso_stage": torso, "head_stage": head,
-            "t": float(t[0])}
+        live.anchor = dev.anchor = dev.anchor or body.anchor
+    return body
 
 
 def _apply_frame(context, dev: Device, live: Live, frame) -> None:
-    """The newest frame onto the rig through armnet's scalar one-frame path (FastFrameSolver), which is the same
-    math as the vectorised solve_frame (checked in tests/blender/test_rig_pose.py)."""
-    if live.fast is None:
-        if live.anchor is None:
-            parts = part_poses(frame_poses(frame, dev.units), dev.calibration)
-            if "torso" not in parts:
-                raise SessionError("no torso sensor in the frame")
-            live.anchor = dev.anchor = dev.anchor or stage_anchor(parts["torso"])
-        live.fast = FastFrameSolver(live.solver, dev.calibration, live.anchor)
-    t = frame[max(frame)].arrival_s
-    res = live.fast.solve(frame_sensors(frame, dev.units), live.predictor, t=np.array([t]) if t == t else None)
-    _write_result(live, frame, res, t)
+    """One frame solved and written onto the rig synchronously (benchmarks; live uses the solver thread)."""
+    _write_result(live, frame, solve_frame(dev, live, frame), frame[max(frame)].arrival_s)
 
 
-def _write_result(live: Live, frame, res: dict, t: float) -> None:
+def _write_result(live: Live, frame, body: BodySolve, t: float) -> None:
     """A solved frame onto the rig (main thread): bone writes, head camera, task-scene contacts."""
-    live.writer.write_lists(res["quats"], res["root_location"])
-    live.last = {"t": float(t), "frame": frame, "fast": res, "quats": np.array(res["quats"]),
-                 "root_location": np.array(res["root_location"]), "bones": live.writer.names}
+    rp = body.rig
+    live.writer.write(rp.quats[0], rp.root_location[0])
+    live.last = {"t": float(t), "frame": frame, "solve": body, "quats": rp.quats[0],
+                 "root_location": rp.root_location[0], "bones": live.writer.names}
     if live.camera is not None:
-        _place_camera(live, res)
+        _place_camera(live, rp)
     if STATE.task_runtime is not None:
-        STATE.task_runtime.update(live, res)
-
-
-def frame_sensors(frame, units: str) -> dict:
-    """station -> (position metres, rotation rows) from one frame's records (quaternion item 11, else numpy)."""
-    from armnet.fastrak.sensor_poses import metres_per_unit
-    from armnet.rig_pose import _quat_matrix
-
-    k = metres_per_unit(units)
-    out = {}
-    for station, r in frame.items():
-        v = r.values
-        p = v.get(2, (0.0, 0.0, 0.0))
-        if 11 in v:
-            out[station] = ((p[0] * k, p[1] * k, p[2] * k), _quat_matrix(v[11]))
-        else:
-            poses = frame_poses({station: r}, units)[station]
-            out[station] = (tuple(poses.pos[0]), tuple(map(tuple, poses.rot[0])))
-    return out
+        STATE.task_runtime.update(live, rp)
 
 
 def frame_detail(live: Live, predictor=None) -> dict:
-    """The newest frame through the vectorised path (solve_frame) with ``predictor`` (default: a fresh one of
-    the session's model): parts, torso-frame arms (armnet.arms.solve_arms) and the RigPose."""
+    """The newest frame solved again (solve_frame) with ``predictor`` (default: a fresh one of the session's
+    model), e.g. a stateless one to compare with: a :class:`armnet.rig_pose.BodySolve`."""
     dev = STATE.device
     if predictor is None:
         predictor, _ = load_model(bpy.context.scene.armnet.model_path)
@@ -750,13 +693,14 @@ def frame_detail(live: Live, predictor=None) -> dict:
     return solve_frame(dev, probe, live.last["frame"])
 
 
-def _place_camera(live: Live, res: dict) -> None:
+def _place_camera(live: Live, rp) -> None:
     from mathutils import Matrix
 
-    a_head = np.array(live.fast.K) @ np.array(res["head_rot"])   # the head's anatomical frame, armature space
+    a_head = rp.frames["head"][0]   # the head's anatomical frame, armature space
     cam = np.eye(4)
     cam[:3, :3] = a_head @ np.diag([-1.0, 1.0, -1.0])   # camera: X right, Y up, looking down -Z
-    eye = np.array(res["head_position"]) + a_head @ np.array([0.0, 0.08, 0.08]) * live.solver.motion_scale
+    head = rp.matrix(live.solver.mapping["head"])[0, :3, 3]   # the head bone's head as posed
+    eye = head + a_head @ np.array([0.0, 0.08, 0.08]) * live.solver.motion_scale
     cam[:3, 3] = eye
     live.camera.matrix_world = live.armature.matrix_world @ Matrix(cam.tolist())
 
@@ -816,14 +760,14 @@ def shutdown(reason: str = "") -> None:
     STATE.task_runtime = None
 
 
-def ground_truth_elbows(dev: Device, live_out: dict) -> dict[str, np.ndarray] | None:
+def ground_truth_elbows(dev: Device, body: BodySolve) -> dict[str, np.ndarray] | None:
     """Emulator only: the elbows (torso frame) of the emulated upper-arm sensors at the frame nearest in the
     track to the frame just solved (matched on the live sensors' positions)."""
     cap = dev.capture
     if cap is None:
         return None
     tr = cap.track
-    parts = live_out["parts"]
+    parts = body.parts
     key = []
     ref = []
     for station, part in DEFAULT_STATIONS.items():

@@ -155,21 +155,15 @@ class TaskRuntime:
         if rec is not None:
             rec.events.append(e)
 
-    def hand_points(self, live, res, offset) -> dict[str, np.ndarray]:
+    def hand_points(self, live, rp, offset) -> dict[str, np.ndarray]:
         """World points fixed in each hand's anatomical frame (``offset`` in the user's metres, as
-        armnet.motion.palm_points) for a FastFrameSolver result; both hands in one batch."""
+        armnet.motion.palm_points) for the newest frame of a RigPose (:meth:`armnet.rig_pose.RigPose.points`)."""
         mw = np.array(live.armature.matrix_world)
-        ms = live.solver.motion_scale
-        a_t = np.array(res["A_torso"])
-        hands = np.array([res["arms"]["right"]["hand"], res["arms"]["left"]["hand"]])
-        rots = np.array([res["rel"]["right_hand"][1], res["rel"]["left_hand"][1]])
-        p = np.array(res["origin"]) + ms * (hands @ a_t.T + (rots @ np.asarray(offset, float)) @ a_t.T)
-        w = p @ mw[:3, :3].T + mw[:3, 3]
-        return {"right": w[0], "left": w[1]}
+        return {side: mw[:3, :3] @ rp.points(f"{side}_hand", offset)[0] + mw[:3, 3] for side in ("right", "left")}
 
-    def update(self, live, res) -> None:
+    def update(self, live, rp) -> None:
         if self.alive.any():
-            palms = self.hand_points(live, res, self.palm)
+            palms = self.hand_points(live, rp, self.palm)
             reach = self.radii + self.contact * live.solver.motion_scale
             for side, p in palms.items():
                 d = np.linalg.norm(self.centres - p, axis=1)
@@ -181,11 +175,11 @@ class TaskRuntime:
                     self.alive[i] = False
                     self._event("vanish", ob, side)
         if self.cylinders:
-            self._cylinders(live, res)
+            self._cylinders(live, rp)
 
-    def _cylinders(self, live, res) -> None:
+    def _cylinders(self, live, rp) -> None:
         grasp = bool(self.scene.armnet.grasp) or self._button()
-        grips = self.hand_points(live, res, self.grip)
+        grips = self.hand_points(live, rp, self.grip)
         if self.held is None and grasp:
             best = None
             for ob in self.cylinders:
@@ -196,7 +190,7 @@ class TaskRuntime:
                         best = (d, ob, side)
             if best is not None:
                 ob, side = best[1], best[2]
-                hm = self._hand_matrix(live, res, side)
+                hm = self._hand_matrix(live, rp, side)
                 self.held = (ob, side, hm.inverted() @ ob.matrix_world)
                 self._event("grasp", ob, side)
                 if self.target is not None:  # a new turn: the target sphere is back
@@ -206,20 +200,18 @@ class TaskRuntime:
             self.held = None
         if self.held is not None:
             ob, side, rel = self.held
-            ob.matrix_world = self._hand_matrix(live, res, side) @ rel
+            ob.matrix_world = self._hand_matrix(live, rp, side) @ rel
             if self.target is not None and _visible(self.target):
-                tops = self.hand_points(live, res, self.top)
+                tops = self.hand_points(live, rp, self.top)
                 d = np.linalg.norm(np.array(self.target.matrix_world.translation[:]) - tops[side])
                 if d <= self.target["armnet_radius"] + self.touch_tol * live.solver.motion_scale:
                     self._event("touch", ob, side)
                     self.target.hide_viewport = self.target.hide_render = True  # touched: it vanishes
 
-    def _hand_matrix(self, live, res, side):
-        ms = live.solver.motion_scale
-        a_t = np.array(res["A_torso"])
-        m = np.eye(4)
-        m[:3, :3] = np.array(res["pose"][f"{side}_hand"])
-        m[:3, 3] = np.array(res["origin"]) + ms * a_t @ np.array(res["arms"][side]["hand"])
+    def _hand_matrix(self, live, rp, side):
+        """The hand bone's posed frame at the hand target, world space."""
+        m = rp.matrix(live.solver.mapping[f"{side}_hand"])[0].copy()
+        m[:3, 3] = rp.targets[f"{side}_hand"][0]
         return live.armature.matrix_world @ Matrix(m.tolist())
 
     def _button(self) -> bool:

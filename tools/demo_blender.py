@@ -91,8 +91,8 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     while time.monotonic() - t0 < args.seconds and sess.STATE.device is not None:
         if sess.live_tick(bpy.context):
-            res = live.last["fast"]
-            samples.append((res["parts"], {k: np.array(v["elbow_user"]) for k, v in res["arms"].items()}))
+            body = live.last["solve"]
+            samples.append((body.parts, {side: arm.elbow[0] for side, arm in body.arms.items()}))
         time.sleep(0.002)
     if sess.STATE.device is None:
         raise SystemExit(f"session ended early: {sess.STATE.status[1]}")
@@ -150,8 +150,8 @@ def _elbow_errors(dev, samples, baseline: bool = False) -> dict:
     from armnet.poses import Poses
 
     if baseline:
-        rel = {p: Poses(np.array([smp[0][p][0] for smp in samples]), np.array([smp[0][p][1] for smp in samples]))
-               for p in ("torso", "right_hand", "left_hand")}
+        rel = {p: Poses(np.concatenate([smp[0][p].pos for smp in samples]),
+                        np.concatenate([smp[0][p].rot for smp in samples])) for p in ("torso", "right_hand", "left_hand")}
         arms = solve_arms(torso_frame(rel), dev.calibration.measurements, HeuristicPredictor())
         samples = [(smp[0], {side: arms[side].elbow[i] for side in arms}) for i, smp in enumerate(samples)]
 
@@ -162,7 +162,7 @@ def _elbow_errors(dev, samples, baseline: bool = False) -> dict:
     truth = sensor_elbows(torso_frame(parts), cal.measurements)
     errs = {"right": [], "left": []}
     for live_parts, elbows in samples:
-        q = np.concatenate([np.array(live_parts[p][0]) for p in ("torso", "right_hand", "left_hand")])
+        q = np.concatenate([live_parts[p].pos[0] for p in ("torso", "right_hand", "left_hand")])
         i = int(np.argmin(np.sum((key - q) ** 2, axis=1)))
         for side in errs:
             errs[side].append(np.linalg.norm(elbows[side] - truth[side][i]))

@@ -29,7 +29,7 @@ def _start(scene, sess, rig, model="heuristic"):
 
 def _armnet_expected(sess, dev, live):
     """Elbows and hands from armnet alone for the frame the rig shows (torso frame, and the stage torso)."""
-    parts = sess.frame_detail(live, HeuristicPredictor())["parts"]
+    parts = sess.frame_detail(live, HeuristicPredictor()).parts
     arms = solve_arms(torso_frame(parts), dev.calibration.measurements, HeuristicPredictor())
     torso = to_stage(dev.anchor, parts["torso"])
     head = to_stage(dev.anchor, parts["head"])
@@ -81,14 +81,14 @@ def test_mixamo_rig_with_the_shipped_model(scene, sess):
     rig = mixamo_rig(user)
     live, dev = _start(scene, sess, rig, model="")
     assert "heuristic" not in live.model_label
-    res = live.last["fast"]
-    torso = to_stage(dev.anchor, sess.frame_detail(live, HeuristicPredictor())["parts"]["torso"])
+    body = live.last["solve"]  # the frame the rig shows, as the solver thread solved it
+    torso = to_stage(dev.anchor, sess.frame_detail(live, HeuristicPredictor()).parts["torso"])
     K = np.stack([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]], axis=-1)
     origin = np.array([0.0, 0.0, 1.45])
     for side, name in (("right", "Right"), ("left", "Left")):
-        hand = np.array(res["rel"][f"{side}_hand"][0])
-        pred = np.array(res["arms"][side]["elbow_pred"])  # canonical (right-arm) space, as the network sees it
+        hand = body.torso_frame[f"{side}_hand"].pos[0]
         canon = (lambda p: p) if side == "right" else mirror_points
+        pred = canon(body.arms[side].elbow_pred[0])  # canonical (right-arm) space, as the network sees it
         h = canon(hand)[None]
         e = ik_correct(user.shoulder, pred[None], h, user.upper_arm_m, user.forearm_m)
         h_placed = place_hand(e, h, user.forearm_m)

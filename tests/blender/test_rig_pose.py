@@ -1,5 +1,5 @@
 """armnet.rig_pose against real Blender: rest matrices as Blender builds them, the pose Blender evaluates from
-the solved quaternions, and the scalar live path against the vectorised one."""
+the solved quaternions, and one-frame (live) solves against the batch (bake) solve."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from armnet.body import THESIS_USERS, Calibration, SensorOffset, part_poses, tor
 from armnet.model import HeuristicPredictor
 from armnet.poses import Poses
 from armnet.rig_names import detect
-from armnet.rig_pose import FastFrameSolver, RigError, RigGeometry, RigSolver, stage_anchor, to_stage
+from armnet.rig_pose import RigError, RigGeometry, RigSolver, solve_body, stage_anchor
 from armnet.rotations import axis_angle_matrix
 
 
@@ -85,7 +85,10 @@ def test_blender_evaluates_the_solved_pose(scene, which):
 
 
 @pytest.mark.parametrize("which", ["metarig", "mixamo"])
-def test_fast_path_equals_vectorised_path(scene, which):
+def test_one_frame_solves_equal_rows_of_the_batch_solve(scene, which):
+    """The live session solves one frame at a time and the bake a whole take in one call, through the same
+    armnet.rig_pose.solve_body: frame k alone gives row k of the batch (no cross-frame mixing, no shape
+    special cases for N=1), and the batch's arms are armnet.arms.solve_arms' on the torso-frame parts."""
     rig = metarig() if which == "metarig" else mixamo_rig(THESIS_USERS["B"])
     geom = ext.submodule("rig").geometry(rig)
     mapping = detect(geom.names).mapping
@@ -101,21 +104,32 @@ def test_fast_path_equals_vectorised_path(scene, which):
                for s in stations}
     sensors[1] = Poses(rng.normal(scale=0.02, size=(n, 3)), axis_angle_matrix(rng.normal(size=(n, 3)),
                                                                              rng.uniform(0, .3, n)))
-    parts = part_poses(sensors, cal)
-    anchor = stage_anchor(parts["torso"][:1])
-    tf = torso_frame(parts)
-    arms = solve_arms(tf, user, HeuristicPredictor())
-    rp = solver.solve(to_stage(anchor, parts["torso"]), to_stage(anchor, parts["head"]), arms)
-    fast = FastFrameSolver(solver, cal, anchor)
+    batch = solve_body(solver, sensors, cal, HeuristicPredictor())
+    anchor = stage_anchor(part_poses({1: sensors[1][:1]}, cal)["torso"])
+    np.testing.assert_allclose(batch.anchor.rot, anchor.rot, atol=1e-12)
+    arms = solve_arms(torso_frame(part_poses(sensors, cal)), user, HeuristicPredictor())
+    rp = batch.rig
+    for side in ("right", "left"):
+        np.testing.assert_allclose(batch.arms[side].elbow, arms[side].elbow, atol=1e-12)
     for f in range(n):
-        frame = {s: (tuple(p.pos[f]), tuple(map(tuple, p.rot[f]))) for s, p in sensors.items()}
-        res = fast.solve(frame, HeuristicPredictor())
-        q = np.array(res["quats"])
-        d = np.minimum(np.abs(q - rp.quats[f]).max(axis=1), np.abs(q + rp.quats[f]).max(axis=1))
-        assert d.max() < 1e-6, (f, d)  # float32 rest matrices: the paths group products differently
-        np.testing.assert_allclose(res["root_location"], rp.root_location[f], atol=1e-7)
+        one = solve_body(solver, {s: p[f:f + 1] for s, p in sensors.items()}, cal, HeuristicPredictor(),
+                         anchor=batch.anchor, t=np.array([0.1 * f]))
+        r1 = one.rig
+        assert r1.quats.shape == (1, len(rp.bones), 4) and r1.bones == rp.bones
+        np.testing.assert_allclose(r1.quats[0], rp.quats[f], atol=1e-12, err_msg=f"frame {f}")
+        np.testing.assert_allclose(r1.root_location[0], rp.root_location[f], atol=1e-12)
+        np.testing.assert_allclose(r1.pose[0], rp.pose[f], atol=1e-12)
+        for key in rp.targets:
+            np.testing.assert_allclose(r1.targets[key][0], rp.targets[key][f], atol=1e-12)
+        for key in rp.frames:
+            np.testing.assert_allclose(r1.frames[key][0], rp.frames[key][f], atol=1e-12)
         for side in ("right", "left"):
-            np.testing.assert_allclose(res["arms"][side]["elbow_user"], arms[side].elbow[f], atol=1e-9)
+            np.testing.assert_allclose(one.arms[side].elbow[0], arms[side].elbow[f], atol=1e-12)
+        # points fixed in the hand frame: the palm point as armnet.rig_pose computes it for the task scenes
+        off = np.array([0.0, -0.05, 0.02])
+        want = rp.targets["right_hand"][f] + solver.motion_scale * rp.frames["right_hand"][f] @ off
+        np.testing.assert_allclose(r1.points("right_hand", off)[0], want, atol=1e-12)
+    assert np.all(np.abs(np.linalg.norm(rp.quats, axis=-1) - 1) < 1e-12)
 
 
 def test_unusable_mappings_are_rig_errors(scene):
