@@ -1,6 +1,7 @@
 """The thesis's task scenes (4.2) in Blender: sphere grid (rand), five cylinders and a sphere (rot), raised
 (highrot). Geometry comes from :func:`armnet.motion.task_scene` (torso rest frame data); this module only places
-Blender objects and, during a live session, hides spheres the palm touches and moves a grasped cylinder."""
+Blender objects and, during a live session, applies the contacts :mod:`armnet.task_contacts` finds (hides spheres
+the palm touches, moves a grasped cylinder)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ import bmesh
 import bpy
 import numpy as np
 from mathutils import Matrix
+
+from armnet.task_contacts import ScenePlacement, TaskContacts, hands_in_scene
 
 COLLECTION = "ArmNet Task"
 KIND = "armnet_kind"
@@ -31,31 +34,6 @@ def _mesh_cylinder(name: str, radius: float, height: float):
     return me
 
 
-class Placement:
-    """Task-scene points (world of armnet.motion: Y up, subject facing +Z) -> Blender world, through the rig's
-    rest torso frame: ``world = M_obj @ (origin_rest + K @ ((p - torso_rest_origin) * motion_scale))``."""
-
-    def __init__(self, solver, arm_obj, torso_rest_origin):
-        self.K = solver.K
-        self.origin = solver.origin_rest
-        self.ms = solver.motion_scale
-        self.mw = np.array(arm_obj.matrix_world)
-        self.o = np.asarray(torso_rest_origin, float)
-        self.world_scale = float(np.cbrt(abs(np.linalg.det(self.mw[:3, :3]))))
-
-    def point(self, p) -> np.ndarray:
-        a = self.origin + self.K @ ((np.asarray(p, float) - self.o) * self.ms)
-        return self.mw[:3, :3] @ a + self.mw[:3, 3]
-
-    def length(self, d: float) -> float:
-        return float(d * self.ms * self.world_scale)
-
-    def rotation(self) -> np.ndarray:
-        """World rotation of the rig's rest torso frame (X left, Y up, Z forward)."""
-        r = self.mw[:3, :3] / self.world_scale
-        return r @ self.K
-
-
 def clear_scene() -> None:
     coll = bpy.data.collections.get(COLLECTION)
     if coll is None:
@@ -74,7 +52,7 @@ def build_scene(context, task: str, measurements, solver, arm_obj) -> dict:
 
     clear_scene()
     data = task_scene(task, measurements)
-    place = Placement(solver, arm_obj, data["torso_rest_origin"])
+    place = ScenePlacement(solver, np.array(arm_obj.matrix_world), data["torso_rest_origin"])
     coll = bpy.data.collections.new(COLLECTION)
     context.scene.collection.children.link(coll)
     made = []
@@ -91,13 +69,9 @@ def build_scene(context, task: str, measurements, solver, arm_obj) -> dict:
     if "cylinders" in data:
         cyl = data["cylinders"]
         r, h = place.length(cyl["radius"]), place.length(cyl["height"])
-        rot = place.rotation()
         for i, c in enumerate(cyl["centers"]):
             ob = bpy.data.objects.new(f"ArmNet Cylinder {i}", _mesh_cylinder(f"ArmNet Cylinder {i}", r, h))
-            m = np.eye(4)
-            m[:3, :3] = rot @ np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float)  # cylinder axis (local Z) up
-            m[:3, 3] = place.point(c)
-            ob.matrix_world = Matrix(m.tolist())
+            ob.matrix_world = Matrix(place.cylinder_matrix(c).tolist())
             ob[KIND] = "cylinder"
             ob["armnet_index"] = i
             ob["armnet_radius"] = r
@@ -121,30 +95,34 @@ def _visible(ob) -> bool:
 
 
 class TaskRuntime:
-    """Contacts during a live session: palms hide spheres; a grasped cylinder follows the hand; a cylinder top
-    touching the target sphere is logged. Events go to the recording (``session.STATE.recording.events``)."""
+    """Contacts during a live session (:class:`armnet.task_contacts.TaskContacts` decides; this applies): palms
+    hide spheres; a grasped cylinder follows the hand; a cylinder top touching the target sphere hides it. Events
+    go to the recording (``session.STATE.recording.events``)."""
 
     def __init__(self, scene, session_state):
-        from armnet.motion import CYLINDER_TOP, GRIP_CENTER, HAND_CONTACT_M, PALM_OFFSET, TOUCH_TOLERANCE_M
-
         self.scene = scene
         self.state = session_state
-        self.palm = PALM_OFFSET
-        self.grip = GRIP_CENTER
-        self.top = CYLINDER_TOP
-        self.contact = HAND_CONTACT_M
-        # Live frames come at 30 Hz: twice the generator's tolerance so a brief touch is not missed between frames.
-        self.touch_tol = 2.0 * TOUCH_TOLERANCE_M
         coll = bpy.data.collections.get(COLLECTION)
         objs = list(coll.objects) if coll else []
         self.spheres = [o for o in objs if o.get(KIND) == "sphere"]
         self.cylinders = [o for o in objs if o.get(KIND) == "cylinder"]
         self.target = next((o for o in objs if o.get(KIND) == "target"), None)
-        self.centres = np.array([o.matrix_world.translation[:] for o in self.spheres]).reshape(-1, 3)
-        self.radii = np.array([o["armnet_radius"] for o in self.spheres], float)
-        self.alive = np.array([_visible(o) for o in self.spheres], bool)
-        self.held = None            # (cylinder, hand side, rel matrix)
+        self.contacts = TaskContacts(
+            spheres=np.array([o.matrix_world.translation[:] for o in self.spheres]).reshape(-1, 3),
+            sphere_radii=np.array([o["armnet_radius"] for o in self.spheres], float),
+            alive=np.array([_visible(o) for o in self.spheres], bool),
+            cylinders=np.array([np.array(o.matrix_world) for o in self.cylinders]).reshape(-1, 4, 4),
+            cylinder_radii=np.array([o["armnet_radius"] for o in self.cylinders], float),
+            cylinder_heights=np.array([o["armnet_height"] for o in self.cylinders], float),
+            target=None if self.target is None else np.array(self.target.matrix_world.translation[:]),
+            target_radius=float(self.target["armnet_radius"]) if self.target is not None else 0.0,
+            target_visible=self.target is None or _visible(self.target))
         self.events: list[dict] = []
+
+    @property
+    def held(self):
+        """(cylinder index, hand, relative pose) while a cylinder is held, else None."""
+        return self.contacts.held
 
     def _event(self, kind: str, obj, side: str) -> None:
         import time
@@ -155,64 +133,22 @@ class TaskRuntime:
         if rec is not None:
             rec.events.append(e)
 
-    def hand_points(self, live, rp, offset) -> dict[str, np.ndarray]:
-        """World points fixed in each hand's anatomical frame (``offset`` in the user's metres, as
-        armnet.motion.palm_points) for the newest frame of a RigPose (:meth:`armnet.rig_pose.RigPose.points`)."""
-        mw = np.array(live.armature.matrix_world)
-        return {side: mw[:3, :3] @ rp.points(f"{side}_hand", offset)[0] + mw[:3, 3] for side in ("right", "left")}
-
     def update(self, live, rp) -> None:
-        if self.alive.any():
-            palms = self.hand_points(live, rp, self.palm)
-            reach = self.radii + self.contact * live.solver.motion_scale
-            for side, p in palms.items():
-                d = np.linalg.norm(self.centres - p, axis=1)
-                hit = self.alive & (d <= reach)
-                for i in np.flatnonzero(hit):
-                    ob = self.spheres[i]
-                    ob.hide_viewport = True
-                    ob.hide_render = True
-                    self.alive[i] = False
-                    self._event("vanish", ob, side)
-        if self.cylinders:
-            self._cylinders(live, rp)
-
-    def _cylinders(self, live, rp) -> None:
-        grasp = bool(self.scene.armnet.grasp) or self._button()
-        grips = self.hand_points(live, rp, self.grip)
-        if self.held is None and grasp:
-            best = None
-            for ob in self.cylinders:
-                c = np.array(ob.matrix_world.translation[:])
-                for side, g in grips.items():
-                    d = np.linalg.norm(c - g)
-                    if d <= ob["armnet_height"] / 2 + ob["armnet_radius"] and (best is None or d < best[0]):
-                        best = (d, ob, side)
-            if best is not None:
-                ob, side = best[1], best[2]
-                hm = self._hand_matrix(live, rp, side)
-                self.held = (ob, side, hm.inverted() @ ob.matrix_world)
-                self._event("grasp", ob, side)
-                if self.target is not None:  # a new turn: the target sphere is back
-                    self.target.hide_viewport = self.target.hide_render = False
-        elif self.held is not None and not grasp:
-            self._event("release", self.held[0], self.held[1])
-            self.held = None
-        if self.held is not None:
-            ob, side, rel = self.held
-            ob.matrix_world = self._hand_matrix(live, rp, side) @ rel
-            if self.target is not None and _visible(self.target):
-                tops = self.hand_points(live, rp, self.top)
-                d = np.linalg.norm(np.array(self.target.matrix_world.translation[:]) - tops[side])
-                if d <= self.target["armnet_radius"] + self.touch_tol * live.solver.motion_scale:
-                    self._event("touch", ob, side)
-                    self.target.hide_viewport = self.target.hide_render = True  # touched: it vanishes
-
-    def _hand_matrix(self, live, rp, side):
-        """The hand bone's posed frame at the hand target, world space."""
-        m = rp.matrix(live.solver.mapping[f"{side}_hand"])[0].copy()
-        m[:3, 3] = rp.targets[f"{side}_hand"][0]
-        return live.armature.matrix_world @ Matrix(m.tolist())
+        """The newest frame of a RigPose: contacts decided by armnet, applied to the objects."""
+        c = self.contacts
+        if not c.alive.any() and not self.cylinders:
+            return
+        hands = hands_in_scene(rp, np.array(live.armature.matrix_world))
+        grasp = bool(self.cylinders) and (bool(self.scene.armnet.grasp) or self._button())
+        for e in c.step(hands, grasp):
+            ob = self.spheres[e.index] if e.kind == "vanish" else self.cylinders[e.index]
+            if e.kind == "vanish":
+                ob.hide_viewport = ob.hide_render = True
+            self._event(e.kind, ob, e.side)
+        if c.held is not None:
+            self.cylinders[c.held[0]].matrix_world = Matrix(c.cylinders[c.held[0]].tolist())
+        if self.target is not None and _visible(self.target) != c.target_visible:
+            self.target.hide_viewport = self.target.hide_render = not c.target_visible
 
     def _button(self) -> bool:
         """Stylus switch (item 16) on station 1, when the device reports it."""
