@@ -168,3 +168,16 @@ def test_ensemble_is_the_mean_of_its_members_and_exports(tmp_path):
         torch.testing.assert_close(ens(x), (members[0](x) + members[1](x)) / 2)
     path = export(ens, metadata(lay, armspec.get_spec("swivel", 1), "e", ""), tmp_path / "e.onnx", x.numpy())
     assert OnnxPredictor(path).run(x.numpy()).shape == (50, 2)
+
+
+def test_window_layout_starts_with_the_per_frame_layout():
+    """What lets per-frame members (training.nets.FirstInputs) sit inside a window-layout ensemble."""
+    arm = synthetic_arms(1, seed=9, seconds=2)[0]
+    frame = feats.encode("hand6d", 1, {}, arm.hand_pos, arm.hand_rot, arm.measurements)
+    window = feats.encode("hand6d-window", 1, {}, arm.hand_pos, arm.hand_rot, arm.measurements, arm.t)
+    np.testing.assert_array_equal(window[:, :10], frame)
+    from training.nets import ArmMLP, FirstInputs
+
+    net = ArmMLP(10, (4,), 2).eval()
+    with torch.no_grad():
+        torch.testing.assert_close(FirstInputs(net, 10)(torch.from_numpy(window)), net(torch.from_numpy(frame)))

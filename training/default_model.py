@@ -11,13 +11,16 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from armnet import features as feats
 from armnet import model as armodel
 
 from training import evaluate, pipeline
 from training.data import CleanReport
+from training.nets import Ensemble, FirstInputs
 from training.train import plot_curves
 
 KIND = "window"
+FRAME_MEMBERS = True               # add per-frame (hand6d) members: they generalise better across sources
 HELD_OUT = ("bandai2B", "cmu14")   # one Bandai actor (styles masculine, normal) and one CMU subject
 AUGMENT: dict = {}  # proportion/noise augmentation measured no better on held-out performers (docs/training.md)
 SEEDS = (0, 1, 2)                  # an ensemble of three seeded networks, averaged inside one ONNX graph
@@ -41,8 +44,19 @@ def train_default(mocap_dir, out: Path | None = None, report_dir: Path = Path("o
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": list(LAGS_S)}))
     net, hists, summary = pipeline.train_ensemble(kind, train_arms, seeds=seeds, augment=AUGMENT,
                                                   progress=progress, desc="default model")
+    if FRAME_MEMBERS:
+        frame_kind = pipeline.get_kind("frame")
+        n_frame = feats.input_size(*frame_kind.layout)
+        frame_net, frame_hists, frame_summary = pipeline.train_ensemble(frame_kind, train_arms, seeds=seeds,
+                                                                        augment=AUGMENT, progress=progress,
+                                                                        desc="default model (per-frame)")
+        net = Ensemble(list(net.members) + [FirstInputs(m, n_frame) for m in frame_net.members]).eval()
+        hists = hists + frame_hists
+        summary = dict(summary, shape=net.shape, frame_members=frame_summary,
+                       description=f"{kind.description}; averaged with {len(seeds)} per-frame hand6d members")
     performers = sorted({a.labels["performer"] for a in train_arms})
-    training = dict(summary, kind=KIND, description=kind.description, performers=performers,
+    training = dict(summary, kind=KIND, description=summary.get("description", kind.description),
+                    performers=performers,
                     files=len({a.labels["file"] for a in train_arms}), frames_per_arm=sum(len(a) for a in train_arms) // 2,
                     arms="right + mirrored left", held_out=list(held_out), cleaning=clean.as_dict(),
                     command="python -m training train-default --mocap <mocap dir>")
@@ -58,8 +72,8 @@ def train_default(mocap_dir, out: Path | None = None, report_dir: Path = Path("o
             evaluate.plot_arm(res[0], report_dir / f"held_out_{group}.png", f"default model on {res[0].arm.labels['take']}"
                               f" ({res[0].arm.labels['side']} arm, never seen)")
     path = pipeline.export_kind(net, kind, out, NAME, train_arms, training, errors)
-    for seed, hist in zip(seeds, hists):
-        plot_curves(hist, report_dir / f"curves_seed{seed}.png", f"default model member {seed}",
+    for i, hist in enumerate(hists):
+        plot_curves(hist, report_dir / f"curves_member{i}.png", f"default model member {i}",
                     "mean loss per pattern (radius-weighted swivel SSE/2)")
     report = {"model": out.name, "name": NAME, "training": training, "errors_held_out": errors,
               "history": [h.as_dict() for h in hists], "seconds_total": round(time.time() - t0, 1)}

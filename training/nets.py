@@ -60,7 +60,21 @@ class Ensemble(nn.Module):
     def __init__(self, members: list[nn.Module]):
         super().__init__()
         self.members = nn.ModuleList(members)
-        self.shape = f"{len(members)}x[{members[0].shape}]"
+        shapes = [m.shape for m in members]
+        self.shape = " + ".join(f"{shapes.count(s)}x[{s}]" for s in dict.fromkeys(shapes))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return torch.stack([m(x) for m in self.members]).mean(0)
+
+
+class FirstInputs(nn.Module):
+    """A network that reads only the first ``n`` inputs: a per-frame ``hand6d`` model inside a ``hand6d-window``
+    ensemble (the window layout starts with the 10 ``hand6d`` columns)."""
+
+    def __init__(self, net: nn.Module, n: int):
+        super().__init__()
+        self.net, self.n = net, int(n)
+        self.shape = f"{net.shape}(first {n})"
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x[:, : self.n])
