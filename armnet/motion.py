@@ -225,8 +225,10 @@ class _Arm:
         v = apply(transpose(torso.rot), v - torso.pos if point else v)
         return mirror_points(v) if self.side == "left" else v
 
-    def _right_space(self, t, torso: Poses, wrist_world, psi):
-        """Shoulder, elbow, clamped wrist in the right-arm torso frame."""
+    def _right_space(self, t, torso: Poses, wrist_world, psi, smooth_n: int = 0):
+        """Shoulder, elbow, clamped wrist in the right-arm torso frame. ``smooth_n`` > 1: the swivel of a time
+        series is averaged over that many frames after the trunk push, whose three steps can jitter from frame
+        to frame where the elbow grazes the trunk with the arm folded."""
         m = self.user
         w = self._to_right_space(torso, wrist_world)
         s = np.broadcast_to(m.shoulder, w.shape)
@@ -239,6 +241,9 @@ class _Arm:
 
         for _ in range(3):  # flare the elbow out of the trunk (continuous in the pose, so the motion stays smooth)
             alpha = alpha + TRUNK_PUSH * _trunk_depth(place(alpha), m.shoulder_half_width_m)
+        if smooth_n > 1 and np.ndim(alpha) == 1 and len(alpha) > smooth_n:
+            padded = np.pad(alpha, (smooth_n // 2, smooth_n - 1 - smooth_n // 2), mode="edge")
+            alpha = np.convolve(padded, np.full(smooth_n, 1.0 / smooth_n), mode="valid")
         return s, place(alpha), c.hand
 
     def psi_for_thumb(self, t, torso: Poses, wrist_world, psi, thumb_world) -> np.ndarray:
@@ -264,7 +269,8 @@ class _Arm:
     def state(self, t, torso: Poses, wrist_world, psi, tilt=None):
         """-> shoulder, elbow, wrist (N,3) and hand rotation (N,3,3), world. The wrist is clamped into reach;
         ``tilt`` (N,3) bends the hand at the wrist (rotation vector in the hand frame)."""
-        s, elbow, hand = self._right_space(t, torso, wrist_world, psi)
+        rate_hz = 1.0 / np.median(np.diff(t)) if np.ndim(t) == 1 and len(t) > 1 else 0.0
+        s, elbow, hand = self._right_space(t, torso, wrist_world, psi, smooth_n=int(round(0.06 * rate_hz)))
         hand_rot = _hand_frame(s, elbow, hand, psi)
         if tilt is not None:
             tilt = np.asarray(tilt, dtype=float)
