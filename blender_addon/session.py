@@ -233,8 +233,9 @@ def connect(context, port: str | None = None, baud: int | None = None) -> Device
     else:
         _check_port_free(port)
         reader_port, reset_wait = port, 10.0
+    # station 1 also reports its stylus switch (item 16): a stylus there grasps (tasks.TaskRuntime._button)
     reader = FastrakReader(reader_port, baud=baud, units="inches", reset_wait_s=reset_wait, watchdog_s=2.0,
-                           retry_delay_s=0.3)
+                           retry_delay_s=0.3, stylus_stations=(1,))
     dev = Device(port=port if port != EMULATOR else f"Emulator ({reader_port})", reader=reader, units="inches",
                  calibration=calibration, emulator=emulator, capture=capture)
     dev.connect_timeout_s = CONNECT_TIMEOUT_S if emulator is not None else CONNECT_TIMEOUT_DEVICE_S

@@ -32,6 +32,15 @@ STREAMING_READBACKS = frozenset("E")  # while streaming only error records are e
 RESET_WAIT_S = 10.0         # ^Y self-test of a real FASTRAK (InterSense units need about 20 s)
 
 
+def with_stylus(items: Sequence[int]) -> tuple[int, ...]:
+    """An output list that also reports the stylus switch (item 16, one 0/1 field): inserted before a trailing CR LF
+    (item 1), else appended; unchanged if it has item 16 already."""
+    items = tuple(int(i) for i in items)
+    if 16 in items:
+        return items
+    return items[:-1] + (16, 1) if items and items[-1] == 1 else items + (16,)
+
+
 class FastrakError(Exception):
     """The device did not answer as a FASTRAK should (no status record, command error, link lost)."""
 
@@ -213,9 +222,11 @@ class FastrakClient:
     def configure(self, *, items: Sequence[int] | None = DEFAULT_ITEMS, units: str = "inches",
                   binary: bool = False, hemisphere: Sequence[float] | None = None,
                   stations: Sequence[int] | None = None, reset_wait_s: float | None = None,
-                  stylus_mouse_mode: bool = True) -> DeviceSetup:
+                  stylus_mouse_mode: bool = True, stylus_stations: Sequence[int] = ()) -> DeviceSetup:
         """The whole init: quiet (or ^Y and wait), status check, station discovery, per-station output list
-        (``items=None`` keeps and reads back the device's lists) and hemisphere, units, ASCII/binary."""
+        (``items=None`` keeps and reads back the device's lists) and hemisphere, units, ASCII/binary.
+        ``stylus_stations``: active stations whose list also gets item 16, the stylus switch (see
+        :func:`with_stylus`); ignored with ``items=None``."""
         if reset_wait_s is not None:
             self.reset(reset_wait_s)
         self.quiet()
@@ -238,8 +249,9 @@ class FastrakClient:
             if items is None:
                 lists[s] = self.output_list(s)
             else:
-                self.set_output_list(s, items)
-                lists[s] = tuple(items)
+                want = with_stylus(items) if s in stylus_stations else tuple(items)
+                self.set_output_list(s, want)
+                lists[s] = want
             if hemisphere is not None:
                 self.set_hemisphere(s, hemisphere)
             self.send(f"I{s},0")  # no increment filter: every cycle reports every station, so frames complete

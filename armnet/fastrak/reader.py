@@ -55,18 +55,21 @@ class FastrakReader:
     :meth:`latest_frame`, :meth:`drain_records`, :attr:`stats`, :meth:`close`.
 
     ``mode``: ``"continuous"`` or ``"polled"``. ``items``/``units``/``binary``/``hemisphere``/``stations`` are
-    sent to the device at every (re)connect (see :meth:`FastrakClient.configure`). ``reset_wait_s`` is the ^Y
+    sent to the device at every (re)connect (see :meth:`FastrakClient.configure`); ``stylus_stations`` (e.g.
+    ``(1,)``) also request item 16, the stylus switch, from those stations (``Record.values[16] == (0.0,)`` or
+    ``(1.0,)``). ``reset_wait_s`` is the ^Y
     self-test wait used at the third escalation level (and at the first connect if ``reset_first``)."""
 
     def __init__(self, port: str, *, baud: int = 115200, mode: str = "continuous", poll_hz: float = 60.0,
                  items: Sequence[int] | None = DEFAULT_ITEMS, units: str = "inches", binary: bool = False,
                  hemisphere: Sequence[float] | None = None, stations: Sequence[int] | None = None,
-                 watchdog_s: float = 2.0, reset_wait_s: float = RESET_WAIT_S, reset_first: bool = False,
+                 stylus_stations: Sequence[int] = (), watchdog_s: float = 2.0, reset_wait_s: float = RESET_WAIT_S, reset_first: bool = False,
                  retry_delay_s: float = 0.5, command_gap_s: float = 0.05, start: bool = True) -> None:
         if mode not in ("continuous", "polled"):
             raise ValueError(f"mode must be 'continuous' or 'polled', not {mode!r}")
         self.port, self.baud, self.mode, self.poll_hz = port, baud, mode, poll_hz
-        self._config = dict(items=items, units=units, binary=binary, hemisphere=hemisphere, stations=stations)
+        self._config = dict(items=items, units=units, binary=binary, hemisphere=hemisphere, stations=stations,
+                            stylus_stations=tuple(int(s) for s in stylus_stations))
         self.watchdog_s, self.reset_wait_s, self.retry_delay_s = watchdog_s, reset_wait_s, retry_delay_s
         self.command_gap_s = command_gap_s
         self._reset_first = reset_first
