@@ -20,22 +20,12 @@ DEVICE_UNITS = {"in": "inches", "cm": "cm"}
 
 
 def frames_from_records(records, stations) -> tuple[np.ndarray, list[dict]]:
-    """Group records into complete frames exactly as the live reader does (one record of every station from one
-    output cycle); a frame's time is its last record's arrival."""
-    stations = tuple(sorted(stations))
-    frames, times = [], []
-    cur: dict = {}
-    last = 0
-    for r in records:
-        if r.station <= last:
-            cur = {}
-        last = r.station
-        cur[r.station] = r
-        if r.station == stations[-1] and all(s in cur for s in stations):
-            frames.append(cur)
-            times.append(r.arrival_s)
-            cur = {}
-    return np.asarray(times, float), frames
+    """Group records into complete frames exactly as the live reader does (:mod:`armnet.fastrak.frames`); a
+    frame's time is its last record's arrival."""
+    from armnet.fastrak.frames import complete_frames
+
+    frames = complete_frames(records, stations)
+    return np.asarray([f[max(f)].arrival_s for f in frames], float), frames
 
 
 def anchor_from_header(header: dict) -> Poses | None:

@@ -545,8 +545,9 @@ class SolveThread(threading.Thread):
         self.stations = tuple(sorted(setup.stations)) if setup else tuple(sorted(dev.calibration.stations))
 
     def run(self) -> None:
-        cur: dict = {}
-        last = 0
+        from armnet.fastrak.frames import FrameAssembler
+
+        frames = FrameAssembler(self.stations)
         try:
             while not self.stop_event.is_set():
                 records = self.dev.reader.drain_records()
@@ -557,14 +558,9 @@ class SolveThread(threading.Thread):
                     rec = STATE.recording
                     if rec is not None:
                         rec.rows = rec.writer.append(records)
-                done = None
                 for r in records:
-                    if r.station <= last:
-                        cur = {}
-                    last = r.station
-                    cur[r.station] = r
-                    if r.station == self.stations[-1] and all(st in cur for st in self.stations):
-                        done, cur = cur, {}
+                    done = frames.add(r)
+                    if done is not None:
                         self._solve(done)
         except BaseException as exc:  # reported by live_tick on the main thread
             self.error = exc

@@ -27,6 +27,10 @@ Public API (device units stay in records; :mod:`.sensor_poses` is the one place 
     (``ReaderStats``: connected, rate_hz, frames, records, damaged, dropped, reconnects, stations, units,
     last_error, last_error_age_s), ``setup``, ``close()``. Reconnects by itself with escalating resets (as VRPN does).
 
+``armnet.fastrak.frames``
+    ``FrameAssembler(stations).add(record) -> frame | None``, ``complete_frames(records, stations)`` — the one rule
+    for complete frames (reader, the Blender add-on's solver thread, the bake).
+
 ``armnet.fastrak.sensor_poses``
     ``records_to_poses(records, units) -> dict[int, Poses]`` (inches/cm -> metres; quaternion, direction
     cosines or Euler -> matrices), ``poses_to_values``, ``track_to_record_values(track, units)``,

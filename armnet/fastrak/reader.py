@@ -24,6 +24,7 @@ import serial
 
 from .client import DEFAULT_ITEMS, RESET_WAIT_S, DeviceSetup, FastrakClient
 from .codec import Record
+from .frames import FrameAssembler
 
 RESET_STEPS = ("c and a flush", "a lone CR, c and a flush", "^Y and its self-test wait")  # by escalation level
 MAX_QUEUED_RECORDS = 1_000_000  # about 2.3 h at 120 records/s; older records are dropped (and counted) beyond
@@ -196,8 +197,7 @@ class FastrakReader:
     def _stream(self, client: FastrakClient) -> bool:
         """Read until stopped or the watchdog fires; True if at least one complete frame came."""
         stations = tuple(self._setup.stations)
-        frame: dict[int, Record] = {}
-        last_station = 0
+        frames = FrameAssembler(stations)
         got_frame = False
         last_frame_at = time.monotonic()
         poll_period = 1.0 / self.poll_hz
@@ -218,13 +218,9 @@ class FastrakReader:
                     with self._lock:
                         self._dropped += 1
                 self._records.append(rec)
-                if rec.station <= last_station:
-                    frame = {}  # a new output cycle began
-                last_station = rec.station
-                frame[rec.station] = rec
-                if rec.station == stations[-1] and all(s in frame for s in stations):
+                frame = frames.add(rec)
+                if frame is not None:
                     self._latest = frame
-                    frame = {}
                     got_frame = True
                     last_frame_at = time.monotonic()
                     with self._lock:
@@ -236,7 +232,7 @@ class FastrakReader:
                 self._damaged += counts.damaged + counts.skipped_bytes - seen[0] - seen[1]
             seen = (counts.damaged, counts.skipped_bytes)
             if time.monotonic() - last_frame_at > self.watchdog_s:
-                missing = sorted(set(stations) - {r.station for r in frame.values()}) if frame else list(stations)
+                missing = sorted(set(stations) - set(frames.partial)) if frames.partial else list(stations)
                 self._error(f"no complete frame from {self.port} for {self.watchdog_s:.1f} s (no records from "
                             f"station(s) {missing}); reconnecting")
                 return got_frame
