@@ -27,7 +27,7 @@ test: test-core test-core-np1 test-blender
 # thesis task motion) through the real serial path with the shipped model, record a take, bake it, out/demo.blend.
 demo: demo-blender
 
-bench: venv
+bench: venv extension
 	@for f in benchmarks/bench_*.py; do echo "# $$f"; $(BIN)/python $$f || exit 1; done
 
 clean:

@@ -15,7 +15,6 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "record": ("armnet.fastrak.record_cli", "record a take from a FASTRAK or the emulator"),
     "convert-bvh": ("armnet.convert_bvh", "turn a BVH file into a take through virtual sensors"),
     "predict": ("armnet.predict", "predict elbows for a BVH file and write them as CSV"),
-    "demo": ("armnet.demo", "the main job on its embedded default (see README)"),
 }
 
 
