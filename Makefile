@@ -35,12 +35,11 @@ clean:
 
 # --- Blender: bpy (Blender as a Python module) venvs, the extension zip(s), tests under each Blender ---
 # Two venvs, one per supported Blender line; each has numpy<2 (Blender ships numpy 1.26), pyserial, onnxruntime,
-# pytest and armnet (editable, --no-deps). Never onnx or torch there: they break `import bpy`.
+# pytest and armnet (editable; the extras dev and blender of pyproject.toml). Never onnx or torch there: they break `import bpy`.
 BPY_PY ?= python3.11
 BPY_VERSIONS := 45 50
 BPY_SPEC_45 := bpy==4.5.*
 BPY_SPEC_50 := bpy==5.0.*
-BPY_DEPS := "numpy<2" "pyserial>=3.5" "onnxruntime>=1.17" "pytest>=8" "hypothesis>=6.100"
 BPY_VENVS := $(foreach v,$(BPY_VERSIONS),$(VENV)-bpy$(v))
 
 .PHONY: bpy-envs extension test-blender demo-blender
@@ -48,8 +47,7 @@ BPY_VENVS := $(foreach v,$(BPY_VERSIONS),$(VENV)-bpy$(v))
 bpy-envs: $(foreach v,$(BPY_VENVS),$(v)/.installed)
 $(VENV)-bpy%/.installed: pyproject.toml
 	$(BPY_PY) -m venv $(VENV)-bpy$*
-	$(VENV)-bpy$*/bin/pip install -q "$(BPY_SPEC_$*)" $(BPY_DEPS)
-	$(VENV)-bpy$*/bin/pip install -q --no-deps -e .
+	$(VENV)-bpy$*/bin/pip install -q "$(BPY_SPEC_$*)" -e '.[dev,blender]'
 	$(VENV)-bpy$*/bin/python -c "import bpy, numpy, onnxruntime, serial; print('bpy', bpy.app.version_string, 'numpy', numpy.__version__)"
 	touch $@
 

@@ -44,7 +44,7 @@ import numpy as np
 
 from armnet.arms import ArmPoses, mirror_arm, solve_arm_on, solve_arms
 from armnet.body import SIDES, Measurements, part_poses, torso_frame
-from armnet.ik import forearm_frame, mirror_points, mirror_rotations, upper_arm_frame
+from armnet.ik import forearm_frame, mirror_points, mirror_rotations
 from armnet.poses import Poses
 from armnet.rig_names import REQUIRED
 from armnet.rotations import normalize, quaternion_from_matrix

@@ -4,7 +4,8 @@
   arms, torso and head, including the bone writes), on a live emulator session through the real serial path.
   Target <= 1.0 ms.
 - ``live_solve_ms_median``: the solver thread's time per frame (every frame: network, IK, rig pose), off the
-  main thread; ``live_apply_ms_median``: solve and bone writes of one frame done synchronously, repeated.
+  main thread; ``live_apply_ms_median``: solve and bone writes of one frame done synchronously, repeated;
+  ``live_solve_heuristic_ms_median``: the same one-frame solve with armnet's heuristic instead of the network.
 - ``bake_speedup_vs_keyframe_insert``: the add-on's bulk F-curve write against one ``keyframe_insert`` per key,
   same keys. Target >= 20.
 
@@ -70,10 +71,20 @@ def main() -> int:
         t0 = time.perf_counter()
         sess._apply_frame(bpy.context, dev, live, frame)
         apply.append((time.perf_counter() - t0) * 1e3)
+    # the same one-frame solve (armnet.rig_pose.solve_body, N=1) with the stateless heuristic: all but the network
+    from armnet.model import HeuristicPredictor
+
+    probe = sess.Live(HeuristicPredictor(), "", live.solver, live.writer, live.armature, None, anchor=live.anchor)
+    solve_h = []
+    for _ in range(500):
+        t0 = time.perf_counter()
+        sess.solve_frame(dev, probe, frame)
+        solve_h.append((time.perf_counter() - t0) * 1e3)
     print(f"live_tick_ms_median={np.median(ticks[20:]):.3f}")
     print(f"live_tick_ms_p95={np.percentile(ticks[20:], 95):.3f}")
     print(f"live_solve_ms_median={np.median(solve[20:]):.3f}")
     print(f"live_apply_ms_median={np.median(apply[50:]):.3f}")
+    print(f"live_solve_heuristic_ms_median={np.median(solve_h[50:]):.3f}")
     print(f"live_frames_measured={len(ticks)}")
     print(f"live_model={live.model_label.replace(' ', '_')}")
 

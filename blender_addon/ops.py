@@ -303,11 +303,4 @@ classes = (ARMNET_OT_report, ARMNET_OT_connect, ARMNET_OT_disconnect, ARMNET_OT_
            ARMNET_OT_record_start, ARMNET_OT_record_stop, ARMNET_OT_bake)
 
 
-def register():
-    for c in classes:
-        bpy.utils.register_class(c)
-
-
-def unregister():
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(classes)

@@ -209,11 +209,4 @@ classes = (ARMNET_PT_device, ARMNET_PT_calibration, ARMNET_PT_rig, ARMNET_PT_mod
            ARMNET_PT_record, ARMNET_PT_bake)
 
 
-def register():
-    for c in classes:
-        bpy.utils.register_class(c)
-
-
-def unregister():
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(classes)

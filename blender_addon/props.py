@@ -141,13 +141,14 @@ ArmNetSettings = type("ArmNetSettings", (bpy.types.PropertyGroup,), {"__annotati
 classes = (ArmNetPreferences, ArmNetSettings)
 
 
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
+
+
 def register():
-    for c in classes:
-        bpy.utils.register_class(c)
+    _register_classes()
     bpy.types.Scene.armnet = PointerProperty(type=ArmNetSettings)
 
 
 def unregister():
     del bpy.types.Scene.armnet
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+    _unregister_classes()

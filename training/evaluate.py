@@ -56,10 +56,9 @@ def summary(results: list[ArmResult]) -> dict:
 def plot_arm(result: ArmResult, path: Path, title: str) -> Path:
     """The thesis's figures for one take: pitch and yaw (thesis-pitch-yaw, /360) predicted vs target over the
     frames (figure 6.1) and the positional error with and without IK (figure 6.2), as one PNG."""
-    import matplotlib
+    from .experiment_plots import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     a = result.arm
     spec = armspec.get_spec("thesis-pitch-yaw", 1)
@@ -77,9 +76,4 @@ def plot_arm(result: ArmResult, path: Path, title: str) -> Path:
     axes[2].set_xlabel("pattern (frame)")
     axes[2].legend(loc="upper right", fontsize=8)
     axes[0].set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (no screen needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -22,19 +23,20 @@ def _plt():
     return plt
 
 
-def _save(fig, path) -> Path:
+def save_figure(fig, path, dpi: int = 100) -> Path:
+    """Lay out, write ``fig`` as a PNG (creating its folder) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    _plt().close(fig)
+    fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
     return path
 
 
 def plot_pitch_yaw(outputs: np.ndarray, targets: np.ndarray, path, title: str,
                    names=("pitch", "yaw"), unit: str = "/ 360°") -> Path:
     """Network outputs against their targets over the patterns, one panel per output (thesis figure 6.1 a, b)."""
-    plt = _plt()
+    plt = pyplot()
     outputs, targets = np.asarray(outputs, float), np.asarray(targets, float)
     fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.6 * len(names)), sharex=True)
     axes = np.atleast_1d(axes)
@@ -45,12 +47,12 @@ def plot_pitch_yaw(outputs: np.ndarray, targets: np.ndarray, path, title: str,
         ax.legend(loc="upper right", fontsize=8)
     axes[0].set_title(title, fontsize=10)
     axes[-1].set_xlabel("pattern")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_positional_error(dist_no_ik_m: np.ndarray, dist_ik_m: np.ndarray, path, title: str) -> Path:
     """Elbow positional error (cm) over the patterns without and with the IK correction (figure 6.2)."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 1, figsize=(8, 4.8), sharex=True, sharey=True)
     for ax, d, label in ((axes[0], dist_no_ik_m, "without IK"), (axes[1], dist_ik_m, "with IK")):
         d = np.asarray(d, float) * 100.0
@@ -60,4 +62,4 @@ def plot_positional_error(dist_no_ik_m: np.ndarray, dist_ik_m: np.ndarray, path,
                      f"p95 {np.percentile(d, 95):.1f} cm" if d.size else label, fontsize=9)
     fig.suptitle(title, fontsize=10)
     axes[-1].set_xlabel("pattern")
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -122,10 +122,9 @@ def fit(model: torch.nn.Module, train: Patterns, val: Patterns, cfg: TrainConfig
 
 def plot_curves(hist: History, path: Path, title: str, ylabel: str = "mean loss per pattern") -> Path:
     """Training and validation error per epoch (log scale) as a PNG, the best epoch marked."""
-    import matplotlib
+    from .experiment_plots import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.semilogy(hist.train, label="training")
@@ -136,9 +135,4 @@ def plot_curves(hist: History, path: Path, title: str, ylabel: str = "mean loss 
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend()
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)

@@ -10,7 +10,7 @@ import time
 import bpy
 import pytest
 import serial
-from conftest import ext, mixamo_rig, wait_frames
+from conftest import mixamo_rig, wait_frames
 
 from armnet.body import THESIS_USERS
 from armnet.takes import open_take
