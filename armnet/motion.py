@@ -54,6 +54,7 @@ CYLINDER_RADIUS_M = 0.035
 CYLINDER_HEIGHT_M = 0.16
 TARGET_SPHERE_RADIUS_M = 0.03
 TOUCH_TOLERANCE_M = 0.01
+STYLUS_RELEASE_AFTER_S = 0.1  # the emulated subject lets go of the stylus switch this long after a touch
 HIGHROT_RAISE_M = 1.0  # as printed in 4.2.2; clamped to what a seated user can reach (see task_scene)
 
 NECK_M = np.array([0.0, 0.2, 0.0])  # head centre above the torso origin, torso axes
@@ -649,6 +650,23 @@ def _rand_events(motion: BodyMotion, centers: np.ndarray) -> list[dict]:
     events = [{"t": float(motion.t[f]), "frame": int(f), "kind": "vanish", "object": int(i), "hand": who[i]}
               for i, f in enumerate(first) if f < len(motion.t)]
     return sorted(events, key=lambda e: (e["frame"], e["object"]))
+
+
+def stylus_held(motion: BodyMotion, t: np.ndarray, release_after_s: float = STYLUS_RELEASE_AFTER_S) -> np.ndarray:
+    """The emulated subject's stylus switch at times ``t`` (seconds, the motion's clock), 0/1 (N,): held down from
+    each grasp of a rot task until ``release_after_s`` after that cylinder's touch onto the sphere (or the next
+    grasp), so an emulated session grasps with the stylus as a person would. Never pressed in the rand task."""
+    t = np.asarray(t, float)
+    held = np.zeros(len(t), np.int8)
+    events = motion.meta.get("events", [])
+    grasps = [e for e in events if e["kind"] == "grasp"]
+    for k, g in enumerate(grasps):
+        end = grasps[k + 1]["t"] if k + 1 < len(grasps) else np.inf
+        touch = next((e["t"] for e in events if e["kind"] == "touch" and e["object"] == g["object"]
+                      and g["t"] < e["t"] < end), None)
+        end = min(end, touch + release_after_s) if touch is not None else end
+        held[(t >= g["t"]) & (t < end)] = 1
+    return held
 
 
 def _rot_events(motion: BodyMotion, keys: list[_Key], side: str, scene: dict) -> list[dict]:

@@ -270,7 +270,7 @@ def _check_port_free(port: str) -> None:
 def _start_emulator(s):
     from armnet.fastrak.emulator import Emulator
     from armnet.fastrak.faults import parse_faults
-    from armnet.motion import task_motion
+    from armnet.motion import stylus_held, task_motion
     from armnet.poses import SensorTrack
     from armnet.virtual_sensors import sensor_track
 
@@ -282,7 +282,9 @@ def _start_emulator(s):
     motion = task_motion(s.emulator_task, user, seed=int(s.emulator_seed))
     cap = sensor_track(motion, parts=LIVE_PARTS + ("right_upper_arm", "left_upper_arm"))
     live = {k: v for k, v in cap.track.stations.items() if k in DEFAULT_STATIONS}
-    emu = Emulator(SensorTrack(cap.track.t, live), busy_s=0.5, faults=faults, seed=int(s.emulator_seed))
+    # the emulated subject holds the stylus switch (station 1, item 16) while carrying a cylinder
+    buttons = {1: stylus_held(motion, cap.track.t)}
+    emu = Emulator(SensorTrack(cap.track.t, live, buttons), busy_s=0.5, faults=faults, seed=int(s.emulator_seed))
     path = emu.start()
     return emu, cap, path
 

@@ -212,3 +212,22 @@ def test_hand_frame_conventions():
     np.testing.assert_allclose(rot[1][:, 2], [0, -1, 0], atol=1e-2)
     np.testing.assert_allclose(rot[2][:, 2], [0, 1, 0], atol=1e-2)
     np.testing.assert_allclose(rot @ np.swapaxes(rot, 1, 2), np.broadcast_to(np.eye(3), (3, 3, 3)), atol=1e-12)
+
+
+def test_stylus_held_from_each_grasp_until_just_after_its_touch():
+    mot = M.task_motion("rot", THESIS_USERS["B"], seed=3, duration_s=30.0, rate_hz=60.0)
+    held = M.stylus_held(mot, mot.t)
+    events = mot.meta["events"]
+    grasps = [e for e in events if e["kind"] == "grasp"]
+    touches = [e for e in events if e["kind"] == "touch"]
+    assert len(grasps) >= 3 and len(touches) >= 2
+    for g in grasps:
+        f = g["frame"]
+        assert held[f] == 1 and held[f - 1] == 0, g
+    for e in touches:
+        after = mot.t.searchsorted(e["t"] + M.STYLUS_RELEASE_AFTER_S + 0.02)
+        assert held[mot.t.searchsorted(e["t"])] == 1 and held[after] == 0, e
+    # one press per grasp: rising edges are exactly the grasps
+    assert np.count_nonzero(np.diff(held.astype(int)) == 1) == len(grasps)
+    rand = M.task_motion("rand", THESIS_USERS["B"], seed=3, duration_s=5.0)
+    assert not M.stylus_held(rand, rand.t).any()

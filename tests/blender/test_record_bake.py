@@ -205,8 +205,9 @@ def test_bake_on_rigify_metarig_with_the_shipped_model(scene, sess, tmp_path):
 
 
 def test_rot_task_cylinder_grasped_carried_and_touched_onto_the_sphere(scene, sess):
-    """The rot scene: five cylinders and a target sphere; holding Grasp while the emulated hand closes on a
-    cylinder picks it up, it moves with the hand, and its top touching the sphere makes the sphere vanish."""
+    """The rot scene: five cylinders and a target sphere; the emulated subject presses the stylus switch
+    (station 1, item 16, through the real serial path) as the hand closes on a cylinder, which is picked up and
+    moves with the hand; its top touching the sphere makes the sphere vanish; letting go releases it."""
     rig = mixamo_rig(THESIS_USERS["B"])
     s = scene.armnet
     s.armature = rig
@@ -225,20 +226,19 @@ def test_rot_task_cylinder_grasped_carried_and_touched_onto_the_sphere(scene, se
     touch = next(e for e in events if e["kind"] == "touch" and e["t"] > grasp["t"])
     held = cylinders[grasp["object"]]
     start = np.array(held.matrix_world.translation)
+    moved = 0.0
+    assert not s.grasp
     end = time.monotonic() + touch["t"] + 5.0
-    while time.monotonic() < end and dev.emulator.elapsed_s < touch["t"] + 0.4:
-        s.grasp = grasp["t"] + 0.1 <= dev.emulator.elapsed_s
+    while time.monotonic() < end and dev.emulator.elapsed_s < touch["t"] + 0.5:
         sess.live_tick(bpy.context)
+        moved = max(moved, float(np.linalg.norm(np.array(held.matrix_world.translation) - start)))
         time.sleep(0.003)
     kinds = [(e["kind"], e["object"]) for e in sess.STATE.task_runtime.events]
     assert ("grasp", held.name) in kinds, kinds
-    assert np.linalg.norm(np.array(held.matrix_world.translation) - start) > 0.05, "the cylinder did not move"
+    assert moved > 0.05, "the cylinder did not move"
     assert ("touch", held.name) in kinds, kinds
     assert target.hide_viewport
-    s.grasp = False
-    sess.live_tick(bpy.context)
-    assert wait_frames(sess, 3) == 3
-    assert sess.STATE.task_runtime.held is None and sess.STATE.task_runtime.events[-1]["kind"] == "release"
+    assert ("release", held.name) in kinds, kinds
 
 
 def test_task_scenes_rand_rot_highrot(scene, sess):
