@@ -42,6 +42,7 @@ SCHEMA_VERSION = 1
 HEADER_FILE = "header.json"
 RECORDS_FILE = "records.bin"
 END_FILE = "end.json"
+EVENTS_FILE = "events.jsonl"  # task events (vanish, grasp, touch, release), one JSON object per line
 TAKE_SUFFIX = ".take"
 
 RECORDS_MAGIC = b"ARMNETRB"  # records.bin file header: magic, u4 version, u4 row size
@@ -338,6 +339,8 @@ class TakeWriter:
         _atomic_write_json(self.path / HEADER_FILE, self.header)
         self._file = open(self.path / RECORDS_FILE, "xb", buffering=1 << 16)
         self._file.write(RECORDS_FILE_HEADER.pack(RECORDS_MAGIC, SCHEMA_VERSION, RECORD_DTYPE.itemsize))
+        self._events = None  # events.jsonl, opened by the first add_event
+        self._events_pending = False
         self._lock = threading.Lock()
         self._error: OSError | None = None  # a failed background flush, reported by the next call
         self._rows = 0
@@ -376,6 +379,18 @@ class TakeWriter:
                 self._flush_locked()
             return self._rows
 
+    def add_event(self, event: Mapping) -> None:
+        """Append a task event (``{"t": seconds on the records' arrival clock, "kind": str, ...}``, JSON-able) to
+        ``events.jsonl``; flushed with the rows."""
+        line = _event_line(event, self.path / EVENTS_FILE)
+        with self._lock:
+            if self._closed:
+                raise TakeError(f"{self.path}: event after close")
+            if self._events is None:
+                self._events = open(self.path / EVENTS_FILE, "x", encoding="utf-8")
+            self._events.write(line)
+            self._events_pending = True
+
     def flush(self) -> None:
         with self._lock:
             if not self._closed:
@@ -384,6 +399,10 @@ class TakeWriter:
     def _flush_locked(self) -> None:
         self._file.flush()
         os.fsync(self._file.fileno())
+        if self._events is not None:
+            self._events.flush()
+            os.fsync(self._events.fileno())
+        self._events_pending = False
         self._flushed_rows = self._rows
         self._last_flush = time.monotonic()
 
@@ -397,7 +416,8 @@ class TakeWriter:
             with self._lock:
                 if self._closed:
                     return
-                if self._flushed_rows != self._rows and time.monotonic() - self._last_flush >= self._flush_interval:
+                pending = self._flushed_rows != self._rows or self._events_pending
+                if pending and time.monotonic() - self._last_flush >= self._flush_interval:
                     try:
                         self._flush_locked()
                     except OSError as exc:  # disk full, device gone: tell the recorder at its next call
@@ -410,6 +430,8 @@ class TakeWriter:
                 return
             self._flush_locked()
             self._file.close()
+            if self._events is not None:
+                self._events.close()
             self._closed = True
         _OPEN_WRITERS.discard(self)
         self._stop.set()
@@ -423,6 +445,45 @@ class TakeWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _event_line(event: Mapping, path: Path) -> str:
+    """One line of ``events.jsonl``, checked: an object with a finite number ``t`` and a string ``kind``."""
+    if not isinstance(event, Mapping):
+        raise TakeError(f"{path}: an event is a JSON object, got {type(event).__name__}")
+    t, kind = event.get("t"), event.get("kind")
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not np.isfinite(t) or not isinstance(kind, str):
+        raise TakeError(f"{path}: an event needs a finite number 't' and a string 'kind', got {dict(event)!r}")
+    try:
+        return json.dumps(dict(event), allow_nan=False) + "\n"
+    except (TypeError, ValueError) as exc:
+        raise TakeError(f"{path}: event not JSON-able ({exc})") from None
+
+
+def read_events(path) -> list[dict]:
+    """The task events of a take directory (``[]`` when it has none). A torn last line (the recorder was killed
+    mid-write) is dropped; any other line that is not a valid event is an error naming the file and line."""
+    epath = Path(path) / EVENTS_FILE
+    try:
+        text = epath.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return []
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TakeError(f"{epath}: unreadable ({exc})") from None
+    lines = text.split("\n")
+    if lines[-1]:  # no newline after the last line: a torn write
+        lines = lines[:-1]
+    events = []
+    for i, line in enumerate(lines, 1):
+        if not line:
+            continue
+        try:
+            obj = json.loads(line)
+            _event_line(obj, epath)
+        except (ValueError, TakeError) as exc:
+            raise TakeError(f"{epath}: line {i} is not a task event ({exc})") from None
+        events.append(obj)
+    return events
 
 
 def _dtype_descr() -> list:
@@ -456,6 +517,11 @@ class Take:
     dropped_tail_rows: int = 0
     dropped_tail_bytes: int = 0
     skipped_rows: list[int] = field(default_factory=list)
+
+    @property
+    def events(self) -> list[dict]:
+        """Task events recorded with the take (``events.jsonl``), e.g. ``{"t", "kind", "object", "hand"}``."""
+        return read_events(self.path)
 
     def __len__(self) -> int:
         return len(self.rows)

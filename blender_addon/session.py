@@ -78,7 +78,6 @@ class Recording:
     writer: object
     path: Path
     rows: int = 0
-    events: list = field(default_factory=list)
     t0: float = field(default_factory=time.time)
 
 
@@ -520,11 +519,6 @@ def stop_recording() -> Path | None:
         rec.writer.close()
     except Exception as exc:
         notify("ERROR", f"closing take {rec.path.name}: {exc}")
-    if rec.events:
-        try:
-            Path(str(rec.path) + ".events.json").write_text(json.dumps(rec.events, indent=1))
-        except OSError:
-            pass
     return rec.path
 
 

@@ -97,7 +97,7 @@ def _visible(ob) -> bool:
 class TaskRuntime:
     """Contacts during a live session (:class:`armnet.task_contacts.TaskContacts` decides; this applies): palms
     hide spheres; a grasped cylinder follows the hand; a cylinder top touching the target sphere hides it. Events
-    go to the recording (``session.STATE.recording.events``)."""
+    go into the take being recorded (``events.jsonl``, :meth:`armnet.takes.TakeWriter.add_event`)."""
 
     def __init__(self, scene, session_state):
         self.scene = scene
@@ -124,14 +124,13 @@ class TaskRuntime:
         """(cylinder index, hand, relative pose) while a cylinder is held, else None."""
         return self.contacts.held
 
-    def _event(self, kind: str, obj, side: str) -> None:
-        import time
-
-        e = {"t": time.time(), "kind": kind, "object": obj.name, "hand": side}
+    def _event(self, kind: str, obj, side: str, t: float) -> None:
+        """``t``: the arrival time of the frame that decided it (the take's record clock)."""
+        e = {"t": float(t), "kind": kind, "object": obj.name, "hand": side}
         self.events.append(e)
         rec = self.state.recording
         if rec is not None:
-            rec.events.append(e)
+            rec.writer.add_event(e)
 
     def update(self, live, rp) -> None:
         """The newest frame of a RigPose: contacts decided by armnet, applied to the objects."""
@@ -144,7 +143,7 @@ class TaskRuntime:
             ob = self.spheres[e.index] if e.kind == "vanish" else self.cylinders[e.index]
             if e.kind == "vanish":
                 ob.hide_viewport = ob.hide_render = True
-            self._event(e.kind, ob, e.side)
+            self._event(e.kind, ob, e.side, live.last["t"])
         if c.held is not None:
             self.cylinders[c.held[0]].matrix_world = Matrix(c.cylinders[c.held[0]].tolist())
         if self.target is not None and _visible(self.target) != c.target_visible:

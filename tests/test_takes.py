@@ -541,3 +541,56 @@ def test_any_records_round_trip(tmp_path_factory, records):
     back = open_take(p).to_records()
     assert [(r.station, r.status, r.arrival_s) for r in back] == [(r.station, r.status, r.arrival_s) for r in records]
     assert [r.values for r in back] == [{k: tuple(map(float, v)) for k, v in r.values.items()} for r in records]
+
+
+# ---------------------------------------------------------------------------------------------------- task events
+
+
+def test_task_events_round_trip_inside_the_take(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    events = [{"t": 1000.5, "kind": "grasp", "object": "ArmNet Cylinder 0", "hand": "right"},
+              {"t": 1001.25, "kind": "touch", "object": "ArmNet Cylinder 0", "hand": "right"}]
+    with TakeWriter(p, labels=TakeLabels.from_name("B-rot-3"), stations=STATIONS, output_list=[2, 4, 11, 1]) as w:
+        w.append(make_record(i) for i in range(8))
+        for e in events:
+            w.add_event(e)
+        w.append(make_record(i) for i in range(8, 16))
+        with pytest.raises(TakeError, match="finite number 't'"):
+            w.add_event({"t": float("nan"), "kind": "grasp"})
+        with pytest.raises(TakeError, match="string 'kind'"):
+            w.add_event({"t": 1.0})
+    take = open_take(p)
+    assert take.events == events and len(take) == 16
+    with pytest.raises(TakeError, match="after close"):
+        w.add_event(events[0])
+    # a take recorded without events has none
+    write_take(tmp_path / "C-rot-1.take", 8)
+    assert open_take(tmp_path / "C-rot-1.take").events == []
+
+
+def test_task_events_torn_tail_dropped_corrupt_line_named(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    write_take(p, 8)
+    good = json.dumps({"t": 1.5, "kind": "vanish", "object": "s"})
+    (p / takes.EVENTS_FILE).write_text(good + "\n" + '{"t": 2.0, "ki')  # killed mid-write
+    assert open_take(p).events == [json.loads(good)]
+    (p / takes.EVENTS_FILE).write_text(good + "\n" + '{"t": "soon", "kind": "x"}\n' + good + "\n")
+    with pytest.raises(TakeError, match=r"events\.jsonl: line 2 is not a task event"):
+        open_take(p).events
+    (p / takes.EVENTS_FILE).write_bytes(b"\xff\xfe garbage\n")
+    with pytest.raises(TakeError, match=r"events\.jsonl"):
+        open_take(p).events
+
+
+def test_events_are_flushed_with_the_rows(tmp_path):
+    p = tmp_path / "B-rot-3.take"
+    w = TakeWriter(p, labels=TakeLabels.from_name("B-rot-3"), stations=STATIONS, output_list=[2, 4, 11, 1],
+                   flush_interval_s=0.1)
+    try:
+        w.append([make_record(0)])
+        time.sleep(0.3)
+        w.add_event({"t": 1000.0, "kind": "vanish", "object": "s", "hand": "left"})  # no rows after it
+        time.sleep(0.4)  # the background flush, no close: what a killed recorder leaves
+        assert open_take(p).events == [{"t": 1000.0, "kind": "vanish", "object": "s", "hand": "left"}]
+    finally:
+        w.close()

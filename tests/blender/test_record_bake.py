@@ -3,14 +3,12 @@ equal the live poses, undo, and Blender's own BVH/FBX exporters on the result.""
 
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 
 import bpy
 import numpy as np
 import pytest
-from conftest import metarig, mixamo_rig, wait_frames, world
+from conftest import metarig, mixamo_rig, world
 
 from armnet.body import THESIS_USERS
 from armnet.takes import open_take
@@ -75,7 +73,8 @@ def test_take_records_everything_and_spheres_vanish(recorded, sess):
     assert set(np.unique(stations)) == {1, 2, 3, 4}
     assert np.all(np.diff(take.rows["seq"]) == 1)
     hidden = [o for o in recorded["spheres"] if o.hide_viewport]
-    events = json.loads(Path(str(recorded["take"]) + ".events.json").read_text())
+    events = take.events  # recorded inside the take (events.jsonl), on the records' arrival clock
+    assert all(take.rows["arrival_s"][0] <= e["t"] <= take.rows["arrival_s"][-1] + 0.1 for e in events), events
     assert hidden, "no sphere vanished in 8 s of the random task"
     assert {e["object"] for e in events if e["kind"] == "vanish"} == {o.name for o in hidden}
     assert all(o.hide_render for o in hidden)
