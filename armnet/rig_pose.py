@@ -206,7 +206,10 @@ class RigSolver:
         chest = idx["chest"]
         for side in SIDES:
             if chest not in g.ancestors(idx[f"{side}_upper_arm"]):
-                raise RigError(f"{mapping[f'{side}_upper_arm']} does not hang from the chest bone {mapping['chest']}")
+                hint = ("; a generated Rigify rig moves its bones through constraints: drive its metarig (or a rig "
+                        "whose deform bones form a plain hierarchy) instead" if "MCH-" in " ".join(g.names) else "")
+                raise RigError(f"{mapping[f'{side}_upper_arm']} does not hang from the chest bone "
+                               f"{mapping['chest']}{hint}")
             if idx[f"{side}_upper_arm"] not in g.ancestors(idx[f"{side}_forearm"]) or \
                     idx[f"{side}_forearm"] not in g.ancestors(idx[f"{side}_hand"]):
                 raise RigError(f"{side} arm bones are not a chain upper arm -> forearm -> hand")
