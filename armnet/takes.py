@@ -480,7 +480,7 @@ def read_events(path) -> list[dict]:
         try:
             obj = json.loads(line)
             _event_line(obj, epath)
-        except (ValueError, TakeError) as exc:
+        except ValueError as exc:  # bad JSON, or a TakeError from the check
             raise TakeError(f"{epath}: line {i} is not a task event ({exc})") from None
         events.append(obj)
     return events
