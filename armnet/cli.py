@@ -11,10 +11,10 @@ import sys
 
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "emulate": ("armnet.fastrak.emulate_cli", "run a virtual FASTRAK on a pseudo-terminal"),
-    "record": ("armnet.fastrak.record_cli", "record a take from a FASTRAK or the emulator"),
-    "convert-bvh": ("armnet.convert_bvh", "turn a BVH file into a take through virtual sensors"),
-    "predict": ("armnet.predict", "predict elbows for a BVH file and write them as CSV"),
+    "emulate": ("armnet.commands.emulate", "run a virtual FASTRAK on a pseudo-terminal"),
+    "record": ("armnet.commands.record", "record a take from a FASTRAK or the emulator"),
+    "convert-bvh": ("armnet.commands.convert_bvh", "turn a BVH file into a take through virtual sensors"),
+    "predict": ("armnet.commands.predict", "predict elbows for a BVH file and write them as CSV"),
 }
 
 

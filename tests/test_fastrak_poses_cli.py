@@ -13,7 +13,7 @@ import pytest
 from armnet.fastrak.client import FastrakClient
 from armnet.fastrak.codec import Layout, Record
 from armnet.fastrak.faults import Fault, parse_faults
-from armnet.fastrak.motion_source import track_from_records
+from armnet.commands.motion_source import track_from_records
 from armnet.fastrak.sensor_poses import (
     metres_per_unit, poses_to_values, records_to_poses, track_to_record_values, track_to_records,
 )
@@ -104,7 +104,7 @@ def test_emulate_command_prints_a_device_path_that_answers(tmp_path):
 
 
 def test_record_command_writes_a_take_from_the_emulator(tmp_path):
-    from armnet.fastrak import record_cli
+    from armnet.commands import record as record_cli
     from armnet.takes import open_take
 
     out = tmp_path / "B-rot-2.take"
@@ -125,7 +125,7 @@ def test_record_command_writes_a_take_from_the_emulator(tmp_path):
     poses = records_to_poses(recs, take.units)
     for s in (1, 2, 3):
         assert nearest_sample_error(emu.track, s, poses[s].pos[-1], poses[s].rot[-1])[0] < 1e-5
-    from armnet.fastrak.motion_source import load_motion
+    from armnet.commands.motion_source import load_motion
     replay = load_motion(str(inches))  # a take in inches ("in" in its header) plays back in metres
     assert len(replay) >= 10
     assert nearest_sample_error(emu.track, 2, replay.stations[2].pos[-1], replay.stations[2].rot[-1])[0] < 3e-4
@@ -144,7 +144,7 @@ def test_record_command_fails_clearly_without_a_device(tmp_path):
 def test_motion_sources_take_bvh_and_task(tmp_path):
     from pathlib import Path
 
-    from armnet.fastrak.motion_source import load_motion
+    from armnet.commands.motion_source import load_motion
     from armnet.takes import TakeWriter
 
     bvh = Path(__file__).parent / "fixtures" / "synthetic" / "daz_like.bvh"

@@ -13,7 +13,7 @@ from armnet import cli
 from armnet.body import Calibration
 from armnet.ik import mirror_points
 from armnet.mocap import load_bvh_body_motion, mocap_files
-from armnet.predict import HEADER, load_default_predictor, predict_elbows
+from armnet.commands.predict import HEADER, load_default_predictor, predict_elbows
 from armnet.rotations import apply
 from armnet.takes import open_take
 
@@ -93,7 +93,7 @@ def test_predict_reports_a_malformed_bvh_with_file_and_line(tmp_path, capsys):
 
 
 def test_convert_bvh_writes_a_take_that_decodes_back_to_the_sensors(tmp_path):
-    from armnet.convert_bvh import convert
+    from armnet.commands.convert_bvh import convert
 
     path = convert(FIXTURE, tmp_path, arm="right", imperfect=False)
     take = open_take(path)

@@ -203,7 +203,7 @@ def load_recordings(folder, progress: bool = True) -> list[Recording]:
 
 # ============================================================================================ making takes
 def _write_capture(path: Path, cap, labels: TakeLabels, extra: dict) -> Path:
-    from armnet.convert_bvh import write_take
+    from armnet.commands.convert_bvh import write_take
 
     return write_take(path, cap, labels, extra)
 

@@ -39,8 +39,8 @@ Public API (device units stay in records; :mod:`.sensor_poses` is the one place 
 ``armnet.fastrak.emulator``
     ``Emulator(track, connected, baud, busy_s, faults, link)`` — ``start() -> path`` (``/dev/pts/N`` or the
     symlink), ``inject(kind, arg)``, ``stats``, ``sent_log``, ``stop()``. Faults: :mod:`.faults`
-    (``parse_faults("garbage@1:64,cable@3:0.5")``). Motion from :func:`.motion_source.load_motion`.
+    (``parse_faults("garbage@1:64,cable@3:0.5")``). Motion from :func:`armnet.commands.motion_source.load_motion`.
 
-Command line: ``armnet emulate`` (:mod:`.emulate_cli`) and ``armnet record`` (:mod:`.record_cli`).
+Command line: ``armnet emulate`` and ``armnet record`` (:mod:`armnet.commands`).
 Transmitter frame everywhere: +X forward, +Y right, +Z down.
 """

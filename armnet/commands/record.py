@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from .reader import FastrakReader
+from armnet.fastrak.reader import FastrakReader
 
 DEFAULT_PARTS = ("torso", "head", "right_hand", "left_hand")  # stations 1..4 (armnet.virtual_sensors)
 

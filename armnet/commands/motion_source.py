@@ -9,8 +9,8 @@ import numpy as np
 
 from armnet.poses import Poses, SensorTrack
 
-from .codec import Record
-from .sensor_poses import records_to_poses
+from armnet.fastrak.codec import Record
+from armnet.fastrak.sensor_poses import records_to_poses
 
 #: the sensors a FASTRAK carries in live use, station -> body part (armnet.virtual_sensors.DEFAULT_STATIONS)
 LIVE_PARTS = ("torso", "head", "right_hand", "left_hand")

@@ -7,8 +7,8 @@ import signal
 import sys
 import time
 
-from .emulator import Emulator
-from .faults import FAULT_KINDS, parse_faults
+from armnet.fastrak.emulator import Emulator
+from armnet.fastrak.faults import FAULT_KINDS, parse_faults
 from .motion_source import load_motion
 
 
