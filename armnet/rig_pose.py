@@ -33,7 +33,12 @@ Frames and decisions (written here, tested in tests/blender/test_rig_pose.py):
 - **Pose.** A driven bone's armature-space rotation is ``A_target @ A_rest.T @ R_rest`` (its rest frame carried
   onto the target anatomical frame), so its Y axis runs along the target segment. Its local (basis) rotation is
   ``R_rest.T @ R_rest_parent @ R_pose_parent.T @ R_pose`` (Blender's ``pose = pose_parent @ rest_parent^-1 @
-  rest @ basis`` with the default inherit flags). Bones between driven ones keep their rest (basis identity).
+  rest @ basis`` with the default inherit flags).
+- **In-between bones keep the character's own pose.** Chain bones ArmNet does not drive (spine segments,
+  clavicles, neck, twist bones; the root's rotation) take a local transform per frame (``passive``, see
+  :meth:`RigSolver.passive_locals`): their evaluated basis for the frame solved (animation, a pose, or what
+  constraints make of them), identity when not given. The arms are then solved on the shoulders where that pose
+  puts them, frame by frame, so the hands land on their targets whatever the in-between bones do.
 """
 
 from __future__ import annotations
@@ -172,6 +177,7 @@ class RigPose:
     frames: dict[str, np.ndarray] = field(default_factory=dict)
     origin: np.ndarray | None = None
     scale: float = 1.0      # the solver's motion_scale (armature units per user metre)
+    shoulders: dict[str, np.ndarray] = field(default_factory=dict)   # {side}: (N,3) upper-arm heads, armature space
 
     def matrix(self, bone: str) -> np.ndarray:
         """The armature-space pose matrices (N,4,4) of ``bone`` (one of ``chain``)."""
@@ -300,6 +306,14 @@ class RigSolver:
             pk = self.chain_pos[g.parents[b]] if g.parents[b] >= 0 else -1
             carry = self.rest_frames[role].T @ g.rest[b, :3, :3] if role is not None else None
             self.chain_steps.append((pk, role, carry))
+        # passive chain bones (no target rotation: in-between bones and the root) and their order in ``passive``
+        self.passive_k = [k for k, (_, role, _) in enumerate(self.chain_steps) if role is None]
+        self.passive_names = [g.names[self.chain[k]] for k in self.passive_k]
+        self.passive_slot = {k: j for j, k in enumerate(self.passive_k)}
+        upper = {idx[f"{s}_upper_arm"] for s in SIDES}
+        self.arm_chain = np.array([b in upper or bool(upper & set(g.ancestors(b))) for b in self.chain])
+        self.upper_k = {s: self.chain_pos[idx[f"{s}_upper_arm"]] for s in SIDES}
+        self.root_k = self.chain_pos[idx["root"]]
         root = idx["root"]
         self.moves_with_root = np.array([b == root or root in g.ancestors(b) for b in self.chain])
         self.origin_in_chest = np.linalg.inv(g.rest[chest]) @ np.append(self.origin_rest, 1.0)
@@ -337,51 +351,104 @@ class RigSolver:
         return np.stack([x, y, np.cross(x, y)], axis=-1)
 
     # -------------------------------------------------------------------------------------------------- solve
-    def rig_arms(self, arms: dict[str, ArmPoses]) -> dict[str, ArmPoses]:
+    def rig_arms(self, arms: dict[str, ArmPoses], shoulders: dict[str, np.ndarray] | None = None
+                 ) -> dict[str, ArmPoses]:
         """armnet's arms (torso frame) solved again on the rig's shoulders and lengths (user metric); both arms
-        in one batch as right arms (the left mirrored there and back)."""
+        in one batch as right arms (the left mirrored there and back). ``shoulders``: per side (N,3) the rig's
+        shoulder joints in the torso frame (user metres) where the in-between bones put them (default: rest)."""
         right, left = arms["right"], mirror_arm(arms["left"])
         n = len(right.hand)
         m = [self.rig_measurements[s] for s in SIDES]
+        if shoulders is None:
+            sh = np.repeat([m[0].shoulder, m[1].shoulder], n, axis=0)
+        else:
+            sh = np.concatenate([np.broadcast_to(shoulders["right"], (n, 3)),
+                                 mirror_points(np.broadcast_to(shoulders["left"], (n, 3)))])
         both = solve_arm_on(Poses(np.concatenate([right.hand, left.hand]),
                                   np.concatenate([right.hand_rot, left.hand_rot])),
-                            np.repeat([m[0].shoulder, m[1].shoulder], n, axis=0),
+                            sh,
                             np.repeat([m[0].upper_arm_m, m[1].upper_arm_m], n),
                             np.repeat([m[0].forearm_m, m[1].forearm_m], n),
                             np.concatenate([right.elbow, left.elbow]))
         return {"right": both.rows(slice(0, n)), "left": mirror_arm(both.rows(slice(n, 2 * n)))}
 
-    def solve(self, torso: Poses, head: Poses | None, arms: dict[str, ArmPoses]) -> RigPose:
+    def passive_locals(self, basis: np.ndarray, evaluated: np.ndarray | None = None,
+                       use_evaluated: np.ndarray | None = None) -> np.ndarray:
+        """The ``passive`` argument of :meth:`solve` (N,P,4,4) from a rig's state over N frames: ``basis``
+        (N,B,4,4) every bone's local basis (Blender ``PoseBone.matrix_basis``); with ``evaluated`` (N,B,4,4)
+        armature-space poses (``PoseBone.matrix``, after constraints) and ``use_evaluated`` (B,) bool, those
+        bones (constrained ones) take the local transform their evaluated pose implies relative to their
+        parent's: ``rel^-1 @ pose_parent^-1 @ pose``."""
+        g = self.geometry
+        bones = [self.chain[k] for k in self.passive_k]
+        out = np.array(np.asarray(basis, float)[:, bones], copy=True)
+        if evaluated is not None and use_evaluated is not None:
+            ev = np.asarray(evaluated, float)
+            for j, (k, b) in enumerate(zip(self.passive_k, bones)):
+                if use_evaluated[b]:
+                    p = g.parents[b]
+                    parent = ev[:, p] @ self.rel[k] if p >= 0 else self.rel[k][None]   # pose = parent @ rel @ local
+                    out[:, j] = np.linalg.solve(parent, ev[:, b])
+        if self.root_k in self.passive_slot:
+            out[:, self.passive_slot[self.root_k], :3, 3] = 0.0   # the root's translation is ArmNet's
+        return out
+
+    def solve(self, torso: Poses, head: Poses | None, arms: dict[str, ArmPoses],
+              passive: np.ndarray | None = None) -> RigPose:
         """``torso``/``head``: part poses in the stage frame (N); ``arms``: :func:`armnet.arms.solve_arms`
-        output (torso frame, user metres). Returns the local pose of every driven bone."""
+        output (torso frame, user metres); ``passive`` (N or 1, P, 4, 4): local transforms of
+        ``passive_names`` (see :meth:`passive_locals`; None: rest). Returns the local pose of every driven bone."""
         g, K, ms = self.geometry, self.K, self.motion_scale
         n = len(torso)
         a_torso = K @ torso.rot                                    # torso anatomical frame, armature space
         a_head = K @ head.rot if head is not None else a_torso
-        rig_arms = self.rig_arms(arms)
+        if passive is not None:
+            passive = np.asarray(passive, float)
+            if passive.ndim != 4 or passive.shape[1:] != (len(self.passive_k), 4, 4) or len(passive) not in (1, n):
+                raise ValueError(f"passive bone transforms must be (N, {len(self.passive_k)}, 4, 4) for "
+                                 f"{self.passive_names}, got {passive.shape}")
+            passive = np.array(np.broadcast_to(passive, (n,) + passive.shape[1:]), copy=True)
+            if self.root_k in self.passive_slot:
+                passive[:, self.passive_slot[self.root_k], :3, 3] = 0.0   # the root's translation is ArmNet's
         targets_rot = {"chest": a_torso, "head": a_head}
+        R = len(self.chain)
+        pose = np.zeros((n, R, 4, 4))
+        pose[:, :, 3, 3] = 1.0
+
+        def place(arm_part: bool) -> None:
+            for k, (pk, role, carry) in enumerate(self.chain_steps):
+                if self.arm_chain[k] != arm_part:
+                    continue
+                if pk >= 0:
+                    inherited = pose[:, pk] @ self.rel[k]   # the pose with an identity basis
+                else:
+                    inherited = np.broadcast_to(self.rel[k], (n, 4, 4))   # a root bone: its rest matrix
+                if role is not None:
+                    pose[:, k, :3, :3] = targets_rot[role] @ carry
+                    pose[:, k, :3, 3] = inherited[..., :3, 3]
+                elif passive is not None:
+                    pose[:, k] = inherited @ passive[:, self.passive_slot[k]]
+                else:
+                    pose[:, k] = inherited
+
+        place(False)   # everything but the arms: spine, chest, neck, head, clavicles
+        chest_k = self.chain_pos[self.role_index["chest"]]
+        origin0 = np.einsum("nij,j->ni", pose[:, chest_k], self.origin_in_chest)[:, :3]
+        shoulders = {}
+        for s in SIDES:   # the upper arm's head where the in-between bones put it, in the torso frame
+            k = self.upper_k[s]
+            pk = self.chain_steps[k][0]
+            head_k = (pose[:, pk] @ self.rel[k])[:, :3, 3] if pk >= 0 else np.broadcast_to(self.rel[k][:3, 3], (n, 3))
+            shoulders[s] = np.einsum("nji,nj->ni", a_torso, head_k - origin0) / ms
+        rig_arms = self.rig_arms(arms, shoulders)
         for s in SIDES:
             ra = rig_arms[s]
             targets_rot[f"{s}_upper_arm"] = a_torso @ ra.upper_arm_rot
             targets_rot[f"{s}_forearm"] = a_torso @ ra.forearm_rot
             targets_rot[f"{s}_hand"] = a_torso @ ra.hand_rot
-        R = len(self.chain)
-        pose = np.zeros((n, R, 4, 4))
-        pose[:, :, 3, 3] = 1.0
-        for k, (pk, role, carry) in enumerate(self.chain_steps):
-            if pk >= 0:
-                inherited = pose[:, pk] @ self.rel[k]   # the pose with an identity basis
-            else:
-                inherited = self.rel[k]                 # a root bone: its rest matrix
-            if role is not None:
-                pose[:, k, :3, :3] = targets_rot[role] @ carry
-                pose[:, k, :3, 3] = inherited[..., :3, 3]
-            else:
-                pose[:, k] = inherited
+        place(True)
 
         # The root's translation puts the point between the rig's shoulders where the torso sensor says it is.
-        chest_k = self.chain_pos[self.role_index["chest"]]
-        origin0 = np.einsum("nij,j->ni", pose[:, chest_k], self.origin_in_chest)[:, :3]
         want = self.origin_rest + np.einsum("ij,nj->ni", K, torso.pos) * ms
         delta = want - origin0
         moved = pose[:, self.moves_with_root]
@@ -409,8 +476,9 @@ class RigSolver:
             targets[f"{s}_elbow"] = origin + ms * np.einsum("nij,nj->ni", a_torso, ra.elbow)
             targets[f"{s}_hand"] = origin + ms * np.einsum("nij,nj->ni", a_torso, ra.hand)
         frames = targets_rot
+        shoulder_pos = {s: pose[:, self.upper_k[s], :3, 3] for s in SIDES}
         return RigPose(self.driven_names, quats, root_loc, self.chain_names, pose, targets, rig_arms, frames,
-                       origin, ms)
+                       origin, ms, shoulder_pos)
 
 
 
@@ -438,12 +506,14 @@ class BodySolve:
 
 
 def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, predictor,
-               anchor: Poses | None = None, t: np.ndarray | None = None) -> BodySolve:
+               anchor: Poses | None = None, t: np.ndarray | None = None,
+               passive: np.ndarray | None = None) -> BodySolve:
     """Sensor poses by station (transmitter frame, metres, N frames) -> bone rotations of ``solver``'s rig:
     :func:`armnet.body.part_poses` -> :func:`armnet.body.torso_frame` -> :func:`armnet.arms.solve_arms` (with
     ``predictor``; ``t`` (N,) seconds for temporal models, non-finite times are dropped) ->
-    :meth:`RigSolver.solve`. ``anchor``: the stage frame (None: from the first frame's torso). The live session
-    calls it once per frame, the bake once per take."""
+    :meth:`RigSolver.solve` (``passive``: the in-between bones' local transforms, N or 1 frames, see
+    :meth:`RigSolver.passive_locals`). ``anchor``: the stage frame (None: from the first frame's torso). The live
+    session calls it once per frame, the bake once per take."""
     parts = part_poses(sensor_poses, calibration)
     missing = [p for p in LIVE_PARTS_REQUIRED if p not in parts]
     if missing:
@@ -458,4 +528,4 @@ def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, p
     arms = solve_arms(tf, calibration.measurements, predictor, t=t)
     torso = to_stage(anchor, parts["torso"])
     head = to_stage(anchor, parts["head"]) if "head" in parts else None
-    return BodySolve(anchor, parts, tf, arms, torso, head, solver.solve(torso, head, arms), t)
+    return BodySolve(anchor, parts, tf, arms, torso, head, solver.solve(torso, head, arms, passive), t)

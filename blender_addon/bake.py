@@ -35,9 +35,10 @@ def anchor_from_header(header: dict) -> Poses | None:
     return Poses(np.asarray(a["pos"], float).reshape(1, 3), np.asarray(a["rot"], float).reshape(1, 3, 3))
 
 
-def solve_take(path, solver, predictor, calibration: Calibration | None = None) -> dict:
+def solve_take(path, solver, predictor, calibration: Calibration | None = None, passive=None) -> dict:
     """All frames of a take through the live path (:func:`armnet.rig_pose.solve_body`, one call for N frames):
-    times (N,), rig pose (N frames)."""
+    times (N,), rig pose (N frames). ``passive``: a function of the frame times giving the in-between bones'
+    local transforms (:meth:`blender_addon.rig.PassiveState.over_frames`), or None for rest."""
     from armnet.fastrak.sensor_poses import records_to_poses
     from armnet.takes import TakeError, open_take
 
@@ -59,7 +60,8 @@ def solve_take(path, solver, predictor, calibration: Calibration | None = None) 
     predictor.reset()
     try:
         body = solve_body(solver, records_to_poses(flat, units), calibration, predictor,
-                          anchor=anchor_from_header(take.header), t=t)
+                          anchor=anchor_from_header(take.header), t=t,
+                          passive=None if passive is None else passive(t))
     except ValueError as exc:
         raise SessionError(f"take {take.name}: {exc}") from None
     return {"t": t, "rig": body.rig, "take": take, "parts": body.parts, "arms": body.arms, "solve": body}
@@ -110,12 +112,20 @@ def write_action(context, arm_obj, bones: list[str], quats: np.ndarray, root: st
 
 
 def bake(context, take_path: str, solver, predictor, arm_obj, action_name: str = "") -> dict:
-    out = solve_take(take_path, solver, predictor)
+    from . import rig
+
+    state = rig.PassiveState(arm_obj, solver)   # the in-between bones as animated at each baked frame
+    out = solve_take(take_path, solver, predictor,
+                     passive=lambda t: state.over_frames(context.scene, arm_obj, scene_frames(context.scene, t)))
     rp = out["rig"]
     frames = scene_frames(context.scene, out["t"])
     name = action_name or out["take"].name
+    ad = arm_obj.animation_data
+    previous = (ad.action, ad.action_slot if compat.LAYERED_ACTIONS else None) if ad and ad.action else (None, None)
     action = write_action(context, arm_obj, rp.bones, rp.quats, solver.mapping["root"], rp.root_location, frames,
                           name)
+    rig.keep_other_channels(*previous, action, arm_obj.animation_data.action_slot if compat.LAYERED_ACTIONS
+                            else None, rp.bones)
     scene = context.scene
     scene.frame_end = max(scene.frame_end, int(np.ceil(frames[-1])))
     return {"action": action, "frames": frames, "rig": rp, "t": out["t"], "take": out["take"]}

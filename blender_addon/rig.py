@@ -68,3 +68,119 @@ class PoseWriter:
         for pb, q in zip(self.pbones, quats.tolist()):
             pb.rotation_quaternion = q
         self.root.location = root_location.tolist()
+
+
+# ------------------------------------------------------------------------------------ the character's own pose
+def _matrices(collection, prop: str, n: int) -> np.ndarray:
+    flat = np.empty(n * 16, dtype=np.float32)
+    collection.foreach_get(prop, flat)
+    return flat.reshape(n, 4, 4).transpose(0, 2, 1).astype(float)   # column-major in memory
+
+
+class PassiveState:
+    """Reads the in-between bones' local transforms for :meth:`armnet.rig_pose.RigSolver.solve` (``passive``):
+    every bone's ``matrix_basis``, and for bones with active constraints their evaluated ``matrix``."""
+
+    def __init__(self, arm_obj, solver):
+        pbs = arm_obj.pose.bones
+        names = solver.geometry.names
+        self.solver = solver
+        self.n = len(pbs)
+        self.order = None if [p.name for p in pbs] == names else np.array([pbs.find(n) for n in names])
+        self.constrained = np.array([any(not c.mute and c.influence > 0 for c in pbs[n].constraints)
+                                     for n in names])
+        passive = [solver.geometry.index[n] for n in solver.passive_names]
+        self.needs_evaluated = bool(self.constrained[passive].any()) if passive else False
+
+    def read(self, arm_obj) -> np.ndarray:
+        """(1,P,4,4) for the rig's current (evaluated) state."""
+        pbs = arm_obj.pose.bones
+        basis = _matrices(pbs, "matrix_basis", self.n)
+        evaluated = _matrices(pbs, "matrix", self.n) if self.needs_evaluated else None
+        if self.order is not None:
+            basis = basis[self.order]
+            evaluated = evaluated[self.order] if evaluated is not None else None
+        return self.solver.passive_locals(basis[None], None if evaluated is None else evaluated[None],
+                                          self.constrained)
+
+    def over_frames(self, scene, arm_obj, frames: np.ndarray) -> np.ndarray:
+        """(N,P,4,4) at each scene frame (fractional frames as subframes); read once when nothing animates the
+        rig. The scene's current frame is restored."""
+        if not _animated(arm_obj):
+            return self.read(arm_obj)
+        frames = np.asarray(frames, float)
+        keys = np.round(frames, 3)
+        uniq, inverse = np.unique(keys, return_inverse=True)
+        current = (scene.frame_current, scene.frame_subframe)
+        out = []
+        try:
+            for f in uniq:
+                whole = int(np.floor(f))
+                scene.frame_set(whole, subframe=float(f - whole))
+                out.append(self.read(arm_obj)[0])
+        finally:
+            scene.frame_set(current[0], subframe=current[1])
+        return np.stack(out)[inverse.reshape(-1)]
+
+
+def _animated(arm_obj) -> bool:
+    ad = arm_obj.animation_data
+    if ad is None:
+        return False
+    return ad.action is not None or len(ad.drivers) > 0 or len(ad.nla_tracks) > 0
+
+
+def keep_other_channels(previous, prev_slot, action, slot, skip_bones) -> int:
+    """Copy ``previous``'s F-curves that animate anything but ``skip_bones`` (the in-between bones' animation,
+    say) into ``action`` (``slot``), so the bake plays back what the solve saw. Returns how many were copied."""
+    from . import compat
+
+    if previous is None or previous == action:
+        return 0
+    skip = {f'pose.bones["{b}"]' for b in skip_bones}
+    bag = compat.channelbag(action, slot)
+    copied = 0
+    for fc in compat.fcurves(previous, prev_slot):
+        if any(fc.data_path.startswith(s) for s in skip):
+            continue
+        if compat.find_fcurve(action, slot, fc.data_path, fc.array_index) is not None:
+            continue
+        group = fc.group.name if fc.group else ""
+        new = compat.new_fcurve(bag, fc.data_path, fc.array_index, group or "Object Transforms")
+        n = len(fc.keyframe_points)
+        new.keyframe_points.add(n)
+        for prop, width, dtype in (("co", 2, np.float32), ("handle_left", 2, np.float32),
+                                   ("handle_right", 2, np.float32), ("interpolation", 1, np.int32),
+                                   ("handle_left_type", 1, np.int32), ("handle_right_type", 1, np.int32),
+                                   ("easing", 1, np.int32)):
+            buf = np.empty(n * width, dtype=dtype)
+            fc.keyframe_points.foreach_get(prop, buf)
+            new.keyframe_points.foreach_set(prop, buf)
+        new.extrapolation = fc.extrapolation
+        new.update()
+        copied += 1
+    return copied
+
+
+def reset_inbetween(arm_obj, solver, frame: int) -> list[str]:
+    """The in-between bones (not driven, between driven ones) back to rest and keyed at ``frame``: their
+    animation is removed so they stay at rest. Returns their names."""
+    from . import compat
+
+    ad = arm_obj.animation_data
+    names = [n for n in solver.passive_names if n != solver.mapping["root"]]
+    if ad is not None and ad.action is not None:
+        slot = ad.action_slot if compat.LAYERED_ACTIONS else None
+        paths = {f'pose.bones["{n}"].{p}' for n in names
+                 for p in ("location", "rotation_quaternion", "rotation_euler", "rotation_axis_angle", "scale")}
+        compat.remove_fcurves(ad.action, slot, paths)
+    from mathutils import Matrix
+
+    for n in names:
+        pb = arm_obj.pose.bones[n]
+        pb.matrix_basis = Matrix.Identity(4)
+        pb.keyframe_insert("location", frame=frame)
+        rot = {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(pb.rotation_mode,
+                                                                                            "rotation_euler")
+        pb.keyframe_insert(rot, frame=frame)
+    return names

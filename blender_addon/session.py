@@ -71,6 +71,8 @@ class Live:
     worker: object | None = None               # SolveThread
     applied_seq: int = 0
     last: dict = field(default_factory=dict)   # the newest frame and its solve (see live_tick)
+    passive_state: object | None = None        # rig.PassiveState: the in-between bones' pose, read each tick
+    passive: np.ndarray | None = None          # (1,P,4,4) their newest local transforms, for the solver thread
 
 
 @dataclass
@@ -415,8 +417,11 @@ def start_live(context) -> Live:
     except RigError as exc:
         raise SessionError(str(exc)) from None
     camera = s.head_camera if (s.drive_camera and s.head_camera is not None) else None
+    context.view_layer.update()
+    passive_state = rigmod.PassiveState(arm, solver)
     STATE.live = Live(predictor, label, solver, writer, arm, camera, anchor=ensure_anchor(dev),
-                      armature_name=arm.name, camera_name=camera.name if camera is not None else "")
+                      armature_name=arm.name, camera_name=camera.name if camera is not None else "",
+                      passive_state=passive_state, passive=passive_state.read(arm))
     s.live_running = True
     STATE.live.worker = SolveThread(dev, STATE.live)
     STATE.live.worker.start()
@@ -617,6 +622,11 @@ def live_tick(context=None) -> bool:
                 return False
         if live is None:
             return False
+        gone = rig_gone(live)
+        if gone:
+            stop_live(f"!Live stopped: {gone}")
+            return False
+        live.passive = live.passive_state.read(live.armature)
         latest = live.worker.latest if live.worker is not None else None
         if latest is None or latest[0] == live.applied_seq:
             return False
@@ -651,12 +661,26 @@ def solve_frame(dev: Device, live: Live, frame) -> BodySolve:
     without a stage anchor sets it. The frame's time is its last record's arrival."""
     try:
         body = solve_body(live.solver, frame_poses(frame, dev.units), dev.calibration, live.predictor,
-                          anchor=live.anchor or dev.anchor, t=np.array([frame[max(frame)].arrival_s]))
+                          anchor=live.anchor or dev.anchor, t=np.array([frame[max(frame)].arrival_s]),
+                          passive=live.passive)
     except ValueError as exc:
         raise SessionError(str(exc)) from None
     if live.anchor is None:
         live.anchor = dev.anchor = dev.anchor or body.anchor
     return body
+
+
+def rig_gone(live: Live) -> str:
+    """Why the live armature can no longer be driven ('' while it can): deleted, renamed or unlinked."""
+    try:
+        name = live.armature.name
+    except ReferenceError:
+        return f"armature {live.armature_name} was deleted"
+    if name != live.armature_name:
+        return f"armature {live.armature_name} was renamed to {name}; start live again"
+    if bpy.data.objects.get(name) != live.armature or not live.armature.users_scene:
+        return f"armature {name} was deleted"
+    return ""
 
 
 def _apply_frame(context, dev: Device, live: Live, frame) -> None:
@@ -682,7 +706,8 @@ def frame_detail(live: Live, predictor=None) -> dict:
     dev = STATE.device
     if predictor is None:
         predictor, _ = load_model(bpy.context.scene.armnet.model_path)
-    probe = Live(predictor, "", live.solver, live.writer, live.armature, None, anchor=live.anchor)
+    probe = Live(predictor, "", live.solver, live.writer, live.armature, None, anchor=live.anchor,
+                 passive=live.passive)
     return solve_frame(dev, probe, live.last["frame"])
 
 
@@ -732,6 +757,7 @@ def rebind_after_undo() -> None:
         live.armature = arm
         live.writer = rigmod.PoseWriter(arm, [live.solver.geometry.names[b] for b in live.solver.driven_bones],
                                         live.solver.mapping["root"])
+        live.passive_state = rigmod.PassiveState(arm, live.solver)
         if live.camera_name:
             live.camera = bpy.data.objects.get(live.camera_name)
     except Exception as exc:

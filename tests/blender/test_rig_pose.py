@@ -145,3 +145,203 @@ def test_unusable_mappings_are_rig_errors(scene):
                   THESIS_USERS["B"])
     with pytest.raises(RigError, match="different bones"):
         RigSolver(geom, dict(mapping, root=mapping["chest"]), THESIS_USERS["B"])
+
+
+# ------------------------------------------------------------------ the character's own pose (in-between bones)
+def _smooth_motion(n, user, rng):
+    """N frames at 30 Hz: a gently swaying torso and head, hands circling in front of the body (torso frame)."""
+    t = np.arange(n) / 30.0
+    torso = Poses(np.stack([0.02 * np.sin(t), 0.01 * np.sin(2 * t), 0.02 * np.cos(t)], -1),
+                  axis_angle_matrix(np.tile([0.2, 1.0, 0.1], (n, 1)), 0.25 * np.sin(0.7 * t)))
+    head = Poses(np.zeros((n, 3)), axis_angle_matrix(np.tile([1.0, 0.3, 0.0], (n, 1)), 0.3 * np.sin(t)))
+    parts = {}
+    for side, sx in (("right", -1), ("left", 1)):
+        ph = rng.uniform(0, 6)
+        pos = np.stack([sx * (0.25 + 0.08 * np.sin(1.3 * t + ph)), -0.25 + 0.12 * np.cos(1.1 * t + ph),
+                        0.3 + 0.08 * np.sin(0.9 * t)], -1)
+        parts[f"{side}_hand"] = Poses(pos, axis_angle_matrix(np.tile([sx * 0.3, 1.0, 0.2], (n, 1)),
+                                                             0.5 + 0.4 * np.sin(1.7 * t + ph)))
+    return torso, head, solve_arms(parts, user, HeuristicPredictor())
+
+
+def _pose_inbetween(rig, names, rng, animated: bool, frames=(1, 15, 30)):
+    """Rotate the in-between bones by up to about 25 degrees (each key a different rotation when animated)."""
+    for name in names:
+        pb = rig.pose.bones[name]
+        pb.rotation_mode = 'QUATERNION'
+        for f in (frames if animated else frames[:1]):
+            q = np.concatenate([[1.0], rng.normal(scale=0.12, size=3)])
+            pb.rotation_quaternion = q / np.linalg.norm(q)
+            if animated:
+                pb.keyframe_insert("rotation_quaternion", frame=f)
+    bpy.context.view_layer.update()
+
+
+def _angle_deg(a, b):
+    c = (np.sum(a * b, axis=(-2, -1)) - 1) / 2   # trace(a.T @ b)
+    return np.degrees(np.arccos(np.clip(c, -1, 1)))
+
+
+def _elbow_inside_torso(elbow, ls):
+    """An elbow (torso frame, user metres) inside the chest box below the shoulders."""
+    return abs(elbow[0]) < 0.6 * ls and abs(elbow[2]) < 0.1 and -0.6 < elbow[1] < 0.02
+
+
+def check_rig_follows(rig, solver, rp, label, tol_m=1e-3) -> dict:
+    """Blender's evaluated pose (after ``bpy`` evaluated the frame) against the solve ``rp`` (one frame): hands
+    on their targets within ``tol_m`` at human scale (scaled with the rig) where reachable, bone lengths kept,
+    no elbow inside the torso. Returns the driven bones' armature-space rotations (for :func:`check_no_jumps`)."""
+    pb = rig.pose.bones
+    ms = solver.motion_scale
+    for side in ("left", "right"):
+        hand = np.array(pb[solver.mapping[f"{side}_hand"]].head)
+        m = solver.rig_measurements[side]
+        reach = (m.upper_arm_m + m.forearm_m) * ms
+        if np.linalg.norm(rp.targets[f"{side}_hand"][0] - rp.shoulders[side][0]) < reach * (1 - 1e-4):
+            err = np.linalg.norm(hand - rp.targets[f"{side}_hand"][0])
+            assert err < tol_m * ms, (label, side, err / ms)
+        assert not _elbow_inside_torso(rp.arms[side].elbow[0], solver.measurements.shoulder_half_width_m), \
+            (label, side)
+    rots = {}
+    for name in solver.driven_names:
+        b = pb[name]
+        assert abs(np.linalg.norm(np.array(b.tail) - np.array(b.head)) - b.bone.length) < 1e-5 * ms, name
+        rots[name] = np.array(b.matrix)[:3, :3]
+    return rots
+
+
+def check_no_jumps(rots: list[dict], label, limit_deg=30.0) -> None:
+    """No driven bone turns by more than ``limit_deg`` between consecutive (30 Hz) frames."""
+    for k in range(1, len(rots)):
+        worst, name = max((_angle_deg(rots[k - 1][n], rots[k][n]), n) for n in rots[k])
+        assert worst < limit_deg, (label, k, name, worst)
+
+
+@pytest.mark.parametrize("mode", ["rest", "posed", "animated"])
+@pytest.mark.parametrize("which", ["metarig", "mixamo"])
+def test_inbetween_bones_keep_their_pose_and_hands_land(scene, which, mode):
+    """Spine segments, clavicles and neck posed or animated by the user: the solver reads their evaluated basis
+    for the frame it solves, so Blender puts every hand on its target whatever they do."""
+    user = THESIS_USERS["B"]
+    rig = metarig() if which == "metarig" else mixamo_rig(user)
+    rigmod = ext.submodule("rig")
+    geom = rigmod.geometry(rig)
+    solver = RigSolver(geom, detect(geom.names).mapping, user)
+    inbetween = [n for n in solver.passive_names if n != solver.mapping["root"]]
+    assert len(inbetween) >= 3, inbetween   # spine segments, clavicles, neck
+    rng = np.random.default_rng(5)
+    if mode != "rest":
+        _pose_inbetween(rig, inbetween, rng, animated=mode == "animated")
+    state = rigmod.PassiveState(rig, solver)
+    writer = rigmod.PoseWriter(rig, solver.driven_names, solver.mapping["root"])
+    torso, head, arms = _smooth_motion(30, user, rng)
+    rots = []
+    for f in range(1, 31):
+        bpy.context.scene.frame_set(f)
+        passive = state.read(rig)
+        if mode == "rest":   # (the root's location is ArmNet's own)
+            keep = [j for j, n in enumerate(solver.passive_names) if n != solver.mapping["root"]]
+            np.testing.assert_allclose(passive[:, keep], np.broadcast_to(np.eye(4), passive[:, keep].shape),
+                                       atol=1e-6)
+        rp = solver.solve(torso[f - 1:f], head[f - 1:f], {s: a.rows(slice(f - 1, f)) for s, a in arms.items()},
+                          passive)
+        writer.write(rp.quats[0], rp.root_location[0])
+        bpy.context.view_layer.update()
+        for k, name in enumerate(rp.chain):
+            np.testing.assert_allclose(np.array(rig.pose.bones[name].matrix), rp.pose[0, k], atol=5e-5,
+                                       err_msg=f"{which} {mode} frame {f} bone {name}")
+        rots.append(check_rig_follows(rig, solver, rp, f"{which} {mode} frame {f}"))
+    check_no_jumps(rots, f"{which} {mode}")
+
+
+def _live_on(scene, sess, rig):
+    from conftest import wait_frames
+
+    s = scene.armnet
+    s.armature = rig
+    s.model_path = "heuristic"
+    s.take_user, s.take_task = "B", "rand"
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    assert bpy.ops.armnet.connect() == {'FINISHED'}
+    assert bpy.ops.armnet.live_start() == {'FINISHED'}, sess.STATE.status
+    assert wait_frames(sess, 5) == 5, sess.STATE.status
+    return sess.STATE.live
+
+
+def test_live_and_bake_honour_animated_inbetween_bones(scene, sess):
+    """Live on a rig whose spine, clavicles and neck carry an animation: at every scene frame the hands land on
+    their targets; the bake solves each frame with the in-between bones as animated there, keeps their
+    animation in the baked action, and its playback puts the hands where the bake's solve says."""
+    from conftest import wait_frames
+
+    user = THESIS_USERS["B"]
+    rig = mixamo_rig(user)
+    rng = np.random.default_rng(9)
+    inbetween = ["mixamorig:Spine", "mixamorig:Spine1", "mixamorig:Neck", "mixamorig:LeftShoulder",
+                 "mixamorig:RightShoulder"]
+    _pose_inbetween(rig, inbetween, rng, animated=True, frames=(1, 40, 80))
+    live = _live_on(scene, sess, rig)
+    solver = live.solver
+    assert set(inbetween) <= set(solver.passive_names)
+    assert bpy.ops.armnet.record_start() == {'FINISHED'}
+    take_path = sess.STATE.recording.path
+    for f in range(1, 80, 7):
+        scene.frame_set(f)
+        assert wait_frames(sess, 3) == 3, sess.STATE.status
+        bpy.context.view_layer.update()
+        rp = live.last["solve"].rig
+        np.testing.assert_allclose(live.passive, live.passive_state.read(rig), atol=1e-6)
+        check_rig_follows(rig, solver, rp, f"live frame {f}")
+    assert bpy.ops.armnet.record_stop() == {'FINISHED'}
+    sess.stop_live()
+    scene.armnet.bake_take = str(take_path)
+    assert bpy.ops.armnet.bake() == {'FINISHED'}, sess.STATE.status
+    action = rig.animation_data.action
+    compat = ext.submodule("compat")
+    paths = {fc.data_path for fc in compat.fcurves(action)}
+    for name in inbetween:   # the in-between animation is part of the baked action
+        assert f'pose.bones["{name}"].rotation_quaternion' in paths, name
+    bake = ext.submodule("bake")
+    out = bake.solve_take(take_path, solver, HeuristicPredictor(),
+                          passive=lambda t: live.passive_state.over_frames(scene, rig,
+                                                                           bake.scene_frames(scene, t)))
+    frames = bake.scene_frames(scene, out["t"])
+    rp_all = out["rig"]
+    rots = []
+    for i in range(0, len(frames)):
+        whole = int(np.floor(frames[i]))
+        scene.frame_set(whole, subframe=float(frames[i] - whole))
+        rp = _row(rp_all, i)
+        rots.append(check_rig_follows(rig, solver, rp, f"bake frame {frames[i]:.2f}"))
+    assert len(rots) > 30
+    assert np.all(np.diff(frames) < 1.5), np.diff(frames).max()   # about 30 Hz
+    # the head bone carries the head sensor's orientation as is, and the emulated task turns the head by up to
+    # 70 degrees between frames: only the bones ArmNet solves are held to the 30-degree limit here
+    check_no_jumps([{k: v for k, v in r.items() if k != solver.mapping["head"]} for r in rots], "bake")
+
+
+def _row(rp, i):
+    """Frame ``i`` of a RigPose as a one-frame RigPose (targets, arms, shoulders)."""
+    import copy
+
+    one = copy.copy(rp)
+    one.targets = {k: v[i:i + 1] for k, v in rp.targets.items()}
+    one.shoulders = {k: v[i:i + 1] for k, v in rp.shoulders.items()}
+    one.arms = {k: v.rows(slice(i, i + 1)) for k, v in rp.arms.items()}
+    return one
+
+
+@pytest.mark.parametrize("how", ["deleted", "renamed"])
+def test_live_ends_with_a_message_when_the_rig_goes(scene, sess, how):
+    rig = mixamo_rig(THESIS_USERS["B"])
+    _live_on(scene, sess, rig)
+    name = rig.name
+    if how == "deleted":
+        bpy.data.objects.remove(rig)
+    else:
+        rig.name = "Renamed"
+    for _ in range(5):
+        sess.live_tick(bpy.context)
+    assert sess.STATE.live is None
+    level, text = sess.STATE.status
+    assert level == "ERROR" and name in text and ("deleted" if how == "deleted" else "renamed") in text, text
