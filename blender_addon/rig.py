@@ -31,11 +31,29 @@ def mapping_from_settings(settings) -> dict[str, str]:
 
 
 def detect_into_settings(arm_obj, settings) -> rig_names.Detection:
-    det = rig_names.detect([b.name for b in arm_obj.data.bones])
+    bones = arm_obj.data.bones
+    det = rig_names.detect([b.name for b in bones], {b.name: b.parent.name if b.parent else None for b in bones})
     for role, prop in ROLE_PROPS.items():
         setattr(settings, prop, det.mapping.get(role, ""))
-    settings.rig_convention = det.label
+    settings.rig_convention = det.describe()
     return det
+
+
+def apply_switches(arm_obj) -> list[str]:
+    """Set the custom properties the rig's convention needs before it can be driven (a generated Rigify rig:
+    IK/FK switches to FK, neck and head following the chest). Returns 'bone[prop]' of each property set."""
+    bones = arm_obj.data.bones
+    det = rig_names.detect([b.name for b in bones], {b.name: b.parent.name if b.parent else None for b in bones})
+    done = []
+    for bone, props in det.switches.items():
+        pb = arm_obj.pose.bones.get(bone)
+        if pb is None:
+            continue
+        for prop, value in props.items():
+            if prop in pb.keys():
+                pb[prop] = value
+                done.append(f"{bone}[{prop}]")
+    return done
 
 
 def check_armature(settings):

@@ -417,6 +417,7 @@ def start_live(context) -> Live:
     except RigError as exc:
         raise SessionError(str(exc)) from None
     camera = s.head_camera if (s.drive_camera and s.head_camera is not None) else None
+    rigmod.apply_switches(arm)   # e.g. a generated Rigify rig's IK/FK switches to FK
     context.view_layer.update()
     passive_state = rigmod.PassiveState(arm, solver)
     STATE.live = Live(predictor, label, solver, writer, arm, camera, anchor=ensure_anchor(dev),

@@ -47,7 +47,7 @@ def test_mixamo_rig_matches_armnet_elbows_and_hands(scene, sess):
     rig.location = (0.5, -0.2, 0.1)
     bpy.context.view_layer.update()
     live, dev = _start(scene, sess, rig)
-    assert scene.armnet.rig_convention == "Mixamo"
+    assert scene.armnet.rig_convention.startswith("Mixamo")
     assert live.solver.motion_scale == pytest.approx(1.0)
     arms, torso, head = _armnet_expected(sess, dev, live)
     # the test's own rig frame: left +X, up +Z, forward -Y, point between the shoulders at (0, 0, 1.45)
