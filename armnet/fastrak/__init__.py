@@ -1,4 +1,4 @@
-"""Polhemus FASTRAK: record codec, pyserial driver, background reader, and an emulator on a pseudo-terminal.
+"""Polhemus FASTRAK: record codec, pyserial driver, background reader, and an emulated device with transports.
 
 Public API (device units stay in records; :mod:`.sensor_poses` is the one place they become metres/matrices):
 
@@ -36,11 +36,23 @@ Public API (device units stay in records; :mod:`.sensor_poses` is the one place 
     cosines or Euler -> matrices), ``poses_to_values``, ``track_to_record_values(track, units)``,
     ``track_to_records(track, units, codes)`` (records a device would have sent for a SensorTrack).
 
-``armnet.fastrak.emulator``
-    ``Emulator(track, connected, baud, busy_s, faults, link)`` — ``start() -> path`` (``/dev/pts/N`` or the
-    symlink), ``inject(kind, arg)``, ``stats``, ``sent_log``, ``stop()``. Faults: :mod:`.faults`
+``armnet.fastrak.device_model``
+    ``FastrakDevice(track, connected, baud, busy_s, faults, ...)`` — the emulated FASTRAK as a pure model (no
+    threads, no I/O) on its transport's clock: ``power_on(t)``, ``advance(t)``, ``receive(bytes, t)``,
+    ``take_output()``, ``inject(kind, arg)``, ``stats``, ``sent_log``. Faults: :mod:`.faults`
     (``parse_faults("garbage@1:64,cable@3:0.5")``). Motion from :func:`armnet.commands.motion_source.load_motion`.
+
+``armnet.fastrak.transports``
+    ``url``: ``serial.serial_for_url("fastrak://?stations=4&motion=rot")`` — the device in process, on its own
+    ``DeviceClock`` (registered with pyserial when this package is imported); ``register_device(device) -> url``.
+    ``pty``: ``PtyTransport(device, link)`` on a pseudo-terminal (what VRPN opens);
+    ``armnet.fastrak.emulator.Emulator(track, ..., link)`` is the two together: ``start() -> path``, ``stop()``.
+
+``armnet.fastrak.clock``
+    ``WALL`` (the host's clocks) and ``DeviceClock`` — what the client and reader wait on and stamp records with.
 
 Command line: ``armnet emulate`` and ``armnet record`` (:mod:`armnet.commands`).
 Transmitter frame everywhere: +X forward, +Y right, +Z down.
 """
+
+from . import transports  # noqa: E402,F401 - registers the fastrak:// URL handler with pyserial

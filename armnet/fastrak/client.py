@@ -9,12 +9,12 @@ stations; per station ``O`` (output list) and ``H`` (hemisphere); ``U``/``u``; `
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import dataclass, field
 from typing import Sequence
 
 import serial
 
+from .clock import WALL, Clock
 from .codec import (
     CommandError, Readback, Record, StreamParser, SystemStatus, parse_active_stations, parse_error,
     parse_output_list, parse_status,
@@ -64,12 +64,16 @@ class FastrakClient:
     records that arrive while waiting for a readback are kept for :meth:`read`."""
 
     def __init__(self, port: str, baud: int = 115200, *, read_timeout_s: float = 0.02,
-                 command_gap_s: float = COMMAND_GAP_S, stop: threading.Event | None = None) -> None:
+                 command_gap_s: float = COMMAND_GAP_S, stop: threading.Event | None = None,
+                 clock: Clock | None = None) -> None:
         self.port = port
         self.command_gap_s = command_gap_s
         self._stop = stop  # when set, waits (command gaps, the ^Y self-test) end at once so a closing reader exits
         self.serial = serial.serial_for_url(port, baudrate=baud, bytesize=8, parity="N", stopbits=1,
                                             timeout=read_timeout_s, xonxoff=False, rtscts=False, dsrdtr=False)
+        #: what waits, timeouts and record stamps run on: ``clock``, else the port's own (an in-process
+        #: ``fastrak://`` device's DeviceClock), else the wall clock
+        self.clock: Clock = clock if clock is not None else getattr(self.serial, "clock", None) or WALL
         self.parser = StreamParser(readback_kinds=STREAMING_READBACKS)
         self._pending: list[Record | Readback] = []
         self.errors: list[str] = []  # command errors the device reported for commands nobody waited on
@@ -87,10 +91,7 @@ class FastrakClient:
         self._sleep(self.command_gap_s if gap_s is None else gap_s)
 
     def _sleep(self, seconds: float) -> None:
-        if self._stop is None:
-            time.sleep(seconds)
-        else:
-            self._stop.wait(seconds)
+        self.clock.sleep(seconds, self._stop)
 
     def read(self, max_wait_s: float | None = None) -> list[Record | Readback]:
         """Records and readbacks that are complete now (waiting up to the read timeout for the first bytes).
@@ -101,15 +102,15 @@ class FastrakClient:
         if max_wait_s is not None:
             self.serial.timeout = max_wait_s
         data = self.serial.read(max(1, self.serial.in_waiting))
-        now = time.time()
+        now = self.clock.time()
         out += self.parser.feed(data, now) if data else self.parser.flush_idle()
         return out
 
     def read_records(self, timeout_s: float) -> list[Record]:
         """Data records arriving within ``timeout_s`` (readbacks are dropped)."""
-        end = time.monotonic() + timeout_s
+        end = self.clock.monotonic() + timeout_s
         out: list[Record] = []
-        while time.monotonic() < end:
+        while self.clock.monotonic() < end:
             out += [r for r in self.read() if isinstance(r, Record)]
         return out
 
@@ -118,11 +119,11 @@ class FastrakClient:
 
         An error record raises FastrakError if it answers ``command`` (or any, when ``command`` is None);
         errors for earlier commands are noted in :attr:`errors` and the wait goes on."""
-        end = time.monotonic() + timeout_s
+        end = self.clock.monotonic() + timeout_s
         kept: list[Record | Readback] = []
         self.parser.readback_kinds = frozenset((kind, "E"))
         try:
-            while time.monotonic() < end:
+            while self.clock.monotonic() < end:
                 items = self.read()
                 for i, item in enumerate(items):
                     if isinstance(item, Readback) and item.kind == "E":

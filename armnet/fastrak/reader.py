@@ -16,18 +16,30 @@ from __future__ import annotations
 
 import collections
 import threading
-import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Sequence
 
 import serial
 
 from .client import DEFAULT_ITEMS, RESET_WAIT_S, DeviceSetup, FastrakClient
+from .clock import WALL, Clock
 from .codec import Record
 from .frames import FrameAssembler
 
 RESET_STEPS = ("c and a flush", "a lone CR, c and a flush", "^Y and its self-test wait")  # by escalation level
 MAX_QUEUED_RECORDS = 1_000_000  # about 2.3 h at 120 records/s; older records are dropped (and counted) beyond
+
+
+@dataclass(frozen=True)
+class ReaderConfig:
+    """What the reader sends to the device at every (re)connect (see :meth:`FastrakClient.configure`)."""
+
+    items: tuple[int, ...] | None = DEFAULT_ITEMS
+    units: str = "inches"
+    binary: bool = False
+    hemisphere: tuple[float, ...] | None = None
+    stations: tuple[int, ...] | None = None
+    stylus_stations: tuple[int, ...] = ()
 
 
 class PortUnavailable(OSError):
@@ -59,18 +71,25 @@ class FastrakReader:
     sent to the device at every (re)connect (see :meth:`FastrakClient.configure`); ``stylus_stations`` (e.g.
     ``(1,)``) also request item 16, the stylus switch, from those stations (``Record.values[16] == (0.0,)`` or
     ``(1.0,)``). ``reset_wait_s`` is the ^Y
-    self-test wait used at the third escalation level (and at the first connect if ``reset_first``)."""
+    self-test wait used at the third escalation level (and at the first connect if ``reset_first``).
+    ``clock``: what the thread waits on and stamps with (default: the port's own, e.g. an in-process
+    ``fastrak://`` device's clock, from the first connect; the wall clock before that)."""
 
     def __init__(self, port: str, *, baud: int = 115200, mode: str = "continuous", poll_hz: float = 60.0,
                  items: Sequence[int] | None = DEFAULT_ITEMS, units: str = "inches", binary: bool = False,
                  hemisphere: Sequence[float] | None = None, stations: Sequence[int] | None = None,
                  stylus_stations: Sequence[int] = (), watchdog_s: float = 2.0, reset_wait_s: float = RESET_WAIT_S, reset_first: bool = False,
-                 retry_delay_s: float = 0.5, command_gap_s: float = 0.05, start: bool = True) -> None:
+                 retry_delay_s: float = 0.5, command_gap_s: float = 0.05, start: bool = True,
+                 clock: Clock | None = None) -> None:
         if mode not in ("continuous", "polled"):
             raise ValueError(f"mode must be 'continuous' or 'polled', not {mode!r}")
         self.port, self.baud, self.mode, self.poll_hz = port, baud, mode, poll_hz
-        self._config = dict(items=items, units=units, binary=binary, hemisphere=hemisphere, stations=stations,
-                            stylus_stations=tuple(int(s) for s in stylus_stations))
+        self.config = ReaderConfig(
+            items=None if items is None else tuple(int(i) for i in items), units=units, binary=binary,
+            hemisphere=None if hemisphere is None else tuple(float(v) for v in hemisphere),
+            stations=None if stations is None else tuple(int(s) for s in stations),
+            stylus_stations=tuple(int(s) for s in stylus_stations))
+        self._clock: Clock | None = clock
         self.watchdog_s, self.reset_wait_s, self.retry_delay_s = watchdog_s, reset_wait_s, retry_delay_s
         self.command_gap_s = command_gap_s
         self._reset_first = reset_first
@@ -113,7 +132,7 @@ class FastrakReader:
 
     @property
     def units(self) -> str:
-        return self._config["units"]
+        return self.config.units
 
     @property
     def setup(self) -> DeviceSetup | None:
@@ -121,7 +140,7 @@ class FastrakReader:
 
     @property
     def stats(self) -> ReaderStats:
-        now = time.monotonic()
+        now = self.clock.monotonic()
         with self._lock:
             recent = [t for t in self._frame_times if now - t <= 2.0]
             rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
@@ -142,11 +161,15 @@ class FastrakReader:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    @property
+    def clock(self) -> Clock:
+        return self._clock if self._clock is not None else WALL
+
     # --- reader thread ----------------------------------------------------------------------------------------
     def _error(self, message: str) -> None:
         with self._lock:
             self._last_error = message
-            self._last_error_at = time.monotonic()
+            self._last_error_at = self.clock.monotonic()
 
     def _run(self) -> None:
         level = 2 if self._reset_first else 0
@@ -169,7 +192,7 @@ class FastrakReader:
                 elif not isinstance(exc, PortUnavailable):
                     level = min(level + 1, 2)  # the device answered badly or not at all: reset harder
                 self._error(f"{stage} {self.port}: {exc} (retrying with {RESET_STEPS[level]})")
-                self._stop.wait(self.retry_delay_s)
+                self.clock.sleep(self.retry_delay_s, self._stop)
             finally:
                 with self._lock:
                     self._connected = False
@@ -178,13 +201,19 @@ class FastrakReader:
 
     def _connect(self, level: int) -> FastrakClient:
         try:
-            client = FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s, stop=self._stop)
+            client = FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s, stop=self._stop,
+                                   clock=self._clock)
         except (serial.SerialException, OSError) as exc:
             raise PortUnavailable(str(exc)) from None
+        if self._clock is None:
+            self._clock = client.clock  # from now on even retry waits run on the device's time
+            with self._lock:
+                if self._last_error:
+                    self._last_error_at = self._clock.monotonic()
         try:
             if level >= 1:
                 client.break_query()
-            self._setup = client.configure(**self._config, reset_wait_s=self.reset_wait_s if level >= 2 else None)
+            self._setup = client.configure(**asdict(self.config), reset_wait_s=self.reset_wait_s if level >= 2 else None)
             if self.mode == "continuous":
                 client.start_continuous()
         except BaseException:
@@ -199,13 +228,13 @@ class FastrakReader:
         stations = tuple(self._setup.stations)
         frames = FrameAssembler(stations)
         got_frame = False
-        last_frame_at = time.monotonic()
+        last_frame_at = self.clock.monotonic()
         poll_period = 1.0 / self.poll_hz
-        next_poll = time.monotonic()
+        next_poll = self.clock.monotonic()
         parser = client.parser
         seen = (parser.counts.damaged, parser.counts.skipped_bytes)
         while not self._stop.is_set():
-            now = time.monotonic()
+            now = self.clock.monotonic()
             if self.mode == "polled" and now >= next_poll:
                 client.poll()
                 next_poll = max(next_poll + poll_period, now)
@@ -222,7 +251,7 @@ class FastrakReader:
                 if frame is not None:
                     self._latest = frame
                     got_frame = True
-                    last_frame_at = time.monotonic()
+                    last_frame_at = self.clock.monotonic()
                     with self._lock:
                         self._frames += 1
                         self._frame_times.append(last_frame_at)
@@ -231,7 +260,7 @@ class FastrakReader:
                 self._record_count += sum(isinstance(r, Record) for r in items)
                 self._damaged += counts.damaged + counts.skipped_bytes - seen[0] - seen[1]
             seen = (counts.damaged, counts.skipped_bytes)
-            if time.monotonic() - last_frame_at > self.watchdog_s:
+            if self.clock.monotonic() - last_frame_at > self.watchdog_s:
                 missing = sorted(set(stations) - set(frames.partial)) if frames.partial else list(stations)
                 self._error(f"no complete frame from {self.port} for {self.watchdog_s:.1f} s (no records from "
                             f"station(s) {missing}); reconnecting")
