@@ -283,7 +283,9 @@ def _start_emulator(s):
     live = {k: v for k, v in cap.track.stations.items() if k in DEFAULT_STATIONS}
     # the emulated subject holds the stylus switch (station 1, item 16) while carrying a cylinder
     buttons = {1: stylus_held(motion, cap.track.t)}
-    emu = Emulator(SensorTrack(cap.track.t, live, buttons), busy_s=0.5, faults=faults, seed=int(s.emulator_seed))
+    # a pty where the OS has one (what third-party hosts open), else the in-process fastrak:// URL (Windows)
+    emu = Emulator(SensorTrack(cap.track.t, live, buttons), busy_s=0.5, faults=faults, seed=int(s.emulator_seed),
+                   transport="auto")
     path = emu.start()
     return emu, cap, path
 

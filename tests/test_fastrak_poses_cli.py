@@ -87,11 +87,13 @@ def test_fault_spec():
 
 
 def test_emulate_command_prints_a_device_path_that_answers(tmp_path):
+    link = str(tmp_path / "fastrak")
     proc = subprocess.Popen([sys.executable, "-m", "armnet", "emulate", "--stations", "2", "--seconds", "20",
-                             "--busy-s", "0.2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--busy-s", "0.2", "--link", link], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
     try:
         path = proc.stdout.readline().strip()
-        assert path.startswith("/dev/")
+        assert path == link  # the stable link (tests/test_cli.py checks the rest of `armnet emulate`)
         with FastrakClient(path, command_gap_s=0.01) as client:
             setup = client.configure(binary=True)
             assert setup.stations == [1, 2] and setup.status.version == "1.1.7"

@@ -19,7 +19,8 @@ TASKS = ("rand", "rot", "highrot")
 
 def load_motion(spec: str | None, *, seed: int = 0, duration_s: float | None = None) -> SensorTrack:
     """``spec``: a ``.take`` directory, a ``.bvh`` file, a task name (``rand``/``rot``/``highrot``, user B), or
-    None for ``rand``. Stations beyond 4 (ground-truth upper arms) are left out."""
+    None for ``rand``. Stations beyond 4 (ground-truth upper arms) are left out. A task's station 1 reports the
+    stylus held during each grasp (:func:`armnet.motion.stylus_held`, never in ``rand``)."""
     if spec is None or spec in TASKS:
         return _task_track(spec or "rand", seed, duration_s)
     path = Path(spec)
@@ -41,8 +42,12 @@ def _task_track(task: str, seed: int, duration_s: float | None) -> SensorTrack:
     from armnet.motion import task_motion
     from armnet.virtual_sensors import sensor_track
 
+    from armnet.motion import stylus_held
+
     motion = task_motion(task, THESIS_USERS["B"], seed=seed, duration_s=duration_s)
-    return sensor_track(motion, parts=LIVE_PARTS, seed=seed).track
+    track = sensor_track(motion, parts=LIVE_PARTS, seed=seed).track
+    # the subject holds the stylus switch (station 1, item 16) while carrying a cylinder, as in the add-on
+    return SensorTrack(track.t, track.stations, {1: stylus_held(motion, track.t)})
 
 
 def _first_four(track: SensorTrack) -> SensorTrack:

@@ -1,4 +1,11 @@
-"""``armnet record``: record a take from a FASTRAK or the emulator, without Blender."""
+"""``armnet record``: record a take from a FASTRAK or the emulator, without Blender.
+
+``--seconds`` counts on the records' own clock, from the first record: the host's clock for a real device (or the
+emulator on a pty), the device's clock for an in-process emulator (``--port "fastrak://?stations=4"``). So a
+``--seconds 5`` take holds 5 s of device output however busy the machine is: with four stations, 150 records of
+each (30 Hz). The in-process device keeps to the wall clock when it can and waits for the host when it cannot, so
+the take may take a little longer than 5 s to record; it never loses records to load.
+"""
 
 from __future__ import annotations
 
@@ -13,10 +20,12 @@ DEFAULT_PARTS = ("torso", "head", "right_hand", "left_hand")  # stations 1..4 (a
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--port", required=True, help="serial device or pyserial URL (e.g. /dev/ttyUSB0, /dev/pts/3)")
+    parser.add_argument("--port", required=True, help="serial device or pyserial URL (e.g. /dev/ttyUSB0, the link "
+                        "`armnet emulate` prints, or fastrak://?stations=4&motion=rot for an in-process emulator)")
     parser.add_argument("--out", required=True, help="take directory to create, NAME.take (NAME = user-task-run)")
     parser.add_argument("--name", help="take name <user>-<task>-<run> (default: from --out)")
-    parser.add_argument("--seconds", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    parser.add_argument("--seconds", type=float, help="stop after this many seconds of records, on the device's "
+                        "clock for a fastrak:// emulator (default: Ctrl-C)")
     parser.add_argument("--baud", type=int, default=115200)
     parser.add_argument("--mode", choices=("continuous", "polled"), default="continuous")
     parser.add_argument("--format", choices=("ascii", "binary"), default="binary")
@@ -61,11 +70,11 @@ def run(args: argparse.Namespace) -> int:
                             output_list={s: list(items) for s in setup.stations}, source=f"fastrak:{args.port}")
         print(f"recording {labels.name} from {args.port}: stations {setup.stations}; Ctrl-C stops", file=sys.stderr)
         try:
-            end = time.monotonic() + args.seconds if args.seconds else float("inf")
+            window = RecordWindow(args.seconds)
             last_report = time.monotonic()
-            while time.monotonic() < end:
+            while not window.done:
                 time.sleep(0.1)
-                writer.append(reader.drain_records())
+                writer.append(window.keep(reader.drain_records()))
                 if time.monotonic() - last_report >= 5.0:
                     s = reader.stats
                     print(f"  {writer.rows_written} records, {s.rate_hz:.1f} frames/s, {s.damaged} damaged"
@@ -75,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
             pass
         finally:
             reader.close()
-            writer.append(reader.drain_records())
+            writer.append(window.keep(reader.drain_records()))
             writer.close()
         s = reader.stats
         print(f"wrote {writer.rows_written} records to {out} ({s.reconnects} reconnects, {s.damaged} damaged bytes)",
@@ -83,6 +92,25 @@ def run(args: argparse.Namespace) -> int:
     finally:
         reader.close()
     return 0
+
+
+class RecordWindow:
+    """The records of the first ``seconds`` (None: all) on the records' own clock (``Record.arrival_s``)."""
+
+    def __init__(self, seconds: float | None) -> None:
+        self.seconds = seconds
+        self.start: float | None = None
+        self.done = False
+
+    def keep(self, records: list) -> list:
+        if self.seconds is None or not records:
+            return records
+        if self.start is None:
+            self.start = records[0].arrival_s
+        end = self.start + self.seconds
+        kept = [r for r in records if r.arrival_s < end]
+        self.done = self.done or len(kept) < len(records)
+        return kept
 
 
 def _wait_for_setup(reader: FastrakReader, timeout_s: float):

@@ -1,26 +1,40 @@
-"""A virtual FASTRAK on a pseudo-terminal: the device model (:mod:`.device_model`) on the pty transport
-(:mod:`.transports.pty`), as third-party hosts such as VRPN open it. For an in-process device on any OS use the
-``fastrak://`` pyserial URL (:mod:`.transports.url`).
+"""A virtual FASTRAK: the device model (:mod:`.device_model`) on a transport: the pty (:mod:`.transports.pty`), as
+third-party hosts such as VRPN open it, or, where no pty exists (Windows), the in-process ``fastrak://`` pyserial
+URL (:mod:`.transports.url`) that armnet's own driver opens the same way.
 
-``Emulator(track, ...)`` takes the :class:`~.device_model.FastrakDevice` arguments plus ``link``;
+``Emulator(track, ..., transport="auto"|"pty"|"url")`` takes the :class:`~.device_model.FastrakDevice` arguments
+plus ``link`` (pty);
 ``start() -> path``, ``stop()``, ``path``/``device`` (the stable link / the bare pty) and, from the device model,
 ``inject``, ``stats``, ``sent_log`` (device times on the monotonic clock), ``cfg``/``saved``/``factory``, ``baud``.
 """
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 from .device_model import FastrakDevice
 from .transports.pty import PtyTransport
+from .transports.url import UrlTransport
+
+TRANSPORTS = ("auto", "pty", "url")
+
+
+def pty_available() -> bool:
+    return os.name == "posix" and hasattr(os, "openpty")
 
 
 class Emulator:
-    """A :class:`FastrakDevice` carried over a :class:`PtyTransport` (see the module docstring)."""
+    """A :class:`FastrakDevice` carried over a :class:`PtyTransport` or a :class:`UrlTransport` (see the module
+    docstring); ``path`` is what a host opens."""
 
-    def __init__(self, track, *, link: str | None = None, **device_kwargs: Any) -> None:
+    def __init__(self, track, *, link: str | None = None, transport: str = "auto", **device_kwargs: Any) -> None:
+        if transport not in TRANSPORTS:
+            raise ValueError(f"transport must be one of {', '.join(TRANSPORTS)}, not {transport!r}")
         self.model = FastrakDevice(track, **device_kwargs)
-        self.transport = PtyTransport(self.model, link)
+        use_pty = transport == "pty" or (transport == "auto" and pty_available())
+        self.transport: PtyTransport | UrlTransport = (PtyTransport(self.model, link) if use_pty
+                                                       else UrlTransport(self.model))
 
     def start(self) -> str:
         return self.transport.start()
@@ -38,7 +52,7 @@ class Emulator:
 
     @property
     def link(self) -> str | None:
-        return self.transport.link
+        return getattr(self.transport, "link", None)
 
     def __getattr__(self, name: str) -> Any:  # the device model's state: stats, sent_log, cfg, inject, ...
         if name in ("model", "transport"):

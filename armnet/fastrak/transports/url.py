@@ -257,3 +257,21 @@ class FastrakSerial(SerialBase):
     @property
     def cd(self) -> bool:
         return True
+
+
+class UrlTransport:
+    """``device`` behind a ``fastrak://NAME`` URL while started (the pty transport's counterpart in process)."""
+
+    def __init__(self, device: FastrakDevice, clock: DeviceClock | None = None) -> None:
+        self.dev = device
+        self.clock = clock if clock is not None else DeviceClock()
+        self.path = ""
+        self.device = ""  # no bare device: hosts open the URL
+
+    def start(self) -> str:
+        self.path = self.device = register_device(self.dev, self.clock)
+        return self.path
+
+    def stop(self) -> None:
+        if self.path:
+            unregister_device(self.path)
