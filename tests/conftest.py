@@ -12,3 +12,20 @@ if importlib.util.find_spec("torch") is None:
     collect_ignore += ["test_training.py", "test_model.py", "test_experiments.py"]
 if importlib.util.find_spec("bpy") is None:
     collect_ignore += ["blender"]
+
+import pytest  # noqa: E402
+
+#: test modules whose every test must leave no thread, pty or serial handle behind (conftest_fastrak.no_leaks)
+LEAK_CHECKED = ("test_fastrak_", "test_cli")
+
+
+@pytest.fixture(autouse=True)
+def _no_leaked_threads_ptys_or_ports(request):
+    name = request.node.path.name if hasattr(request.node, "path") else ""
+    if not name.startswith(LEAK_CHECKED):
+        yield
+        return
+    from conftest_fastrak import no_leaks
+
+    with no_leaks():
+        yield

@@ -1,10 +1,11 @@
-"""The emulator against the manual's byte formats and against other hosts' init/sync/read paths, over a real
-pty with plain pyserial on the host side."""
+"""The emulator against the manual's byte formats and against other hosts' init/sync/read paths, with plain
+pyserial on the host side, over both transports (the in-process ``fastrak://`` URL on the device clock, and a
+real pty): the same bytes on either."""
 
 from __future__ import annotations
 
+import functools
 import struct
-import time
 
 import numpy as np
 import pytest
@@ -13,14 +14,21 @@ from armnet.fastrak.codec import Layout, StreamParser, parse_error, parse_status
 from armnet.poses import Poses, SensorTrack
 from armnet.rotations import matrix_from_euler_deg, matrix_from_quaternion
 from conftest_fastrak import (
-    command, nearest_sample_error, open_port, read_exactly, read_line, running_emulator, small_track,
+    TRANSPORTS, command, nearest_sample_error, open_port, port_clock, read_exactly, read_for, read_line,
+    running_emulator, small_track,
 )
 
 ID32 = b" Polhemus Fastrak 3".ljust(32)
 
 
-def test_status_and_readbacks_have_the_real_units_bytes():
-    with running_emulator(connected=(1, 2)) as emu, open_port(emu.path) as port:
+@pytest.fixture(params=TRANSPORTS)
+def running(request):
+    """``running(track, **emulator kwargs)``: the emulator on one transport, as a context manager."""
+    return functools.partial(running_emulator, transport=request.param)
+
+
+def test_status_and_readbacks_have_the_real_units_bytes(running):
+    with running(connected=(1, 2)) as emu, open_port(emu.path) as port:
         command(port, b"u")
         port.write(b"S")
         assert read_exactly(port, 55) == b"21S3F2    F33  1.1.7 " + ID32 + b"\r\n"  # real unit, protocol notes 2.2
@@ -45,8 +53,8 @@ def test_status_and_readbacks_have_the_real_units_bytes():
             assert len(line) == n and line[:3] == b"21" + cmd[:1], cmd
 
 
-def test_settings_change_and_read_back():
-    with running_emulator(connected=(1,)) as emu, open_port(emu.path) as port:
+def test_settings_change_and_read_back(running):
+    with running(connected=(1,)) as emu, open_port(emu.path) as port:
         for cmd in (b"O1,2,11,16,1\r", b"H1,0,0,1\r", b"l2,1\r", b"x0.2,0.2,0.8,0.8\r", b"y1\r", b"f", b"C"):
             command(port, cmd, 0.01)
         command(port, b"c", 0.05)
@@ -61,8 +69,8 @@ def test_settings_change_and_read_back():
         assert status.binary and not status.continuous and status.units == "inches"
 
 
-def test_bad_commands_get_error_records_and_the_device_carries_on():
-    with running_emulator(connected=(1,)) as emu, open_port(emu.path) as port:
+def test_bad_commands_get_error_records_and_the_device_carries_on(running):
+    with running(connected=(1,)) as emu, open_port(emu.path) as port:
         port.write(b"t")  # VRPN's InterSense toggle: not a FASTRAK command
         err = parse_error(StreamParser().feed(read_line(port))[0])
         assert err.code == -99 and err.command == "t"
@@ -75,27 +83,26 @@ def test_bad_commands_get_error_records_and_the_device_carries_on():
         assert read_line(port) == b"21O 2 4 1\r\n"
 
 
-def test_reinit_is_silent_while_busy_then_restores_the_saved_setup():
-    with running_emulator(connected=(1,), busy_s=0.5) as emu, open_port(emu.path, timeout_s=0.05) as port:
+def test_reinit_is_silent_while_busy_then_restores_the_saved_setup(running):
+    with running(connected=(1,), busy_s=0.5) as emu, open_port(emu.path, timeout_s=0.05) as port:
         command(port, b"u")
         command(port, b"\x0b")  # ^K: save (cm)
         command(port, b"f")
         command(port, b"C")
-        command(port, b"\x19", 0.0)  # ^Y
-        time.sleep(0.05)
+        command(port, b"\x19", 0.05)  # ^Y
         port.reset_input_buffer()
         port.write(b"S")  # ignored during the self-test
         assert read_exactly(port, 55, timeout_s=0.3) == b""
-        time.sleep(0.3)
+        port_clock(port).sleep(0.3)
         port.write(b"S")
         status = parse_status(StreamParser().feed(read_exactly(port, 55))[0])
         assert status.units == "cm" and not status.binary and not status.continuous
         assert port.read(100) == b""  # continuous output did not come back by itself
 
 
-def test_polled_default_records_are_47_bytes_in_station_order_and_match_the_motion():
+def test_polled_default_records_are_47_bytes_in_station_order_and_match_the_motion(running):
     track = small_track((1, 2, 3))
-    with running_emulator(track) as emu, open_port(emu.path) as port:
+    with running(track) as emu, open_port(emu.path) as port:
         port.write(b"P")
         data = read_exactly(port, 3 * 47)
         recs = [Layout((2, 4, 1), False).decode(data, 47 * k) for k in range(3)]
@@ -106,10 +113,10 @@ def test_polled_default_records_are_47_bytes_in_station_order_and_match_the_moti
             assert err_p < 0.0003 and err_r < 0.001
 
 
-def test_hemisphere_mirrors_positions_on_the_wrong_side():
+def test_hemisphere_mirrors_positions_on_the_wrong_side(running):
     t = np.arange(0.0, 2.0, 1 / 120)
     behind = SensorTrack(t, {1: Poses(np.tile([-0.5, 0.2, 0.3], (len(t), 1)), np.tile(np.eye(3), (len(t), 1, 1)))})
-    with running_emulator(behind) as emu, open_port(emu.path) as port:
+    with running(behind) as emu, open_port(emu.path) as port:
         layout = Layout((2, 4, 1), False)
         port.write(b"P")
         assert layout.decode(read_exactly(port, 47)).values[2] == pytest.approx((19.69, -7.87, -11.81), abs=0.01)
@@ -118,8 +125,8 @@ def test_hemisphere_mirrors_positions_on_the_wrong_side():
         assert layout.decode(read_exactly(port, 47)).values[2] == pytest.approx((-19.69, 7.87, 11.81), abs=0.01)
 
 
-def test_envelopes_set_status_letters():
-    with running_emulator(small_track((1,))) as emu, open_port(emu.path) as port:
+def test_envelopes_set_status_letters(running):
+    with running(small_track((1,))) as emu, open_port(emu.path) as port:
         layout = Layout((2, 4, 1), False)
         port.write(b"P")
         assert layout.decode(read_exactly(port, 47)).status == " "
@@ -132,14 +139,11 @@ def test_envelopes_set_status_letters():
         assert layout.decode(read_exactly(port, 47)).status == "y"
 
 
-def test_low_baud_rate_discards_whole_solutions():
+def test_low_baud_rate_discards_whole_solutions(running):
     # 47-byte records at 9600 baud take 49 ms: only every 6th 8.33 ms cycle finds the line free (about 20 Hz)
-    with running_emulator(small_track((1,)), baud=9600) as emu, open_port(emu.path, timeout_s=0.05) as port:
+    with running(small_track((1,)), baud=9600) as emu, open_port(emu.path, timeout_s=0.05) as port:
         command(port, b"C", 0.0)
-        t0 = time.monotonic()
-        data = b""
-        while time.monotonic() - t0 < 1.5:
-            data += port.read(4096)
+        data = read_for(port, 1.5)
         port.write(b"c")
     recs = StreamParser().feed(data)
     assert 24 <= len(recs) <= 36 and emu.stats.skipped_for_baud > 100
@@ -192,9 +196,9 @@ def _vrpn_get_reports(port, n_reports: int, stylus: bool) -> list[tuple[int, tup
 
 
 @pytest.mark.parametrize("stylus", [False, True])
-def test_vrpn_fastrak_driver_path(stylus):
+def test_vrpn_fastrak_driver_path(running, stylus):
     track = small_track((1, 2), stylus=stylus)
-    with running_emulator(track) as emu, open_port(emu.path, timeout_s=0.2) as port:
+    with running(track) as emu, open_port(emu.path, timeout_s=0.2) as port:
         _vrpn_reset_and_start(port, (1, 2), stylus)
         reports = _vrpn_get_reports(port, 40, stylus)
         command(port, b"c")
@@ -207,11 +211,11 @@ def test_vrpn_fastrak_driver_path(stylus):
             assert button in (0, 1)
 
 
-def test_vrui_polhemus_fastrak_path():
+def test_vrui_polhemus_fastrak_path(running):
     """Vrui: S with a 2+station+S match, per-station l/R/b/H/O with CR LF, tip-offset readback in ASCII,
     then binary Euler records found by the previous record's CR LF."""
     track = small_track((1, 2), stylus=True)
-    with running_emulator(track) as emu, open_port(emu.path, timeout_s=0.2) as port:
+    with running(track) as emu, open_port(emu.path, timeout_s=0.2) as port:
         command(port, b"c")
         port.reset_input_buffer()
         port.write(b"S")
@@ -245,9 +249,9 @@ def test_vrui_polhemus_fastrak_path():
     assert checked >= 30
 
 
-def test_vr_juggler_polled_binary_path():
+def test_vr_juggler_polled_binary_path(running):
     track = small_track((1, 2))
-    with running_emulator(track) as emu, open_port(emu.path) as port:
+    with running(track) as emu, open_port(emu.path) as port:
         for c in (b"c", b"f"):
             command(port, c)
         port.reset_input_buffer()
@@ -270,9 +274,9 @@ def test_vr_juggler_polled_binary_path():
                 assert err_p < 1e-5
 
 
-def test_georgia_tech_daemon_path_with_lf_terminators():
+def test_georgia_tech_daemon_path_with_lf_terminators(running):
     track = small_track((1,))
-    with running_emulator(track) as emu, open_port(emu.path) as port:
+    with running(track) as emu, open_port(emu.path) as port:
         command(port, b"P\n")
         port.reset_input_buffer()
         for c in (b"O1,52,61,50\n", b"u\n", b"f\n", b"C\n"):
@@ -291,9 +295,9 @@ def test_georgia_tech_daemon_path_with_lf_terminators():
         command(port, b"c")
 
 
-def test_covise_polled_ascii_path():
+def test_covise_polled_ascii_path(running):
     track = small_track((1, 2), stylus=True)
-    with running_emulator(track) as emu, open_port(emu.path) as port:
+    with running(track) as emu, open_port(emu.path) as port:
         for c in (b"\n", b"c", b"u", b"F", b"e1,0\r\n"):
             command(port, c, 0.01)
         for i in (1, 2):
@@ -317,47 +321,39 @@ def _stylus_track(press_from_s: float, press_to_s: float) -> SensorTrack:
     return SensorTrack(track.t, track.stations, {1: buttons})
 
 
-def test_stylus_press_polls_in_the_default_button_mode_and_repeats_while_held():
-    with running_emulator(_stylus_track(0.5, 1.6), loop=False) as emu, open_port(emu.path, timeout_s=0.05) as port:
-        end, data = time.monotonic() + 2.0, b""
-        while time.monotonic() < end:
-            data += port.read(4096)
+def test_stylus_press_polls_in_the_default_button_mode_and_repeats_while_held(running):
+    with running(_stylus_track(0.5, 1.6), loop=False) as emu, open_port(emu.path, timeout_s=0.05) as port:
+        data = read_for(port, 2.0 - emu.elapsed_s)
     recs = StreamParser().feed(data)
     # the press at 0.5 s, then every 40 cycles (0.333 s) while held: at 0.83, 1.17, 1.5 s
     assert len(recs) == 4 and all(r.station == 1 for r in recs)
 
 
-def test_stylus_in_mouse_mode_only_reports_and_in_continuous_mode_toggles_output():
-    with running_emulator(_stylus_track(0.5, 1.6), loop=False) as emu, open_port(emu.path, timeout_s=0.05) as port:
+def test_stylus_in_mouse_mode_only_reports_and_in_continuous_mode_toggles_output(running):
+    with running(_stylus_track(0.5, 1.6), loop=False) as emu, open_port(emu.path, timeout_s=0.05) as port:
         command(port, b"e1,0\r", 0.0)
-        end, data = time.monotonic() + 1.0, b""
-        while time.monotonic() < end:
-            data += port.read(4096)
-        assert data == b""
+        assert read_for(port, 1.0 - emu.elapsed_s) == b""
         command(port, b"e1,1\r", 0.0)
         command(port, b"O1,2,16,1\r", 0.0)
         command(port, b"C", 0.0)  # at ~1.1 s, button still down: output runs until the next press
-        end, data = time.monotonic() + 0.3, b""
-        while time.monotonic() < end:
-            data += port.read(4096)
+        data = read_for(port, 0.3)
         assert len(StreamParser(layouts={1: (2, 16, 1)}).feed(data)) > 25
-    with running_emulator(_stylus_track(0.8, 1.0), loop=False) as emu, open_port(emu.path, timeout_s=0.05) as port:
+    with running(_stylus_track(0.8, 1.0), loop=False) as emu, open_port(emu.path, timeout_s=0.05) as port:
         command(port, b"C", 0.0)
-        t0 = emu._t0
         stamped = []
-        while time.monotonic() - t0 < 1.5:
+        while emu.elapsed_s < 1.5:
             chunk = port.read(4096)
-            stamped += [(time.monotonic() - t0, r) for r in StreamParser().feed(chunk)] if chunk else []
+            stamped += [(emu.elapsed_s, r) for r in StreamParser().feed(chunk)] if chunk else []
     times = [t for t, _ in stamped]
     assert times and min(times) < 0.7 and not any(0.85 < t < 1.5 for t in times)  # the press at 0.8 s paused it
 
 
-def test_tip_offset_alignment_and_boresight_change_the_reported_pose():
+def test_tip_offset_alignment_and_boresight_change_the_reported_pose(running):
     t = np.arange(0.0, 2.0, 1 / 120)
     rot = np.tile(np.eye(3), (len(t), 1, 1))
     still = SensorTrack(t, {1: Poses(np.tile([0.254, 0.0, 0.0], (len(t), 1)), rot)})  # 10 in ahead
     layout = Layout((2, 4, 1), False)
-    with running_emulator(still) as emu, open_port(emu.path) as port:
+    with running(still) as emu, open_port(emu.path) as port:
         def poll():
             port.write(b"P")
             return layout.decode(read_exactly(port, 47)).values
@@ -381,11 +377,11 @@ def test_tip_offset_alignment_and_boresight_change_the_reported_pose():
         assert read_exactly(port, 47, timeout_s=0.3) == b""
 
 
-def test_vess_path_reads_lists_back_and_changes_baud():
+def test_vess_path_reads_lists_back_and_changes_baud(running):
     """VESS vsFastrak: stations from 'l1' (9 bytes), item sizes from the 'O1' readback split on spaces,
     'o' to change the line rate, binary polling, ^Y at shutdown."""
     track = small_track((1, 2))
-    with running_emulator(track) as emu, open_port(emu.path) as port:
+    with running(track) as emu, open_port(emu.path) as port:
         port.write(b"l1\r")
         assert read_exactly(port, 9) == b"21l1100\r\n"
         command(port, b"O1,2,4,1\r")
@@ -403,11 +399,11 @@ def test_vess_path_reads_lists_back_and_changes_baud():
         assert read_exactly(port, 55, timeout_s=0.1) == b""  # self-test under way
 
 
-def test_pylhemus_path_ascii_with_suspend_and_factory_reset():
+def test_pylhemus_path_ascii_with_suspend_and_factory_reset(running):
     """pylhemus FastrakConnector: ^S, c, F to be quiet and ASCII; W, u, l1, alignment, hemisphere; 47-byte
     ASCII records; command errors read back as 'EC -n'."""
     track = small_track((1,))
-    with running_emulator(track) as emu, open_port(emu.path) as port:
+    with running(track) as emu, open_port(emu.path) as port:
         for c in (b"\x13", b"c", b"F", b"W", b"u"):
             command(port, c, 0.01)
         port.write(b"l1\r")

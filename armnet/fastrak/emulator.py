@@ -3,7 +3,7 @@ third-party hosts such as VRPN open it, or, where no pty exists (Windows), the i
 URL (:mod:`.transports.url`) that armnet's own driver opens the same way.
 
 ``Emulator(track, ..., transport="auto"|"pty"|"url")`` takes the :class:`~.device_model.FastrakDevice` arguments
-plus ``link`` (pty);
+plus ``link`` (pty) and ``clock`` (url: the device clock, default real-time paced);
 ``start() -> path``, ``stop()``, ``path``/``device`` (the stable link / the bare pty) and, from the device model,
 ``inject``, ``stats``, ``sent_log`` (device times on the monotonic clock), ``cfg``/``saved``/``factory``, ``baud``.
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from .clock import WALL, Clock, DeviceClock
 from .device_model import FastrakDevice
 from .transports.pty import PtyTransport
 from .transports.url import UrlTransport
@@ -28,13 +29,14 @@ class Emulator:
     """A :class:`FastrakDevice` carried over a :class:`PtyTransport` or a :class:`UrlTransport` (see the module
     docstring); ``path`` is what a host opens."""
 
-    def __init__(self, track, *, link: str | None = None, transport: str = "auto", **device_kwargs: Any) -> None:
+    def __init__(self, track, *, link: str | None = None, transport: str = "auto", clock: DeviceClock | None = None,
+                 **device_kwargs: Any) -> None:
         if transport not in TRANSPORTS:
             raise ValueError(f"transport must be one of {', '.join(TRANSPORTS)}, not {transport!r}")
         self.model = FastrakDevice(track, **device_kwargs)
         use_pty = transport == "pty" or (transport == "auto" and pty_available())
         self.transport: PtyTransport | UrlTransport = (PtyTransport(self.model, link) if use_pty
-                                                       else UrlTransport(self.model))
+                                                       else UrlTransport(self.model, clock))
 
     def start(self) -> str:
         return self.transport.start()
@@ -49,6 +51,11 @@ class Emulator:
     @property
     def device(self) -> str:
         return self.transport.device
+
+    @property
+    def clock(self) -> Clock:
+        """The clock of the device's times (``sent_log``, faults): the wall clock's ``monotonic`` on a pty."""
+        return self.transport.clock if isinstance(self.transport, UrlTransport) else WALL
 
     @property
     def link(self) -> str | None:

@@ -220,7 +220,7 @@ class FastrakSerial(SerialBase):
         return len(data)
 
     def flush(self) -> None:
-        self._live()
+        pass  # writes reach the device at once (and io's close() flushes a closed port)
 
     def reset_input_buffer(self) -> None:
         device, _ = self._live()
