@@ -539,12 +539,28 @@ def _gaze(t, targets_t, targets) -> np.ndarray:
     return _min_jerk(t, key_t, key_v)
 
 
-def _head_poses(torso: Poses, gaze_point: np.ndarray) -> Poses:
+HEAD_MAX_DEG_S = 360.0  # the head turns at most this fast about each axis (fast human head turns: 300-400 deg/s)
+
+
+def _rate_limited(x: np.ndarray, max_step: float) -> np.ndarray:
+    """``x`` (N,) followed with steps of at most ``max_step``: no sample-to-sample jump."""
+    out = np.empty_like(x)
+    out[0] = x[0]
+    for i in range(1, len(x)):
+        out[i] = out[i - 1] + min(max(x[i] - out[i - 1], -max_step), max_step)
+    return out
+
+
+def _head_poses(torso: Poses, gaze_point: np.ndarray, rate_hz: float) -> Poses:
+    """The head at the neck, turned (yaw, then pitch, torso axes) 80 % of the way to the gaze point within its
+    range, never faster than ``HEAD_MAX_DEG_S``: a gaze that switches between the hands' targets, or passes
+    beside the head, turns the head smoothly instead of flipping it."""
     pos = torso.pos + apply(torso.rot, np.broadcast_to(NECK_M, torso.pos.shape))
     d = apply(transpose(torso.rot), gaze_point - pos)
-    yaw = np.clip(0.8 * np.arctan2(d[:, 0], np.maximum(d[:, 2], 1e-3)), -np.radians(60), np.radians(60))
+    yaw = np.clip(0.8 * np.arctan2(d[:, 0], d[:, 2]), -np.radians(60), np.radians(60))
     pitch = np.clip(0.8 * np.arctan2(-d[:, 1], np.hypot(d[:, 0], d[:, 2])), -np.radians(35), np.radians(50))
-    return Poses(pos, torso.rot @ rot_y(yaw) @ rot_x(pitch))
+    step = np.radians(HEAD_MAX_DEG_S) / rate_hz
+    return Poses(pos, torso.rot @ rot_y(_rate_limited(yaw, step)) @ rot_x(_rate_limited(pitch, step)))
 
 
 def task_motion(task: str, user: Measurements, seed: int = 0, duration_s: float | None = None,
@@ -606,7 +622,7 @@ def task_motion(task: str, user: Measurements, seed: int = 0, duration_s: float 
     # the head looks at the newest target of the working hand(s)
     gaze_keys = sorted(keys["right"] + keys["left"], key=lambda k: k.t) if task == "rand" else keys[active]
     gaze = _gaze(t, np.array([k.t for k in gaze_keys]), np.array([k.target for k in gaze_keys]))
-    head = _head_poses(torso, gaze)
+    head = _head_poses(torso, gaze, rate_hz)
 
     motion = BodyMotion(t=t, torso=torso, head=head, shoulder=shoulder, elbow=elbow, wrist=wrist, hand=hand)
     events = (_rand_events(motion, np.asarray(scene["spheres"]["centers"])) if task == "rand"

@@ -1,13 +1,13 @@
 """The reader's ``stylus_stations`` option: item 16 (the stylus switch) requested from chosen stations only,
-against the emulator over a real pty."""
+against the emulator on both transports."""
 
 from __future__ import annotations
 
-import time
+import pytest
 
 from armnet.fastrak.client import with_stylus
 from armnet.fastrak.reader import FastrakReader
-from conftest_fastrak import running_emulator, small_track
+from conftest_fastrak import TRANSPORTS, running_emulator, small_track, wait_for
 
 FAST = dict(command_gap_s=0.005, watchdog_s=0.5, reset_wait_s=0.35, retry_delay_s=0.05)
 
@@ -18,19 +18,19 @@ def test_with_stylus_keeps_cr_lf_last():
     assert with_stylus((2, 16, 1)) == (2, 16, 1)
 
 
-def test_reader_requests_the_stylus_switch_from_station_1():
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_reader_requests_the_stylus_switch_from_station_1(transport):
     track = small_track((1, 2), duration_s=6.0, stylus=True)  # station 1's button is down every other second
-    with running_emulator(track) as emu:
+    with running_emulator(track, transport=transport) as emu:
         reader = FastrakReader(emu.path, items=(2, 11, 1), stylus_stations=(1,), **FAST)
-        records = []
+        records: list = []
+
+        def both_states_seen() -> bool:
+            records.extend(reader.drain_records())
+            return {r.values[16][0] for r in records if r.station == 1 and 16 in r.values} == {0.0, 1.0}
+
         try:
-            end = time.monotonic() + 8.0
-            while time.monotonic() < end:
-                time.sleep(0.02)
-                records += reader.drain_records()
-                states = {r.values[16][0] for r in records if r.station == 1 and 16 in r.values}
-                if states == {0.0, 1.0}:
-                    break
+            wait_for(both_states_seen, what="both stylus states")
             setup = reader.setup
         finally:
             reader.close()
@@ -39,4 +39,3 @@ def test_reader_requests_the_stylus_switch_from_station_1():
     twos = [r for r in records if r.station == 2]
     assert ones and twos
     assert all(16 in r.values for r in ones) and not any(16 in r.values for r in twos)
-    assert {r.values[16][0] for r in ones} == {0.0, 1.0}, "both switch states seen"
