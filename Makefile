@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 export ARMNET_MOCAP_DIR ?= $(abspath ../shared/mocap)
 export ARMNET_FASTRAK_CAPTURE ?= $(abspath ../shared/reference/fastrak_capture/real_ascii_capture.raw)
 
-.PHONY: venv test test-core test-core-np1 demo bench clean
+.PHONY: venv lint test test-core test-core-np1 demo bench clean
 
 venv: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml training/pyproject.toml
@@ -21,7 +21,12 @@ test-core: venv
 test-core-np1: bpy-envs
 	$(VENV)-bpy45/bin/python -P -m pytest -q tests --ignore=tests/blender
 
-test: test-core test-core-np1 test-blender
+# Lint and types on armnet/ (configured in pyproject.toml): ruff (pyflakes, import order, bugbear), then mypy.
+lint: venv
+	$(BIN)/ruff check armnet
+	$(BIN)/mypy
+
+test: lint test-core test-core-np1 test-blender
 
 # The main job: build and install the extension into headless Blender 4.5, stream the emulated FASTRAK (built-in
 # thesis task motion) through the real serial path with the shipped model, record a take, bake it, out/demo.blend.

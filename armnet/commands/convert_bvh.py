@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from armnet.progress import progress
 from armnet import takes
 from armnet.mocap import labels_from_name, load_bvh_body_motion
+from armnet.progress import progress
 from armnet.virtual_sensors import Imperfections, VirtualCapture, sensor_track
 
 ARMS = {

@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from armnet.poses import Poses, SensorTrack
-
 from armnet.fastrak.codec import Record
 from armnet.fastrak.sensor_poses import records_to_poses
+from armnet.poses import Poses, SensorTrack
 
 #: the sensors a FASTRAK carries in live use, station -> body part (armnet.virtual_sensors.DEFAULT_STATIONS)
 LIVE_PARTS = ("torso", "head", "right_hand", "left_hand")
@@ -39,10 +38,8 @@ def load_motion(spec: str | None, *, seed: int = 0, duration_s: float | None = N
 
 def _task_track(task: str, seed: int, duration_s: float | None) -> SensorTrack:
     from armnet.body import THESIS_USERS
-    from armnet.motion import task_motion
+    from armnet.motion import stylus_held, task_motion
     from armnet.virtual_sensors import sensor_track
-
-    from armnet.motion import stylus_held
 
     motion = task_motion(task, THESIS_USERS["B"], seed=seed, duration_s=duration_s)
     track = sensor_track(motion, parts=LIVE_PARTS, seed=seed).track

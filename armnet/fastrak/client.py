@@ -16,8 +16,15 @@ import serial
 
 from .clock import WALL, Clock
 from .codec import (
-    CommandError, Readback, Record, StreamParser, SystemStatus, parse_active_stations, parse_error,
-    parse_output_list, parse_status,
+    CommandError,
+    Readback,
+    Record,
+    StreamParser,
+    SystemStatus,
+    parse_active_stations,
+    parse_error,
+    parse_output_list,
+    parse_status,
 )
 
 try:
@@ -54,7 +61,7 @@ class DeviceSetup:
     units: str
     binary: bool
     status: SystemStatus | None = None
-    hemisphere: tuple[float, float, float] | None = None
+    hemisphere: tuple[float, ...] | None = None
     errors: list[str] = field(default_factory=list)
 
 
@@ -245,14 +252,14 @@ class FastrakClient:
                 raise FastrakError(f"asked for stations {sorted(stations)}, device has {active} active")
         if not active:
             raise FastrakError("the device reports no active stations (no receiver connected?)")
-        lists = {}
+        lists: dict[int, tuple[int, ...]] = {}
         for s in active:
             if items is None:
                 lists[s] = self.output_list(s)
             else:
-                want = with_stylus(items) if s in stylus_stations else tuple(items)
-                self.set_output_list(s, want)
-                lists[s] = want
+                wanted = with_stylus(items) if s in stylus_stations else tuple(items)
+                self.set_output_list(s, wanted)
+                lists[s] = wanted
             if hemisphere is not None:
                 self.set_hemisphere(s, hemisphere)
             self.send(f"I{s},0")  # no increment filter: every cycle reports every station, so frames complete

@@ -21,17 +21,17 @@ FILTER_MACROS = {2: (1.0, 1.0, 1.0, 1.0), 3: (0.2, 0.2, 0.8, 0.95), 4: (0.2, 0.2
 class StationConfig:
     active: bool = True
     items: tuple[int, ...] = DEFAULT_OUTPUT_LIST
-    hemisphere: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    hemisphere: tuple[float, ...] = (1.0, 0.0, 0.0)
     hemisphere_tracking: bool = False
     # lengths are kept in inches and shown in the current units
     alignment: tuple[float, ...] = (0.0, 0.0, 0.0, 78.74, 0.0, 0.0, 0.0, 78.74, 0.0)  # origin, +X point, +Y point
-    boresight_ref: tuple[float, float, float] = (0.0, 0.0, 0.0)  # G: az, el, roll degrees
+    boresight_ref: tuple[float, ...] = (0.0, 0.0, 0.0)  # G: az, el, roll degrees
     boresight: tuple[float, ...] | None = None  # B: the attitude matrix (row-major) at the time of B
     increment: float = 0.0
-    tip_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    tip_offset: tuple[float, ...] = (0.0, 0.0, 0.0)
     angular_envelope: tuple[float, ...] = (180.0, 90.0, 180.0, -180.0, -90.0, -180.0)
     position_envelope: tuple[float, ...] = (78.74, 78.74, 78.74, -78.74, -78.74, -78.74)
-    mounting: tuple[float, float, float] = (0.0, 0.0, 0.0)  # r: az, el, roll degrees
+    mounting: tuple[float, ...] = (0.0, 0.0, 0.0)  # r: az, el, roll degrees
 
     def modified(self) -> bool:
         """Whether any frame modifier (r, A, N, B) changes the reported pose."""

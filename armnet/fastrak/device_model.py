@@ -29,7 +29,14 @@ from armnet.rotations import euler_deg_from_matrix, matrix_from_euler_deg, quate
 
 from .codec import SUPPORTED_ITEMS, Layout, encode_readback
 from .device_config import (
-    FILTER_MACROS, VERSION, CommandError, DeviceConfig, StationConfig, alignment_matrix, merge, parse_numbers,
+    FILTER_MACROS,
+    VERSION,
+    CommandError,
+    DeviceConfig,
+    StationConfig,
+    alignment_matrix,
+    merge,
+    parse_numbers,
 )
 from .faults import Fault
 from .sensor_poses import track_to_record_values
@@ -279,6 +286,7 @@ class FastrakDevice:
             return None  # [U] applied in polled and continuous mode alike
         self._last_output[station] = pos
         scale = 2.54 if self.cfg.centimetres else 1.0
+        values: dict[int, Sequence[float]]
         if sc.modified():
             euler = euler_deg_from_matrix(rot)
             values = {4: tuple(euler.tolist()), 11: tuple(quaternion_from_matrix(rot).tolist())}

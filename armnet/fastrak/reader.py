@@ -225,6 +225,7 @@ class FastrakReader:
 
     def _stream(self, client: FastrakClient) -> bool:
         """Read until stopped or the watchdog fires; True if at least one complete frame came."""
+        assert self._setup is not None  # set by _connect
         stations = tuple(self._setup.stations)
         frames = FrameAssembler(stations)
         got_frame = False

@@ -12,8 +12,12 @@ from typing import Sequence
 import numpy as np
 
 from armnet.poses import Poses, SensorTrack
-from armnet.rotations import euler_deg_from_matrix, matrix_from_euler_deg, matrix_from_quaternion, \
-    quaternion_from_matrix
+from armnet.rotations import (
+    euler_deg_from_matrix,
+    matrix_from_euler_deg,
+    matrix_from_quaternion,
+    quaternion_from_matrix,
+)
 
 from .codec import Record
 

@@ -147,6 +147,8 @@ class FastrakSerial(SerialBase):
     """A pyserial port whose far end is an in-process :class:`FastrakDevice` (see the module docstring).
     Line settings are accepted and ignored; the device's ``baud`` limits its throughput."""
 
+    is_open: bool
+
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self.device: FastrakDevice | None = None
         self.clock: DeviceClock | None = None
