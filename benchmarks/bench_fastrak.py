@@ -7,8 +7,8 @@
 - ``parse_binary_records_per_s``: the same for binary ``2,11,1`` records.
 - ``emulator_rate_ratio``: per-station record rate a :class:`FastrakReader` receives over a pty in continuous
   mode divided by the nominal 120/N Hz, worst of N = 1..4 (each also printed). Target 0.97-1.03.
-- ``reader_latency_ms_p50`` / ``_p99``: from the emulator writing a record to the pty to the reader having it
-  parsed (the wire time of a real line, about 3 ms for these 33 bytes at 115200 baud, comes on top).
+- ``reader_latency_ms_p50`` / ``_p99``: from the emulator's measurement cycle that made a record (its device time
+  in ``sent_log``) to the reader having it parsed (the wire time of a real line, about 3 ms for these 33 bytes at 115200 baud, comes on top).
 """
 
 from __future__ import annotations
