@@ -111,3 +111,22 @@ def test_a_fastrak_url_without_a_pty_is_a_fastrak():
         port.write(b"S")
         status = read_exactly(port, 55)
     assert status.startswith(b"21S") and status.endswith(b"\r\n") and b"1.1.7" in status
+
+
+def test_the_fastrak_package_is_a_leaf():
+    """armnet.fastrak imports nothing from the takes, the motions, mocap, the virtual sensors or the commands
+    (the fastrak:// URL's motion loader is named by a string, imported only when a URL asks for a motion)."""
+    import ast
+    from pathlib import Path
+
+    import armnet.fastrak
+
+    root = Path(armnet.fastrak.__file__).parent
+    banned = ("armnet.takes", "armnet.motion", "armnet.mocap", "armnet.virtual_sensors", "armnet.commands")
+    found = []
+    for path in root.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
+            found += [f"{path.name}: {n}" for n in names if n.startswith(banned)]
+    assert not found

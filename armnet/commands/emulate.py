@@ -52,14 +52,14 @@ def _stop_on_sigterm(signum, frame) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    track = load_motion(args.motion, seed=args.seed)
-    missing = [s for s in range(1, args.stations + 1) if s not in track.stations]
-    if missing:
-        raise ValueError(f"the motion has no station(s) {missing}")
     link = args.link or default_link()
     if args.link is None and os.path.exists(link):
         raise ValueError(f"{link} points at a live pty (another `armnet emulate`?); stop it, remove the link, "
                          "or pass --link")
+    track = load_motion(args.motion, seed=args.seed)
+    missing = [s for s in range(1, args.stations + 1) if s not in track.stations]
+    if missing:
+        raise ValueError(f"the motion has no station(s) {missing}")
     emu = Emulator(track, connected=range(1, args.stations + 1), baud=args.baud, busy_s=args.busy_s,
                    faults=parse_faults(args.faults), link=link, seed=args.seed, power_on_busy=args.power_on,
                    binary=args.format == "binary", centimetres=args.units == "cm", transport="pty")
