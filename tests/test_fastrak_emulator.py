@@ -419,3 +419,37 @@ def test_pylhemus_path_ascii_with_suspend_and_factory_reset(running):
         port.write(b"Q1,x\r")
         line = read_line(port)
         assert b"EC -2" in line
+
+
+# --- the device model alone (no transport): time passed in, bytes out -------------------------------------------
+
+def _model_stream(baud: int, seconds: float, stations=(1, 2, 3, 4)) -> list:
+    from armnet.fastrak.device_model import FastrakDevice
+
+    dev = FastrakDevice(small_track(stations), baud=baud)
+    dev.power_on(0.0)
+    dev.receive(b"f", 0.0)
+    for s in stations:
+        dev.receive(f"O{s},2,11,1\r".encode(), 0.0)
+    dev.receive(b"C", 0.0)
+    data = b""
+    for t in np.arange(0.01, seconds, 0.01):  # a host reading every 10 ms
+        dev.advance(float(t))
+        data += dev.take_output()
+    assert dev.stats.lost_unread == 0
+    return StreamParser(binary=True, layouts={s: (2, 11, 1) for s in stations}).feed(data)
+
+
+@pytest.mark.parametrize("baud", [115200, 57600, 38400, 19200, 9600, 4800])
+def test_fair_station_order_at_any_baud(baud):
+    """Every station keeps coming, in station order, at the same rate within one record: at full rate 30 Hz
+    each, at a line too slow for 120 records/s a reduced rate (the rule and its [U] in device_model._cycle)."""
+    recs = _model_stream(baud, 10.0)
+    order = [r.station for r in recs]
+    assert order == [1, 2, 3, 4] * (len(order) // 4) + [1, 2, 3, 4][:len(order) % 4]
+    counts = [order.count(s) for s in (1, 2, 3, 4)]
+    assert max(counts) - min(counts) <= 1 and min(counts) > 0
+    if 33 * 10 / baud <= 1 / 120:  # a 33-byte record fits a cycle: 30 Hz each over 10 s
+        assert min(counts) >= 299
+    else:  # it does not (38400 baud and below): every station at the same reduced rate
+        assert max(counts) < 299

@@ -48,3 +48,24 @@ def test_rot_tasks_press_the_stylus_while_grasping(task):
 
 def test_rand_never_presses_the_stylus():
     assert not load_motion("rand").buttons[1].any()
+
+
+def test_the_emulated_rot_subject_reports_the_stylus_while_grasping():
+    """``armnet emulate --motion rot``: the device model reports item 16 = 1 during each grasp (device time)."""
+    from armnet.fastrak.codec import StreamParser
+    from armnet.fastrak.device_model import CYCLE_S, FastrakDevice
+
+    track = load_motion("rot")
+    dev = FastrakDevice(track)
+    dev.power_on(0.0)
+    for cmd in (b"e1,0\r", b"O1,2,16,1\r", b"l2,0\r", b"l3,0\r", b"l4,0\r", b"C"):
+        dev.receive(cmd, 0.0)
+    data = b""
+    for t in np.arange(0.01, 20.0, 0.01):  # a host reading every 10 ms
+        dev.advance(float(t))
+        data += dev.take_output()
+    recs = StreamParser(layouts={1: (2, 16, 1)}).feed(data)
+    pressed = np.array([r.values[16][0] for r in recs])
+    assert len(recs) > 2000 and set(np.unique(pressed)) == {0.0, 1.0}
+    expected = track.buttons[1][[track.index_at((k + 1) * CYCLE_S) for k in range(len(recs))]]
+    assert np.mean(pressed == expected) > 0.99  # the same rule, sample for sample (the first cycle aside)
