@@ -95,7 +95,10 @@ def test_record_five_seconds_of_four_stations(tmp_path, transport):
     per_station = collections.Counter(r.station for r in recs)
     assert sorted(per_station) == [1, 2, 3, 4] and take.stations == {1: "torso", 2: "head", 3: "right_hand",
                                                                       4: "left_hand"}
-    assert all(149 <= n <= 151 for n in per_station.values()), per_station  # 30 Hz x 5 s, within one record
+    # 30 Hz x 5 s, within one record; the pty's device runs on the wall clock, where a stall at the window's
+    # edge can move a record or two across it
+    slack = 1 if transport == "url" else 3
+    assert all(abs(n - 150) <= slack for n in per_station.values()), per_station
     assert max(per_station.values()) - min(per_station.values()) <= 1
     span = recs[-1].arrival_s - recs[0].arrival_s
     assert 4.9 < span < 5.0

@@ -44,8 +44,11 @@ class DeviceClock:
 
     It moves only when the host waits for the device (a sleep, or a read that finds nothing to read), so a host
     that is descheduled on a busy machine loses no device time and no records: the device simply waits for it.
-    ``realtime``: never run ahead of the wall clock (a live host sees a device at its true speed; when the host
-    lagged, the device catches up as fast as the host reads); otherwise time jumps at once (tests, batch)."""
+    ``realtime``: never run ahead of the wall clock (a live host sees a device at its true speed); a lag behind the
+    wall clock (the host was descheduled, or nobody had the port open) is made up for at most ``MAX_LAG_S``, so
+    the device never fast-forwards. Otherwise time jumps at once (tests, batch)."""
+
+    MAX_LAG_S = 0.25
 
     def __init__(self, realtime: bool = True) -> None:
         self.realtime = realtime
@@ -62,6 +65,9 @@ class DeviceClock:
     def advance_to(self, t: float, stop: threading.Event | None = None) -> bool:
         """Move device time forward to ``t`` (never back); True if ``stop`` was set while waiting."""
         if self.realtime:
+            lag = time.monotonic() - self._wall0 - self._now
+            if lag > self.MAX_LAG_S:
+                self._wall0 += lag - self.MAX_LAG_S
             ahead = t - (time.monotonic() - self._wall0)
             if ahead > 0:
                 if stop is not None:
