@@ -43,9 +43,27 @@ from .sensor_poses import track_to_record_values
 
 CYCLE_HZ = 120.0
 CYCLE_S = 1.0 / CYCLE_HZ
-SINGLE_CHAR_COMMANDS = frozenset(b"CcDdFfPSUuW")
+#: the command set (manual pp.41-90): letter -> how it is framed. "single": acts on the byte; "station": buffered
+#: to CR, first field a station; "global": buffered to CR, no station. Control bytes are CONTROL_COMMANDS.
+COMMANDS: dict[str, str] = {
+    **dict.fromkeys("CcDdFfPSUuW", "single"),
+    **dict.fromkeys("ABbeGHIlNOQRrV", "station"),
+    **dict.fromkeys("ovTXxy", "global"),
+}
 CONTROL_COMMANDS = {0x0B: "save", 0x11: "resume", 0x13: "suspend", 0x19: "reinit"}
-BUFFERED_COMMANDS = frozenset(b"ABbeGHIlNOoQRrTVvXxy")
+SINGLE_CHAR_COMMANDS = frozenset(ord(c) for c, kind in COMMANDS.items() if kind == "single")
+BUFFERED_COMMANDS = frozenset(ord(c) for c, kind in COMMANDS.items() if kind != "single")
+#: station settings read back and set alike: letter -> (StationConfig field, number of values, readback format per
+#: value, lengths in the current units (True) or angles/plain numbers)
+STATION_SETTINGS: dict[str, tuple[str, int, str, bool]] = {
+    "A": ("alignment", 9, "%7.2f", True),
+    "G": ("boresight_ref", 3, "%7.2f", False),
+    "I": ("increment", 1, "%7.2f", True),
+    "N": ("tip_offset", 3, "%7.3f", True),
+    "Q": ("angular_envelope", 6, "%8.3f ", False),
+    "V": ("position_envelope", 6, "%8.3f", True),
+    "r": ("mounting", 3, "%8.3f", False),
+}
 MAX_COMMAND_LEN = 254
 OUT_BUFFER_CAP = 8192  # bytes waiting for the host; beyond this new records are lost, as on a real line
 MAX_CATCH_UP_S = 1.0   # a transport that fell further behind than this skips those cycles (the device missed them)
@@ -434,7 +452,7 @@ class FastrakDevice:
         letter, rest = line[0], line[1:]
         fields = rest.split(",") if rest else []
         try:
-            if letter in "vxXyTo":
+            if COMMANDS[letter] == "global":
                 self._global_command(letter, rest, fields)
             else:
                 self._station_command(letter, fields)
@@ -467,12 +485,9 @@ class FastrakDevice:
         sc = self.cfg.stations[st]
         args = fields[1:]
         query = not any(a.strip() for a in args)  # "N1," (Vrui) asks as "N1" does
-        f2, f3 = "%7.2f", "%7.3f"
-
-        def readback(fmt: str, values) -> None:
-            self._send(encode_readback(letter, st, "".join(fmt % x for x in values)))
-
-        if letter == "O":
+        if letter in STATION_SETTINGS:
+            self._station_setting(letter, st, sc, args, query)
+        elif letter == "O":
             if query:
                 self._send(encode_readback("O", st, "".join(f"{i:2d}" for i in sc.items)))
                 return
@@ -498,51 +513,13 @@ class FastrakDevice:
             sc.active = state == "1"
         elif letter == "H":
             if query:
-                readback(f3, sc.hemisphere)
+                self._send(encode_readback("H", st, "".join("%7.3f" % x for x in sc.hemisphere)))
                 return
             h = merge(sc.hemisphere, parse_numbers(args, 3))
             if h == (0.0, 0.0, 0.0):
                 sc.hemisphere_tracking = True
             else:
                 sc.hemisphere, sc.hemisphere_tracking = h, False
-        elif letter == "A":
-            if query:
-                readback(f2, self._shown(sc.alignment))
-            else:
-                aligned = merge(sc.alignment, self._lengths(parse_numbers(args, 9)))
-                alignment_matrix(aligned)  # refuses a degenerate frame
-                sc.alignment = aligned
-        elif letter == "G":
-            if query:
-                readback(f2, sc.boresight_ref)
-            else:
-                sc.boresight_ref = merge(sc.boresight_ref, parse_numbers(args, 3))
-        elif letter == "I":
-            if query:
-                readback(f2, self._shown((sc.increment,)))
-            else:
-                sc.increment = merge((sc.increment,), self._lengths(parse_numbers(args, 1)))[0]
-                self._last_output.pop(st, None)
-        elif letter == "N":
-            if query:
-                readback(f3, self._shown(sc.tip_offset))
-            else:
-                sc.tip_offset = merge(sc.tip_offset, self._lengths(parse_numbers(args, 3)))
-        elif letter == "Q":
-            if query:
-                readback("%8.3f ", sc.angular_envelope)
-            else:
-                sc.angular_envelope = merge(sc.angular_envelope, parse_numbers(args, 6))
-        elif letter == "V":
-            if query:
-                readback("%8.3f", self._shown(sc.position_envelope))
-            else:
-                sc.position_envelope = merge(sc.position_envelope, self._lengths(parse_numbers(args, 6)))
-        elif letter == "r":
-            if query:
-                readback("%8.3f", sc.mounting)
-            else:
-                sc.mounting = merge(sc.mounting, parse_numbers(args, 3))
         elif letter == "B":
             if st in self._present:  # the current attitude (after r, A) becomes the G angles from now on
                 sc.boresight = None
@@ -557,6 +534,23 @@ class FastrakDevice:
             if mode not in (0.0, 1.0):
                 raise CommandError(-3, 1)
             self.cfg.button_mode = int(mode)
+
+    def _station_setting(self, letter: str, st: int, sc: StationConfig, args: list[str], query: bool) -> None:
+        """A command of :data:`STATION_SETTINGS`: read back, or set (the given fields; empty ones kept)."""
+        field, n, fmt, lengths = STATION_SETTINGS[letter]
+        current = getattr(sc, field)
+        values = (current,) if n == 1 else tuple(current)
+        if query:
+            shown = self._shown(values) if lengths else values
+            self._send(encode_readback(letter, st, "".join(fmt % x for x in shown)))
+            return
+        given = parse_numbers(args, n)
+        merged = merge(values, self._lengths(given) if lengths else given)
+        if letter == "A":
+            alignment_matrix(merged)  # refuses a degenerate frame
+        setattr(sc, field, merged[0] if n == 1 else merged)
+        if letter == "I":
+            self._last_output.pop(st, None)  # the next record is reported whatever the increment
 
     def _global_command(self, letter: str, rest: str, fields: list[str]) -> None:
         cfg = self.cfg
