@@ -158,7 +158,7 @@ def _open_url_ports() -> set[str]:
     from armnet.fastrak.transports import url
 
     with url._lock:
-        return {u for u, p in url._devices.items() if p.open_port is not None}
+        return {f"{p.port} ({id(p):x})" for p in url.OPEN_PORTS}
 
 
 @contextlib.contextmanager

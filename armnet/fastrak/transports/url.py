@@ -39,6 +39,7 @@ import importlib
 import itertools
 import threading
 import urllib.parse
+import weakref
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -56,6 +57,8 @@ _motion_loader: Callable[..., Any] | None = None
 _lock = threading.Lock()
 _devices: dict[str, _Plugged] = {}
 _names = itertools.count(1)
+#: every FastrakSerial open now (what a leak check looks at)
+OPEN_PORTS: weakref.WeakSet[FastrakSerial] = weakref.WeakSet()
 
 
 @dataclass
@@ -168,6 +171,7 @@ class FastrakSerial(SerialBase):
             if not device.plugged(clock.monotonic()):
                 raise SerialException(f"could not open port {self._port}: the cable is pulled")
             plugged.open_port = self
+            OPEN_PORTS.add(self)
         self.device, self.clock = device, clock
         self.is_open = True
 
@@ -175,6 +179,7 @@ class FastrakSerial(SerialBase):
         if self.is_open:
             self.is_open = False
             with _lock:
+                OPEN_PORTS.discard(self)
                 plugged = _devices.get(self._port or "")
                 if plugged is not None and plugged.open_port is self:
                     plugged.open_port = None
