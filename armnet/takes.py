@@ -38,7 +38,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 SCHEMA = "armnet-take"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the stage anchor is a header field (version 1 kept it in extra["stage_anchor"])
 HEADER_FILE = "header.json"
 RECORDS_FILE = "records.bin"
 END_FILE = "end.json"
@@ -205,6 +205,14 @@ def _calibration_dict(calibration) -> dict | None:
     return calibration.to_dict()
 
 
+def _anchor_dict(anchor) -> dict | None:
+    """A stage anchor (``armnet.poses.Poses`` of one frame, or {"pos", "rot"}) as header JSON."""
+    if anchor is None or isinstance(anchor, Mapping):
+        return None if anchor is None else {"pos": list(anchor["pos"]), "rot": [list(r) for r in anchor["rot"]]}
+    return {"pos": np.asarray(anchor.pos, float).reshape(3).tolist(),
+            "rot": np.asarray(anchor.rot, float).reshape(3, 3).tolist()}
+
+
 def records_to_rows(records: Iterable, first_seq: int = 0) -> np.ndarray:
     """Codec ``Record`` objects (``station``, ``status``, ``values`` {item: floats}, ``arrival_s``, optional
     ``device_s``) as checksummed rows of ``RECORD_DTYPE``."""
@@ -303,7 +311,8 @@ class TakeWriter:
 
     def __init__(self, path, *, labels: TakeLabels | Mapping, stations: Mapping[int, str], units: str = "cm",
                  output_list: Mapping[int, list[int]] | list[int] = (2, 4, 1), calibration=None, source: str = "",
-                 extra: Mapping | None = None, flush_interval_s: float = 0.5):
+                 extra: Mapping | None = None, flush_interval_s: float = 0.5, stage_anchor=None,
+                 cycle_s: float | None = None):
         units = take_units(units)
         if not 0 < flush_interval_s <= 1.0:
             raise TakeError(f"flush_interval_s must be in (0, 1] s, got {flush_interval_s}")
@@ -324,9 +333,11 @@ class TakeWriter:
             "labels": labels.to_dict(),
             "created_utc": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
             "source": source,
-            "device": {"units": units, "angles": "deg", "output_list": _normalise_output_lists(output_list, stations)},
+            "device": {"units": units, "angles": "deg", "output_list": _normalise_output_lists(output_list, stations),
+                       **({} if cycle_s is None else {"cycle_s": float(cycle_s)})},
             "stations": {str(k): v for k, v in sorted(stations.items())},
             "calibration": _calibration_dict(calibration),
+            "stage_anchor": _anchor_dict(stage_anchor),
             "records": {"file": RECORDS_FILE, "offset": RECORDS_FILE_HEADER.size,
                         "row_bytes": RECORD_DTYPE.itemsize, "dtype": _dtype_descr()},
             "extra": dict(extra or {}),
@@ -574,6 +585,59 @@ class Take:
         except ValueError as exc:
             raise TakeError(f"{self.path / HEADER_FILE}: {exc}") from None
 
+    def stage_anchor(self):
+        """The stage frame the take was recorded in (``armnet.poses.Poses``, one frame) or None: the header field
+        (schema 2), or ``extra["stage_anchor"]`` of a version-1 take."""
+        from armnet.poses import Poses
+
+        a = self.header.get("stage_anchor")
+        if a is None and self.header.get("version", 1) < 2:
+            a = (self.header.get("extra") or {}).get("stage_anchor")
+        if not a:
+            return None
+        try:
+            return Poses(np.asarray(a["pos"], float).reshape(1, 3), np.asarray(a["rot"], float).reshape(1, 3, 3))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise TakeError(f"{self.path / HEADER_FILE}: bad stage_anchor ({exc})") from None
+
+    def active_stations(self) -> list[int]:
+        """The device's active stations: those with an output list in the header, else those in the rows."""
+        lists = sorted(int(k) for k in self.header["device"]["output_list"])
+        present = set(np.unique(self.rows["station"]).tolist())
+        return lists if present <= set(lists) else sorted(present)
+
+    def device_times(self):
+        """Each row's sample index and device time, derived from the arrival times (``armnet.device_clock``);
+        computed once per opened take."""
+        cached = getattr(self, "_device_times", None)
+        if cached is None:
+            from armnet.device_clock import CYCLE_S, device_times
+
+            try:
+                cycle = float(self.header["device"].get("cycle_s", CYCLE_S))  # a synthetic take declares its own
+                cached = device_times(self.rows["station"], self.rows["arrival_s"], self.active_stations(),
+                                      cycle_s=cycle)
+            except ValueError as exc:
+                raise TakeError(f"{self.path / RECORDS_FILE}: {exc}") from None
+            self._device_times = cached
+        return cached
+
+    def frames(self, stations: Iterable[int] | None = None):
+        """The take's complete frames of ``stations`` (default: the calibration's, else all) on the device clock:
+        ``armnet.spine.Frames`` (sensor poses in metres, device times, the rows they came from)."""
+        from armnet.spine import frames_from_rows
+
+        if stations is None:
+            cal = self.header.get("calibration") or {}
+            stations = [int(k) for k in cal.get("stations", {})] or self.active_stations()
+        stations = [s for s in sorted(set(int(s) for s in stations)) if np.any(self.rows["station"] == s)]
+        if not stations:
+            raise TakeError(f"{self.path}: no records of the wanted stations")
+        try:
+            return frames_from_rows(self.rows, self.units, stations, clock=self.device_times())
+        except ValueError as exc:
+            raise TakeError(f"{self.path / RECORDS_FILE}: {exc}") from None
+
     def station_poses(self, station: int):
         """One station's samples: arrival times (N,) seconds and sensor Poses in the transmitter frame, metres
         (rotation from the quaternion if every row has one, else Euler angles; via
@@ -788,8 +852,9 @@ def write_take_from_track(path, track, calibration, labels: TakeLabels | Mapping
         raise TakeError(f"write_take_from_track: codes {bad} are not pose items a take stores (2, 4, 11)")
     output = {s: [*codes, *([16] if s in track.buttons else []), 1] for s in track.stations}
     values = track_to_record_values(track, DEVICE_UNITS[units], codes)
+    dt = float(np.median(np.diff(track.t))) if len(track.t) > 1 else 1.0 / 120.0
     with TakeWriter(path, labels=labels, stations=stations, units=units, output_list=output,
-                    calibration=calibration, source=source, extra=extra) as w:
+                    calibration=calibration, source=source, extra=extra, cycle_s=dt / len(track.stations)) as w:
         w._append(lambda seq: _rows_from_values(values, track, codes, seq))
     return Path(path)
 

@@ -1,0 +1,100 @@
+"""The spine (armnet.spine): a take's complete frames column-wise equal the record-by-record rule, on the device
+clock; version-1 takes still open and gain device times and their stage anchor; pose resampling."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from armnet import takes
+from armnet.device_clock import CYCLE_S
+from armnet.fastrak.codec import Record
+from armnet.fastrak.frames import complete_frames
+from armnet.fastrak.sensor_poses import records_to_poses
+from armnet.poses import Poses
+from armnet.spine import complete_frame_rows, resample_pose, slerp
+from armnet.takes import TakeLabels, TakeWriter, open_take
+
+STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
+
+
+def _stream(n_cycles, lost=(), seed=0):
+    """Records of a 4-station device, one per cycle, arriving in reads of 5 records; ``lost`` cycles missing."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for c in range(n_cycles):
+        if c in lost:
+            continue
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        read_end = (c // 5 + 1) * 5 * CYCLE_S + 0.002
+        out.append(Record(c % 4 + 1, " ", {2: tuple(rng.uniform(-20, 20, 3)), 11: tuple(q)}, 50.0 + read_end))
+    return out
+
+
+def _take(tmp_path, records, name="B-rot-1", **kw):
+    p = tmp_path / f"{name}.take"
+    with TakeWriter(p, labels=TakeLabels.from_name(name), stations=STATIONS, units="in", output_list=[2, 11, 1],
+                    **kw) as w:
+        w.append(records)
+    return open_take(p)
+
+
+def test_take_frames_equal_the_record_rule_on_the_device_clock(tmp_path):
+    lost = {9, 22, 23, 40}
+    recs = _stream(400, lost)
+    take = _take(tmp_path, recs)
+    fr = take.frames([1, 2, 3, 4])
+    want = complete_frames(recs, [1, 2, 3, 4])
+    assert len(fr) == len(want) == 100 - 3
+    for s in (1, 2, 3, 4):
+        poses = records_to_poses([f[s] for f in want], "inches")[s]
+        np.testing.assert_allclose(fr.sensors[s].pos, poses.pos, atol=1e-12)
+        np.testing.assert_allclose(fr.sensors[s].rot, poses.rot, atol=1e-12)
+    # each frame's time is its last record's cycle on the device clock, whatever read it arrived in
+    cycles = np.array([c for c in range(400) if c not in lost])
+    want_idx = [cycles[recs.index(f[4])] for f in want]
+    np.testing.assert_array_equal(fr.index, want_idx)
+    np.testing.assert_allclose(fr.device_s, np.asarray(want_idx) * CYCLE_S)
+    assert len(np.unique(fr.device_s)) == len(fr)
+    # a subset of stations, and station filtering as a reader would
+    rows = complete_frame_rows(take.rows["station"], [1, 3])
+    assert rows.shape[1] == 2 and np.all(take.rows["station"][rows[:, 0]] == 1)
+
+
+def test_version_1_take_opens_with_its_anchor_and_device_times(tmp_path):
+    recs = _stream(40)
+    anchor = {"pos": [0.1, 0.2, 0.3], "rot": np.eye(3).tolist()}
+    take = _take(tmp_path, recs, extra={"stage_anchor": anchor})
+    hp = take.path / takes.HEADER_FILE
+    h = json.loads(hp.read_text())
+    h["version"] = 1
+    del h["stage_anchor"]
+    hp.write_text(json.dumps(h))
+    old = open_take(take.path)
+    np.testing.assert_allclose(old.stage_anchor().pos[0], [0.1, 0.2, 0.3])
+    np.testing.assert_array_equal(old.device_times().index, np.arange(40))
+    # version 2: a header field
+    new = _take(tmp_path, recs, name="B-rot-2", stage_anchor=Poses(np.zeros((1, 3)), np.eye(3)[None]))
+    assert new.header["version"] == 2 and new.header["stage_anchor"]["pos"] == [0.0, 0.0, 0.0]
+    assert _take(tmp_path, recs, name="B-rot-3").stage_anchor() is None
+
+
+def test_slerp_and_resampling():
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(5, 2, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    np.testing.assert_array_equal(slerp(q[0], q[1], np.zeros(2)), q[0])
+    mid = slerp(q[0], -q[0], np.full(2, 0.5))  # the same rotation: stays put
+    np.testing.assert_allclose(np.abs(np.sum(mid * q[0], axis=-1)), 1.0, atol=1e-12)
+    half = slerp(q[0], q[1], np.full(2, 0.5))
+    a = np.abs(np.sum(half * q[0], axis=-1))
+    b = np.abs(np.sum(half * q[1], axis=-1))
+    np.testing.assert_allclose(a, b, atol=1e-12)
+    t = np.array([0.0, 1.0, 2.0, 4.0, 5.0])
+    root = rng.normal(size=(5, 3))
+    qq, rr = resample_pose(t, q, root, np.array([-1.0, 0.0, 2.0, 3.0, 5.0, 9.0]))
+    np.testing.assert_array_equal(qq[[1, 2, 4]], q[[0, 2, 4]])
+    np.testing.assert_allclose(rr[3], 0.5 * (root[2] + root[3]))
+    np.testing.assert_array_equal(rr[0], root[0])
+    np.testing.assert_array_equal(rr[5], root[4])
