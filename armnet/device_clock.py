@@ -20,8 +20,11 @@ same stream read in chunks of 1 byte or 4 KB gets the same device times. A whole
 is placed at the earliest record of that chunk whose lateness covers it (the arrival times cannot tell more).
 
 :class:`LiveClock` is the causal form for a live stream (one batch of drained records at a time, no look-ahead):
-the same station-order steps, and rounds added when the batch's most promptly read record (its last) is late by at
-least half a round against the running lower envelope.
+the same station-order steps; without look-ahead a late batch cannot be told from lost rounds (a busy host or
+device thread delays records by tens of milliseconds), so live counts lost cycles only across a silence of
+``restart_gap_s`` or more (then from the batch's most promptly read record, its last). Whole rounds lost in a
+shorter gap are rare on a real device (a damaged record loses one record, which the station order counts); the
+take's clock, with its look-ahead, counts them.
 """
 
 from __future__ import annotations
@@ -204,12 +207,8 @@ class LiveClock:
         first = self._k < 0
         if not first:
             late = a[-1] - out[-1] * cyc - self._env   # the batch's last record is its most promptly read
-            if late >= self.restart_gap_s:
-                extra = max(0, int(np.floor(late / cyc + 0.5)))
-            else:
-                extra = n * max(0, int(np.floor(late / (n * cyc) + 0.5)))
-            if extra:
-                out += extra
+            if late >= self.restart_gap_s:  # a silence: count it (shorter lateness is the host's, see above)
+                out += max(0, int(np.floor(late / cyc + 0.5)))
         r = float(np.min(a - out * cyc))
         if first or r < self._env:
             self._env = r

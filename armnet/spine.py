@@ -156,3 +156,14 @@ def resample_pose(t_samples: np.ndarray, quats: np.ndarray, root: np.ndarray, t:
     q = slerp(quats[i], quats[j], np.broadcast_to(w[:, None], quats[i].shape[:-1]))
     r = root[i] * (1.0 - w[:, None]) + root[j] * w[:, None]
     return q, r
+
+
+def scene_key_times(device_s: np.ndarray, fps: float, frame_start: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """One key per scene frame over a take's span: scene frame numbers (M,) from ``frame_start`` and their device
+    times (M,) seconds, the first frame at the first device sample (fps: scene frames per second)."""
+    t = np.asarray(device_s, float)
+    if not len(t) or fps <= 0:
+        raise ValueError("scene key times need at least one sample and a positive frame rate")
+    m = int(np.floor((t[-1] - t[0]) * fps + 1e-6)) + 1
+    j = np.arange(m)
+    return frame_start + j.astype(float), t[0] + j / fps

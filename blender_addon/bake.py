@@ -1,6 +1,7 @@
-"""Take -> action: every complete frame of a take solved as in the live session (one vectorised call), written
-as quaternion keys grouped by bone, in bulk (``keyframe_points.add`` + ``foreach_set``), at the take's own
-timing mapped onto the scene's frame rate."""
+"""Take -> action: the take's complete frames on the device clock solved as in the live session
+(:mod:`armnet.spine`), resampled onto the scene's frames (one key per scene frame over the take's span; optionally
+raw keys at the device sample times instead), written as quaternion keys grouped by bone, in bulk
+(``keyframe_points.add`` + ``foreach_set``). Blender's side only: settings in, keys out."""
 
 from __future__ import annotations
 
@@ -10,64 +11,43 @@ import bpy
 import numpy as np
 
 from armnet.body import Calibration
-from armnet.poses import Poses
-from armnet.rig_pose import continuous_quaternions, solve_body
+from armnet.rig_pose import continuous_quaternions
+from armnet.spine import resample_pose, scene_key_times, solve_frames
 
 from . import compat
 from .session import SessionError
 
-DEVICE_UNITS = {"in": "inches", "cm": "cm"}
-
-
-def frames_from_records(records, stations) -> tuple[np.ndarray, list[dict]]:
-    """Group records into complete frames exactly as the live reader does (:mod:`armnet.fastrak.frames`); a
-    frame's time is its last record's arrival."""
-    from armnet.fastrak.frames import complete_frames
-
-    frames = complete_frames(records, stations)
-    return np.asarray([f[max(f)].arrival_s for f in frames], float), frames
-
-
-def anchor_from_header(header: dict) -> Poses | None:
-    a = (header.get("extra") or {}).get("stage_anchor")
-    if not a:
-        return None
-    return Poses(np.asarray(a["pos"], float).reshape(1, 3), np.asarray(a["rot"], float).reshape(1, 3, 3))
-
 
 def solve_take(path, solver, predictor, calibration: Calibration | None = None) -> dict:
-    """All frames of a take through the live path (:func:`armnet.rig_pose.solve_body`, one call for N frames):
-    times (N,), rig pose (N frames)."""
-    from armnet.fastrak.sensor_poses import records_to_poses
+    """All complete frames of a take through the live path, on the device clock: device times (N,), rig pose
+    (N frames), the take, and which calibration was used (``calibration``: the scene's, for takes without one;
+    the take's own wins)."""
     from armnet.takes import TakeError, open_take
 
     try:
         take = open_take(path, on_corrupt="skip")
     except (TakeError, OSError) as exc:
         raise SessionError(f"take {Path(path).name}: {exc}") from None
-    if calibration is None:
-        if not take.header.get("calibration"):
-            raise SessionError(f"take {take.name} has no calibration")
+    source = "take"
+    if take.header.get("calibration"):
         calibration = Calibration.from_dict(take.header["calibration"])
-    units = DEVICE_UNITS.get(take.units, take.units)
-    stations = [s for s in take.stations if s in calibration.stations]
-    records = [r for r in take.to_records() if r.station in stations]
-    t, frames = frames_from_records(records, stations)
-    if not frames:
+    elif calibration is None:
+        raise SessionError(f"take {take.name} has no calibration and none was given")
+    else:
+        source = "scene"
+    try:
+        frames = take.frames([s for s in calibration.stations])
+    except TakeError as exc:
+        raise SessionError(f"take {take.name}: {exc}") from None
+    if not len(frames):
         raise SessionError(f"take {take.name} has no complete frame")
-    flat = [r for f in frames for r in (f[s] for s in sorted(stations))]
     predictor.reset()
     try:
-        body = solve_body(solver, records_to_poses(flat, units), calibration, predictor,
-                          anchor=anchor_from_header(take.header), t=t)
+        body = solve_frames(solver, frames, calibration, predictor, anchor=take.stage_anchor())
     except ValueError as exc:
         raise SessionError(f"take {take.name}: {exc}") from None
-    return {"t": t, "rig": body.rig, "take": take, "parts": body.parts, "arms": body.arms, "solve": body}
-
-
-def scene_frames(scene, t: np.ndarray) -> np.ndarray:
-    fps = scene.render.fps / scene.render.fps_base
-    return scene.frame_start + (t - t[0]) * fps
+    return {"t": frames.device_s, "rig": body.rig, "take": take, "frames": frames, "solve": body,
+            "calibration": calibration, "calibration_source": source}
 
 
 def _interp_linear() -> int:
@@ -109,13 +89,36 @@ def write_action(context, arm_obj, bones: list[str], quats: np.ndarray, root: st
     return action
 
 
-def bake(context, take_path: str, solver, predictor, arm_obj, action_name: str = "") -> dict:
-    out = solve_take(take_path, solver, predictor)
-    rp = out["rig"]
-    frames = scene_frames(context.scene, out["t"])
-    name = action_name or out["take"].name
-    action = write_action(context, arm_obj, rp.bones, rp.quats, solver.mapping["root"], rp.root_location, frames,
-                          name)
+def scene_fps(scene) -> float:
+    return scene.render.fps / scene.render.fps_base
+
+
+def bake(context, take_path: str, solver, predictor, arm_obj, action_name: str = "", *,
+         sample_keys: bool = False, calibration: Calibration | None = None) -> dict:
+    """Bake a take onto ``arm_obj``: one key per scene frame from ``scene.frame_start`` over the take's span
+    (the pose at that frame's device time, from the device samples), or with ``sample_keys`` one key per device
+    frame at its (fractional) scene frame. ``calibration``: used when the take has none. The result's
+    ``report`` says what was keyed."""
+    out = solve_take(take_path, solver, predictor, calibration)
+    rp, t = out["rig"], out["t"]
     scene = context.scene
+    fps = scene_fps(scene)
+    if sample_keys:
+        frames = scene.frame_start + (t - t[0]) * fps
+        quats, root = rp.quats, rp.root_location
+        what = f"{len(frames)} keys at the device's samples"
+    else:
+        frames, times = scene_key_times(t, fps, scene.frame_start)
+        quats, root = resample_pose(t, rp.quats, rp.root_location, times)
+        what = f"{len(frames)} keys on scene frames {int(frames[0])}-{int(frames[-1])}"
+    name = action_name or out["take"].name
+    action = write_action(context, arm_obj, rp.bones, quats, solver.mapping["root"], root, frames, name)
     scene.frame_end = max(scene.frame_end, int(np.ceil(frames[-1])))
-    return {"action": action, "frames": frames, "rig": rp, "t": out["t"], "take": out["take"]}
+    span = float(t[-1] - t[0])
+    gaps = int(np.sum(np.diff(out["frames"].index) > np.median(np.diff(out["frames"].index)))) if len(t) > 2 else 0
+    report = (f"Baked {what} into {action.name} from {len(t)} device frames ({span:.2f} s on the device clock"
+              f"{f', {gaps} gap(s) bridged' if gaps else ''})")
+    if out["calibration_source"] == "scene":
+        report += "; the take has no calibration: used the scene's"
+    return {"action": action, "frames": frames, "rig": rp, "t": t, "take": out["take"], "report": report,
+            "solve": out["solve"], "take_frames": out["frames"], "calibration_source": out["calibration_source"]}

@@ -284,16 +284,17 @@ class ARMNET_OT_bake(bpy.types.Operator):
                 header = read_header(path)
             except (TakeError, OSError) as exc:
                 raise SessionError(f"take {path}: {exc}") from None
-            if not header.get("calibration"):
-                raise SessionError(f"take {path} has no calibration")
-            meas = Calibration.from_dict(header["calibration"]).measurements
-            arm, solver = session.build_solver(s, meas)
+            # a take without a calibration (``armnet record``) bakes with the scene's, and the report says so
+            cal = (Calibration.from_dict(header["calibration"]) if header.get("calibration")
+                   else session.calibration_from_settings(s))
+            arm, solver = session.build_solver(s, cal.measurements)
             predictor, _ = session.load_model(s.model_path)
-            return bake.bake(context, path, solver, predictor, arm, s.bake_action)
+            return bake.bake(context, path, solver, predictor, arm, s.bake_action,
+                             sample_keys=bool(getattr(s, "bake_sample_keys", False)), calibration=cal)
         ok, out = _guard(self, run)
         if not ok:
             return {'CANCELLED'}
-        self.report({'INFO'}, f"Baked {len(out['frames'])} frames into {out['action'].name}")
+        self.report({'INFO'}, out["report"])
         return {'FINISHED'}
 
 

@@ -202,6 +202,7 @@ class ARMNET_PT_bake(_Panel, bpy.types.Panel):
         s = context.scene.armnet
         layout.prop(s, "bake_take")
         layout.prop(s, "bake_action")
+        layout.prop(s, "bake_sample_keys")
         layout.operator("armnet.bake", icon='ACTION')
 
 

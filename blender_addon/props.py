@@ -121,6 +121,9 @@ _annotations = {
     "bake_take": StringProperty(name="Take", subtype='DIR_PATH', default="",
                                 description="A .take folder to bake onto the rig"),
     "bake_action": StringProperty(name="Action", default="", description="Action name (empty: the take's name)"),
+    "bake_sample_keys": BoolProperty(name="Keys at device samples", default=False,
+                                     description="Key the device's own samples (fractional frames) instead of one "
+                                                 "key per scene frame"),
 }
 from armnet.virtual_sensors import Placement  # noqa: E402  (the default mounting the emulator also uses)
 

@@ -482,9 +482,8 @@ def start_recording(context) -> Recording:
     try:
         writer = TakeWriter(path, labels=labels, stations=stations, units=TAKE_UNITS.get(dev.units, "in"),
                             output_list=output, calibration=cal, source=f"blender:{dev.port}",
-                            extra={"blender": bpy.app.version_string, "task_scene": s.take_task,
-                                   "stage_anchor": None if anchor is None else
-                                   {"pos": anchor.pos[0].tolist(), "rot": anchor.rot[0].tolist()}})
+                            extra={"blender": bpy.app.version_string, "task_scene": s.take_task},
+                            stage_anchor=anchor)
     except (TakeError, OSError) as exc:
         raise SessionError(f"cannot start take {path.name}: {exc}") from None
     with STATE.rec_lock:
@@ -533,12 +532,15 @@ class SolveThread(threading.Thread):
         super().__init__(name="armnet-solve", daemon=True)
         self.dev, self.live = dev, live
         self.stop_event = threading.Event()
-        self.latest = None          # (seq, frame, result, t)
+        self.latest = None          # (seq, frame, result, device time s, device sample index)
         self.seq = 0
         self.error: BaseException | None = None
         self.solve_ms: list = []
         setup = dev.reader.setup
         self.stations = tuple(sorted(setup.stations)) if setup else tuple(sorted(dev.calibration.stations))
+        from armnet.device_clock import LiveClock
+
+        self.clock = LiveClock(self.stations)  # each record's sample index and device time, causally
 
     def run(self) -> None:
         from armnet.fastrak.frames import FrameAssembler
@@ -554,18 +556,19 @@ class SolveThread(threading.Thread):
                     rec = STATE.recording
                     if rec is not None:
                         rec.rows = rec.writer.append(records)
-                for r in records:
+                index, device_s = self.clock.add([r.station for r in records], [r.arrival_s for r in records])
+                for r, k, t in zip(records, index.tolist(), device_s.tolist()):
                     done = frames.add(r)
                     if done is not None:
-                        self._solve(done)
+                        self._solve(done, t, k)
         except BaseException as exc:  # reported by live_tick on the main thread
             self.error = exc
 
-    def _solve(self, frame) -> None:
+    def _solve(self, frame, t: float, index: int) -> None:
         t0 = time.perf_counter()
-        body = solve_frame(self.dev, self.live, frame)
+        body = solve_frame(self.dev, self.live, frame, t)
         self.seq += 1
-        self.latest = (self.seq, frame, body, float(frame[max(frame)].arrival_s))
+        self.latest = (self.seq, frame, body, t, index)
         self.solve_ms.append((time.perf_counter() - t0) * 1e3)
         if len(self.solve_ms) > 2000:
             del self.solve_ms[:1000]
@@ -621,7 +624,7 @@ def live_tick(context=None) -> bool:
         if latest is None or latest[0] == live.applied_seq:
             return False
         live.applied_seq = latest[0]
-        _write_result(live, latest[1], latest[2], latest[3])
+        _write_result(live, latest[1], latest[2], latest[3], latest[4])
         live.frames_applied += 1
         live.tick_ms.append((time.perf_counter() - t0) * 1e3)
         if len(live.tick_ms) > 2000:
@@ -646,12 +649,15 @@ def frame_poses(frame, units: str) -> dict[int, Poses]:
     return records_to_poses([frame[k] for k in sorted(frame)], units)
 
 
-def solve_frame(dev: Device, live: Live, frame) -> BodySolve:
+def solve_frame(dev: Device, live: Live, frame, t: float | None = None) -> BodySolve:
     """One complete frame through armnet's path (:func:`armnet.rig_pose.solve_body`, N=1); the first frame
-    without a stage anchor sets it. The frame's time is its last record's arrival."""
+    without a stage anchor sets it. ``t``: the frame's device time (the solver thread's device clock; default its
+    last record's arrival)."""
+    if t is None:
+        t = frame[max(frame)].arrival_s
     try:
         body = solve_body(live.solver, frame_poses(frame, dev.units), dev.calibration, live.predictor,
-                          anchor=live.anchor or dev.anchor, t=np.array([frame[max(frame)].arrival_s]))
+                          anchor=live.anchor or dev.anchor, t=np.array([t], float))
     except ValueError as exc:
         raise SessionError(str(exc)) from None
     if live.anchor is None:
@@ -664,11 +670,13 @@ def _apply_frame(context, dev: Device, live: Live, frame) -> None:
     _write_result(live, frame, solve_frame(dev, live, frame), frame[max(frame)].arrival_s)
 
 
-def _write_result(live: Live, frame, body: BodySolve, t: float) -> None:
-    """A solved frame onto the rig (main thread): bone writes, head camera, task-scene contacts."""
+def _write_result(live: Live, frame, body: BodySolve, t: float, index: int | None = None) -> None:
+    """A solved frame onto the rig (main thread): bone writes, head camera, task-scene contacts. ``t``: the
+    frame's device time (s), ``index`` its device sample index."""
     rp = body.rig
     live.writer.write(rp.quats[0], rp.root_location[0])
-    live.last = {"t": float(t), "frame": frame, "solve": body, "quats": rp.quats[0],
+    live.last = {"t": float(t), "index": index, "arrival_s": float(frame[max(frame)].arrival_s),
+                 "frame": frame, "solve": body, "quats": rp.quats[0],
                  "root_location": rp.root_location[0], "bones": live.writer.names}
     if live.camera is not None:
         _place_camera(live, rp)
@@ -683,7 +691,7 @@ def frame_detail(live: Live, predictor=None) -> dict:
     if predictor is None:
         predictor, _ = load_model(bpy.context.scene.armnet.model_path)
     probe = Live(predictor, "", live.solver, live.writer, live.armature, None, anchor=live.anchor)
-    return solve_frame(dev, probe, live.last["frame"])
+    return solve_frame(dev, probe, live.last["frame"], live.last["t"])
 
 
 def _place_camera(live: Live, rp) -> None:

@@ -143,7 +143,7 @@ class TaskRuntime:
             ob = self.spheres[e.index] if e.kind == "vanish" else self.cylinders[e.index]
             if e.kind == "vanish":
                 ob.hide_viewport = ob.hide_render = True
-            self._event(e.kind, ob, e.side, live.last["t"])
+            self._event(e.kind, ob, e.side, live.last["arrival_s"])
         if c.held is not None:
             self.cylinders[c.held[0]].matrix_world = Matrix(c.cylinders[c.held[0]].tolist())
         if self.target is not None and _visible(self.target) != c.target_visible:

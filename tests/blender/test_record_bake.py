@@ -15,16 +15,26 @@ from armnet.takes import open_take
 
 
 def _run_live(sess, seconds: float):
-    """Tick like the timer for ``seconds``; returns [(t, quats, root_loc)] of every applied frame."""
+    """Tick like the timer for ``seconds``; returns every applied frame: (device time, quats, root location, bone
+    names, the frame's identity (arrival time and position of its last record), device sample index)."""
     seen = []
     end = time.monotonic() + seconds
     while time.monotonic() < end and sess.STATE.device is not None:
         if sess.live_tick(bpy.context):
             live = sess.STATE.live
+            last = live.last["frame"][max(live.last["frame"])]
             seen.append((live.last["t"], live.last["quats"].copy(), live.last["root_location"].copy(),
-                         live.last["bones"]))
+                         live.last["bones"], (last.arrival_s, tuple(last.values[2])), live.last["index"]))
         time.sleep(0.003)
     return seen
+
+
+def _same_samples(live, take, frames):
+    """For each live frame, the take frame made of the same device samples (matched on its last record's arrival
+    time and values, which the take stores exactly), or None: so load cannot change what is compared."""
+    last = take.rows[frames.rows[:, -1]]
+    table = {(float(r["arrival_s"]), tuple(float(v) for v in r["pos"])): j for j, r in enumerate(last)}
+    return [table.get((float(e[4][0]), tuple(float(v) for v in e[4][1]))) for e in live]
 
 
 def _keyed_quat(action_fcurves, bone, frame):
@@ -33,6 +43,51 @@ def _keyed_quat(action_fcurves, bone, frame):
         fc = action_fcurves[(f'pose.bones["{bone}"].rotation_quaternion', i)]
         q.append(fc.evaluate(frame))
     return np.array(q)
+
+
+def _check_keys_on_scene_frames(curves, frames, scene):
+    """Exactly one key per scene frame from frame_start over the take's device-time span, none duplicated."""
+    fps = scene.render.fps / scene.render.fps_base
+    t = frames.device_s
+    n = int(np.floor((t[-1] - t[0]) * fps + 1e-6)) + 1
+    for fc in curves.values():
+        co = np.empty(2 * len(fc.keyframe_points), np.float32)
+        fc.keyframe_points.foreach_get("co", co)
+        np.testing.assert_array_equal(co[0::2], scene.frame_start + np.arange(n, dtype=np.float32))
+
+
+def _compare_live_and_keys(live, take, frames, curves, scene, history_s=0.0):
+    """Every live frame whose device samples are in the take and fall on a scene frame: the key there equals the
+    live pose within 1e-6. With a temporal model (``history_s``) only frames whose history the live and the take
+    clocks timed alike (same sample-index differences) are compared; nearly all must be."""
+    fps = scene.render.fps / scene.render.fps_base
+    t = frames.device_s
+    match = _same_samples(live, take, frames)
+    inside = [(e, j) for e, j in zip(live, match) if j is not None]
+    assert len(inside) >= 0.9 * len(live), "live frames missing from the take"
+    offset = np.array([e[5] - frames.index[j] for e, j in inside])
+    mode = np.bincount(offset - offset.min()).argmax() + offset.min()
+    live_t = np.array([e[0] for e, _ in inside])
+    compared = skipped = 0
+    for n, (e, j) in enumerate(inside):
+        t_live, q_live, loc_live, names = e[:4]
+        f = scene.frame_start + (t[j] - t[0]) * fps
+        if abs(f - round(f)) > 1e-6 or t[j] - t[0] < history_s + 0.1:
+            continue
+        window = (live_t >= t_live - history_s - 0.05) & (live_t <= t_live)
+        if np.any(offset[window] != mode):
+            skipped += 1
+            continue
+        f = round(f)
+        for b, bone in enumerate(names):
+            q = _keyed_quat(curves, bone, f)
+            d = min(np.abs(q - q_live[b]).max(), np.abs(q + q_live[b]).max())
+            assert d < 1e-6, (bone, f, q, q_live[b])
+        root = [curves[(fc_path, i)].evaluate(f) for fc_path, i in curves if fc_path.endswith(".location")]
+        np.testing.assert_allclose(root, loc_live, atol=1e-6)
+        compared += 1
+    assert skipped <= 0.1 * (compared + skipped), (skipped, compared, offset.tolist())
+    return compared
 
 
 @pytest.fixture
@@ -100,29 +155,10 @@ def test_bake_keys_equal_live_poses_and_undo(recorded, sess, scene):
     for fc in compat.fcurves(action):
         assert fc.group is not None and fc.group.name in fc.data_path
     take = open_take(recorded["take"])
-    n_keys = len(next(iter(curves.values())).keyframe_points)
-    assert n_keys > 50
-    # key times: the take's frame times on the scene's clock
-    from conftest import ext
-
-    bake_mod = ext.submodule("bake")
-    t, _ = bake_mod.frames_from_records(take.to_records(), [1, 2, 3, 4])
-    fps = scene.render.fps / scene.render.fps_base
-    first = next(iter(curves.values())).keyframe_points
-    np.testing.assert_allclose(first[0].co[0], scene.frame_start, atol=1e-4)
-    np.testing.assert_allclose(first[n_keys - 1].co[0], scene.frame_start + (t[-1] - t[0]) * fps, atol=1e-2)
-    # every live frame inside the take is keyed with the same pose
-    compared = 0
-    for t_live, q_live, loc_live, names in recorded["live"]:
-        if t_live < t[0] or t_live > t[-1]:
-            continue
-        frame = scene.frame_start + (t_live - t[0]) * fps
-        for j, bone in enumerate(names):
-            q = _keyed_quat(curves, bone, frame)
-            d = min(np.abs(q - q_live[j]).max(), np.abs(q + q_live[j]).max())
-            assert d < 2e-4, (bone, frame, q, q_live[j])
-        compared += 1
-    assert compared > 20
+    frames = take.frames([1, 2, 3, 4])
+    _check_keys_on_scene_frames(curves, frames, scene)
+    compared = _compare_live_and_keys(recorded["live"], take, frames, curves, scene)
+    assert compared > 100
     # undo removes the bake
     name = rig.name
     bpy.ops.ed.undo()
@@ -190,17 +226,9 @@ def test_bake_on_rigify_metarig_with_the_shipped_model(scene, sess, tmp_path):
 
     curves = {(fc.data_path, fc.array_index): fc for fc in ext.submodule("compat").fcurves(rig.animation_data.action)}
     take = open_take(s.bake_take)
-    t, _ = ext.submodule("bake").frames_from_records(take.to_records(), [1, 2, 3, 4])
-    compared = 0
-    for t_live, q_live, _, names in live:
-        if t_live < t[0] + history_s + 0.1 or t_live > t[-1]:
-            continue
-        frame = scene.frame_start + (t_live - t[0]) * scene.render.fps
-        for j, bone in enumerate(names):
-            q = _keyed_quat(curves, bone, frame)
-            assert min(np.abs(q - q_live[j]).max(), np.abs(q + q_live[j]).max()) < 2e-4, (bone, t_live - t[0])
-        compared += 1
-    assert compared > 20
+    frames = take.frames([1, 2, 3, 4])
+    _check_keys_on_scene_frames(curves, frames, scene)
+    assert _compare_live_and_keys(live, take, frames, curves, scene, history_s) > 20
 
 
 def test_rot_task_cylinder_grasped_carried_and_touched_onto_the_sphere(scene, sess):
