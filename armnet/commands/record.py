@@ -30,6 +30,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect-timeout-s", type=float, default=10.0,
                         help="give up if no FASTRAK answers within this long (after any reset wait)")
     parser.add_argument("--notes", default="")
+    parser.add_argument("--calibration", help="calibration JSON (the add-on's saved user file, or a bare calibration) "
+                                               "stored in the take; without one the take bakes with the scene's")
+    parser.add_argument("--upright", action="store_true",
+                        help="sit-upright initialisation from the take's first second (needs --calibration): the "
+                             "torso correction and stage anchor")
 
 
 def _floats(text: str | None, n: int, what: str) -> tuple[float, ...] | None:
@@ -51,14 +56,30 @@ def run(args: argparse.Namespace) -> int:
     labels = TakeLabels.from_name(args.name or out.name, notes=args.notes)
     items = tuple(int(x) for x in args.items.split(","))
     parts = args.parts.split(",")
+    from armnet.take_calibration import UPRIGHT_S, load_calibration_file, upright_from_records
+
+    if args.upright and not args.calibration:
+        raise ValueError("--upright needs --calibration (the user's measurements and sensor offsets)")
+    calibration = load_calibration_file(args.calibration) if args.calibration else None
     reader = FastrakReader(args.port, baud=args.baud, mode=args.mode, items=items, units=args.units,
                            binary=args.format == "binary", hemisphere=_floats(args.hemisphere, 3, "--hemisphere"),
                            reset_first=args.reset, reset_wait_s=args.reset_wait_s)
     try:
         setup = _wait_for_setup(reader, timeout_s=(args.reset_wait_s if args.reset else 0.0) + args.connect_timeout_s)
         stations = {s: parts[s - 1] if s <= len(parts) else f"station{s}" for s in setup.stations}
+        if calibration is not None:
+            stations = {s: calibration.stations.get(s, p) for s, p in stations.items()}
+        first, anchor = [], None
+        if args.upright:  # the header is written before any sample: hold the first second back
+            end = time.monotonic() + UPRIGHT_S
+            while time.monotonic() < end:
+                time.sleep(0.05)
+                first += reader.drain_records()
+            calibration, anchor = upright_from_records(calibration, first, args.units)
         writer = TakeWriter(out, labels=labels, stations=stations, units=args.units,
-                            output_list={s: list(items) for s in setup.stations}, source=f"fastrak:{args.port}")
+                            output_list={s: list(items) for s in setup.stations}, source=f"fastrak:{args.port}",
+                            calibration=calibration, stage_anchor=anchor)
+        writer.append(first)
         print(f"recording {labels.name} from {args.port}: stations {setup.stations}; Ctrl-C stops", file=sys.stderr)
         try:
             end = time.monotonic() + args.seconds if args.seconds else float("inf")

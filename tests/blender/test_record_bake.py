@@ -291,3 +291,46 @@ def test_task_scenes_rand_rot_highrot(scene, sess):
             heights[task] = np.mean([o.matrix_world.translation.z for o in objs if o["armnet_kind"] == "cylinder"])
     assert heights["highrot"] > heights["rot"] + 0.05
     assert len(bpy.data.collections) == 1  # rebuilt, not stacked
+
+
+def test_take_from_armnet_record_without_calibration_bakes_with_the_scene_calibration(scene, sess, tmp_path):
+    """``armnet record`` (no Blender, no calibration) from the emulator: the bake uses the scene's calibration and
+    says so; one key per scene frame."""
+    import argparse
+
+    from armnet.commands import record as record_cli
+
+    rig = mixamo_rig(THESIS_USERS["B"])
+    s = scene.armnet
+    s.armature = rig
+    s.model_path = "heuristic"
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    emu, _, path = sess._start_emulator(s)
+    out = tmp_path / "B-rand-7.take"
+    try:
+        parser = argparse.ArgumentParser()
+        record_cli.add_arguments(parser)
+        args = parser.parse_args(["--port", path, "--out", str(out), "--seconds", "2.0", "--items", "2,11,1",
+                                  "--units", "inches"])
+        assert record_cli.run(args) == 0
+    finally:
+        emu.stop()
+    take = open_take(out)
+    assert take.header["calibration"] is None
+    from conftest import ext
+
+    cal = sess.calibration_from_settings(s)
+    arm, solver = sess.build_solver(s, cal.measurements)
+    predictor, _ = sess.load_model("heuristic")
+    result = ext.submodule("bake").bake(bpy.context, str(out), solver, predictor, arm, calibration=cal)
+    assert "used the scene's" in result["report"] and "keys on scene frames" in result["report"]
+    s.bake_take = str(out)
+    assert bpy.ops.armnet.bake() == {'FINISHED'}
+    curves = {(fc.data_path, fc.array_index): fc for fc in recorded_compat().fcurves(rig.animation_data.action)}
+    _check_keys_on_scene_frames(curves, take.frames([1, 2, 3, 4]), scene)
+
+
+def recorded_compat():
+    from conftest import ext
+
+    return ext.submodule("compat")
