@@ -96,14 +96,15 @@ def mirror_arm(arm: ArmPoses) -> ArmPoses:
 def solve_arms(parts: dict[str, Poses], measurements: Measurements, predictor: Predictor,
                sides=SIDES, ik: bool = True, t: np.ndarray | None = None) -> dict[str, ArmPoses]:
     """Both arms (torso frame) from torso-frame parts that include ``right_hand``/``left_hand``; ``t`` (N,)
-    seconds for temporal models. The network runs per arm (its history is per arm); the IK and segment frames
+    seconds for temporal models. The network runs once for both arms (each keeps its own history); the IK and segment frames
     of all arms run as one batch (as right arms, the left mirrored there and back)."""
     present = [side for side in sides if f"{side}_hand" in parts]
     if not present:
         return {}
+    from armnet.model import predict_elbows
+
     hands = [canonical_hand(parts, side) for side in present]
-    preds = [np.asarray(predictor.predict_elbow(h.pos, h.rot, measurements, stream=side, t=t), dtype=float)
-             for side, h in zip(present, hands)]
+    preds = predict_elbows(predictor, [(side, h.pos, h.rot) for side, h in zip(present, hands)], measurements, t=t)
     n = len(hands[0])
     both = solve_arm(Poses(np.concatenate([h.pos for h in hands]), np.concatenate([h.rot for h in hands])),
                      measurements, np.concatenate(preds).reshape(-1, 3), ik=ik)

@@ -219,6 +219,21 @@ class OnnxPredictor:
         return np.asarray(self.spec.decode(y.astype(float), hand_pos, measurements), float)
 
 
+def predict_elbows(predictor, hands, measurements, t=None) -> list[np.ndarray]:
+    """Elbows for several streams at once, ``hands`` [(stream, hand_pos (N,3), hand_rot (N,3,3))]: a network runs
+    ONE onnxruntime call for all of them (each stream keeps its own history); other predictors per stream."""
+    run = getattr(predictor, "run", None)
+    if run is None or not hasattr(predictor, "inputs") or not hands:
+        return [np.asarray(predictor.predict_elbow(p, r, measurements, stream=s, t=t), float) for s, p, r in hands]
+    pos = [np.asarray(p, float).reshape(-1, 3) for _, p, _ in hands]
+    rot = [np.asarray(r, float).reshape(-1, 3, 3) for _, _, r in hands]
+    x = np.concatenate([predictor.inputs(p, r, measurements, stream=s, t=t)
+                        for (s, _, _), p, r in zip(hands, pos, rot)])
+    y = run(x).astype(float)
+    elbows = np.asarray(predictor.spec.decode(y, np.concatenate(pos), measurements), float)
+    return np.split(elbows, np.cumsum([len(p) for p in pos])[:-1])
+
+
 class FixedDirectionPredictor:
     """IK with a fixed elbow direction: the predicted upper arm always points along ``direction`` (torso frame,
     right arm); :func:`armnet.ik.ik_correct` then bends it so the hand lands on its sensor. A baseline."""

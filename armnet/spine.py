@@ -167,3 +167,56 @@ def scene_key_times(device_s: np.ndarray, fps: float, frame_start: int = 1) -> t
     m = int(np.floor((t[-1] - t[0]) * fps + 1e-6)) + 1
     j = np.arange(m)
     return frame_start + j.astype(float), t[0] + j / fps
+
+
+CHUNK_FRAMES = 8192  # frames solved per call in a bake: bounded memory, still vectorised
+
+
+@dataclass
+class TakePose:
+    """A whole take solved on the rig, only what keys need: ``bones`` (D names), ``quats`` (N,D,4) float64 local
+    pose quaternions (consecutive ones in the same hemisphere), ``root`` (N,3) root location, ``t`` (N,) device
+    times, ``anchor`` the stage frame, ``first`` the first chunk's full solve (a BodySolve, for inspection)."""
+
+    bones: list[str]
+    quats: np.ndarray
+    root: np.ndarray
+    t: np.ndarray
+    anchor: Poses
+    first: object
+
+
+def solve_take_pose(solver, frames: Frames, calibration, predictor, anchor: Poses | None = None,
+                    chunk: int = CHUNK_FRAMES) -> TakePose:
+    """Every frame through :func:`solve_frames` in chunks of ``chunk`` frames (a temporal predictor keeps its
+    history across chunks, so the result equals one call), keeping only bone quaternions and root locations."""
+    n = len(frames)
+    quats = root = None
+    first = bones = None
+    for i0 in range(0, n, chunk):
+        body = solve_frames(solver, frames.slice(i0, min(n, i0 + chunk)), calibration, predictor, anchor)
+        rp = body.rig
+        if quats is None:
+            bones, first, anchor = rp.bones, body, body.anchor
+            quats = np.empty((n,) + rp.quats.shape[1:])
+            root = np.empty((n, 3))
+        quats[i0:i0 + len(rp.quats)] = rp.quats
+        root[i0:i0 + len(rp.quats)] = rp.root_location
+        del body, rp
+    from armnet.rig_pose import continuous_quaternions
+
+    return TakePose(bones, continuous_quaternions(quats, axis=0), root, frames.device_s, anchor, first)
+
+
+def resample_take_pose(pose: TakePose, t: np.ndarray, chunk: int = 4 * CHUNK_FRAMES):
+    """:func:`resample_pose` of a solved take at times ``t``, in chunks (bounded temporaries); quats (M,D,4)
+    kept in one hemisphere from key to key."""
+    from armnet.rig_pose import continuous_quaternions
+
+    m = len(t)
+    q = np.empty((m,) + pose.quats.shape[1:])
+    r = np.empty((m, 3))
+    for i0 in range(0, m, chunk):
+        sl = slice(i0, min(m, i0 + chunk))
+        q[sl], r[sl] = resample_pose(pose.t, pose.quats, pose.root, t[sl])
+    return continuous_quaternions(q, axis=0), r

@@ -12,7 +12,7 @@ import numpy as np
 
 from armnet.body import Calibration
 from armnet.rig_pose import continuous_quaternions
-from armnet.spine import resample_pose, scene_key_times, solve_frames
+from armnet.spine import resample_take_pose, scene_key_times, solve_take_pose
 
 from . import compat
 from .session import SessionError
@@ -43,10 +43,10 @@ def solve_take(path, solver, predictor, calibration: Calibration | None = None) 
         raise SessionError(f"take {take.name} has no complete frame")
     predictor.reset()
     try:
-        body = solve_frames(solver, frames, calibration, predictor, anchor=take.stage_anchor())
+        pose = solve_take_pose(solver, frames, calibration, predictor, anchor=take.stage_anchor())
     except ValueError as exc:
         raise SessionError(f"take {take.name}: {exc}") from None
-    return {"t": frames.device_s, "rig": body.rig, "take": take, "frames": frames, "solve": body,
+    return {"t": frames.device_s, "pose": pose, "take": take, "frames": frames, "solve": pose.first,
             "calibration": calibration, "calibration_source": source}
 
 
@@ -58,7 +58,7 @@ def write_action(context, arm_obj, bones: list[str], quats: np.ndarray, root: st
                  frames: np.ndarray, name: str):
     """An action on ``arm_obj`` with quaternion keys (N frames) for ``bones`` and location keys for ``root``."""
     wm = context.window_manager
-    quats = continuous_quaternions(quats, axis=0)
+    quats = continuous_quaternions(quats, axis=0)  # (a no-op for the bake's own, already continuous)
     action = bpy.data.actions.new(name)
     if not compat.LAYERED_ACTIONS:  # slots carry the ID type from 4.4; Action.id_root is gone in 5.0
         action.id_root = 'OBJECT'
@@ -100,19 +100,19 @@ def bake(context, take_path: str, solver, predictor, arm_obj, action_name: str =
     frame at its (fractional) scene frame. ``calibration``: used when the take has none. The result's
     ``report`` says what was keyed."""
     out = solve_take(take_path, solver, predictor, calibration)
-    rp, t = out["rig"], out["t"]
+    pose, t = out["pose"], out["t"]
     scene = context.scene
     fps = scene_fps(scene)
     if sample_keys:
         frames = scene.frame_start + (t - t[0]) * fps
-        quats, root = rp.quats, rp.root_location
+        quats, root = pose.quats, pose.root
         what = f"{len(frames)} keys at the device's samples"
     else:
         frames, times = scene_key_times(t, fps, scene.frame_start)
-        quats, root = resample_pose(t, rp.quats, rp.root_location, times)
+        quats, root = resample_take_pose(pose, times)
         what = f"{len(frames)} keys on scene frames {int(frames[0])}-{int(frames[-1])}"
     name = action_name or out["take"].name
-    action = write_action(context, arm_obj, rp.bones, quats, solver.mapping["root"], root, frames, name)
+    action = write_action(context, arm_obj, pose.bones, quats, solver.mapping["root"], root, frames, name)
     scene.frame_end = max(scene.frame_end, int(np.ceil(frames[-1])))
     span = float(t[-1] - t[0])
     gaps = int(np.sum(np.diff(out["frames"].index) > np.median(np.diff(out["frames"].index)))) if len(t) > 2 else 0
@@ -120,5 +120,5 @@ def bake(context, take_path: str, solver, predictor, arm_obj, action_name: str =
               f"{f', {gaps} gap(s) bridged' if gaps else ''})")
     if out["calibration_source"] == "scene":
         report += "; the take has no calibration: used the scene's"
-    return {"action": action, "frames": frames, "rig": rp, "t": t, "take": out["take"], "report": report,
+    return {"action": action, "frames": frames, "pose": pose, "t": t, "take": out["take"], "report": report,
             "solve": out["solve"], "take_frames": out["frames"], "calibration_source": out["calibration_source"]}

@@ -549,10 +549,15 @@ class SolveThread(threading.Thread):
 
         frames = FrameAssembler(self.stations)
         try:
+            ready = getattr(self.dev.reader, "records_ready", None)
             while not self.stop_event.is_set():
+                if ready is not None:  # event-driven: woken by the reader as records arrive
+                    ready.wait(0.05)
+                    ready.clear()
                 records = self.dev.reader.drain_records()
                 if not records:
-                    self.stop_event.wait(0.002)
+                    if ready is None:
+                        self.stop_event.wait(0.002)
                     continue
                 with STATE.rec_lock:
                     rec = STATE.recording
@@ -577,6 +582,9 @@ class SolveThread(threading.Thread):
 
     def stop(self) -> None:
         self.stop_event.set()
+        ready = getattr(self.dev.reader, "records_ready", None)
+        if ready is not None:
+            ready.set()
         if self.is_alive() and threading.current_thread() is not self:
             self.join(2.0)
 

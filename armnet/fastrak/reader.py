@@ -94,6 +94,8 @@ class FastrakReader:
         self.command_gap_s = command_gap_s
         self._reset_first = reset_first
         self._records: collections.deque[Record] = collections.deque()
+        #: set whenever records were queued: a consumer waits on it instead of polling (clear, then drain)
+        self.records_ready = threading.Event()
         self._latest: dict[int, Record] | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()  # guards only the small counters below, never held across I/O
@@ -255,6 +257,8 @@ class FastrakReader:
                     with self._lock:
                         self._frames += 1
                         self._frame_times.append(last_frame_at)
+            if items:
+                self.records_ready.set()  # once per read: the consumer takes the whole read at once
             counts = parser.counts
             with self._lock:
                 self._record_count += sum(isinstance(r, Record) for r in items)

@@ -1,0 +1,184 @@
+"""The live path's cost and latency on a live emulator session (real pty, real reader, real solver thread) with a
+Mixamo-named rig. Prints ``name=value`` lines:
+
+- ``live_frame_cpu_ms_median``: CPU time of the solver thread per frame (shipped model, both arms, torso, head,
+  rig pose), median; target <= 0.3 on a quiet machine. ``live_frame_cpu_ms_mean_all``: the thread's whole CPU time
+  (drain, device clock, frames, solve) over the frames it solved.
+- ``live_frame_vs_model_call_ratio``: that median / one warm onnxruntime call of the same model on one frame,
+  timed in the same run; target <= 8.  ``live_frame_cpu_ms_heuristic``: the same with armnet's heuristic.
+- ``record_to_result_ms_p50``: the device side's write of a frame's last record -> its solved pose ready for the
+  main thread; target <= 1.0.
+- ``main_tick_late_ms_p99``: lateness of 120 Hz main-thread ticks (each runs ``live_tick``) with the solver thread
+  running, p99; ``main_tick_late_ratio``: that / the same with the device connected but live off, alternating in
+  blocks in one run; targets <= 1.0 and <= 1.5.
+
+Runs in a bpy venv (``ARMNET_BPY_PYTHON`` or ``.venv-bpy45/bin/python`` beside the repository).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from importlib.util import find_spec
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+if find_spec("bpy") is None:
+    py = Path(os.environ.get("ARMNET_BPY_PYTHON", ROOT / ".venv-bpy45" / "bin" / "python"))
+    if not py.exists():
+        print("bench_live: no bpy venv (run `make bpy-envs`)", file=sys.stderr)
+        sys.exit(1)
+    sys.exit(subprocess.call([str(py), "-P", __file__, *sys.argv[1:]]))
+
+sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT / "tests" / "blender"))
+import blender_ext_session as ext  # noqa: E402  (before bpy)
+import bpy  # noqa: E402
+import numpy as np  # noqa: E402
+
+TICK_S = 1.0 / 120.0
+
+
+def _instrument(sess):
+    """Log, in the solver thread, each frame's CPU time and the moment its result is ready."""
+    worker = sess.STATE.live.worker
+    orig = worker._solve
+    log = []
+
+    def solve(frame, *args):
+        c0 = time.thread_time()
+        orig(frame, *args)
+        log.append((time.thread_time() - c0, time.monotonic(), frame[max(frame)]))
+
+    worker._solve = solve
+    return log
+
+
+def _device_writes(emu):
+    """Log the emulator's writes to the pty: (monotonic time after the write, bytes written)."""
+    tr = emu.transport
+    taken = {}
+    take, flush = tr.dev.take_output, tr._flush
+
+    def take_output():
+        taken["data"] = take()
+        return taken["data"]
+
+    log = []
+
+    def flushed():
+        flush()
+        data = taken.get("data", b"")
+        log.append((time.monotonic(), data[: len(data) - tr.dev.output_waiting]))
+
+    tr.dev.take_output, tr._flush = take_output, flushed
+    return log
+
+
+def _run_ticks(sess, seconds: float) -> list[float]:
+    """Ticks at 120 Hz on this (main) thread, each calling live_tick; returns each tick's lateness (ms)."""
+    late = []
+    nxt = time.monotonic() + TICK_S
+    end = nxt + seconds
+    while nxt < end:
+        d = nxt - time.monotonic()
+        if d > 0:
+            time.sleep(d)
+        late.append(max(0.0, time.monotonic() - nxt) * 1e3)
+        sess.live_tick(bpy.context)
+        nxt += TICK_S
+    return late
+
+
+def _session(sess, model: str, seconds: float):
+    s = bpy.context.scene.armnet
+    s.model_path = model
+    assert bpy.ops.armnet.live_start() == {'FINISHED'}, sess.STATE.status
+    log = _instrument(sess)
+    worker = sess.STATE.live.worker
+    clk = time.pthread_getcpuclockid(worker.ident)
+    c0, n0 = time.clock_gettime(clk), len(log)
+    late = _run_ticks(sess, seconds)
+    cpu_all = (time.clock_gettime(clk) - c0) / max(1, len(log) - n0)
+    predictor = sess.STATE.live.predictor
+    bpy.ops.armnet.live_stop()
+    return log, late, cpu_all, predictor
+
+
+def main() -> int:
+    ext.install(ext.extension_zip())
+    from conftest import mixamo_rig
+
+    from armnet.body import THESIS_USERS
+    from armnet.fastrak.codec import Record, StreamParser
+
+    sess = ext.submodule("session")
+    prefs = bpy.context.preferences.addons[ext.MODULE].preferences
+    prefs.serial_port = "EMULATOR"
+    rig = mixamo_rig(THESIS_USERS["B"])
+    s = bpy.context.scene.armnet
+    s.armature = rig
+    bpy.ops.armnet.detect_bones()
+    assert bpy.ops.armnet.connect() == {'FINISHED'}
+    dev = sess.STATE.device
+    writes = _device_writes(dev.emulator)
+    end = time.monotonic() + 10
+    while dev.reader.setup is None and time.monotonic() < end:
+        time.sleep(0.05)
+        sess.live_tick(bpy.context)
+
+    log, late_on, cpu_all, predictor = _session(sess, "", 8.0)
+    # alternate blocks: live on (solver thread running) / off (device connected, reader running)
+    on, off = [], []
+    for _ in range(3):
+        off += _run_ticks(sess, 2.0)
+        assert bpy.ops.armnet.live_start() == {'FINISHED'}
+        on += _run_ticks(sess, 2.0)
+        bpy.ops.armnet.live_stop()
+    log_h, _, _, _ = _session(sess, "heuristic", 4.0)
+    setup = dev.reader.setup
+    sess.shutdown()
+
+    # one warm onnxruntime call of the same model on one frame
+    x = np.zeros((1, predictor.session.get_inputs()[0].shape[1]), np.float32)
+    for _ in range(50):
+        predictor.run(x)
+    calls = []
+    for _ in range(500):
+        c0 = time.thread_time()
+        predictor.run(x)
+        calls.append(time.thread_time() - c0)
+    call_ms = float(np.median(calls)) * 1e3
+
+    # device-side write time of each frame's last record, matched on its values
+    parser = StreamParser(binary=setup.binary, layouts=setup.items)
+    sent = {}
+    for t, data in writes:
+        for r in parser.feed(data, t):
+            if isinstance(r, Record):
+                sent[(r.station, r.values.get(2))] = t
+    lat = [(ready - sent[(rec.station, rec.values.get(2))]) * 1e3 for _, ready, rec in log[20:]
+           if (rec.station, rec.values.get(2)) in sent]
+
+    cpu = np.array([c for c, _, _ in log[20:]]) * 1e3
+    cpu_h = np.array([c for c, _, _ in log_h[20:]]) * 1e3
+    p99_on, p99_off = np.percentile(on, 99), np.percentile(off, 99)
+    print(f"live_frame_cpu_ms_median={np.median(cpu):.3f}")
+    print(f"live_frame_cpu_ms_mean_all={cpu_all * 1e3:.3f}")
+    print(f"live_model_call_ms_median={call_ms:.3f}")
+    print(f"live_frame_vs_model_call_ratio={np.median(cpu) / call_ms:.1f}")
+    print(f"live_frame_cpu_ms_heuristic={np.median(cpu_h):.3f}")
+    print(f"record_to_result_ms_p50={np.median(lat):.2f}" if lat else "record_to_result_ms_p50=nan")
+    print(f"record_to_result_ms_p95={np.percentile(lat, 95):.2f}" if lat else "record_to_result_ms_p95=nan")
+    print(f"main_tick_late_ms_p99={p99_on:.2f}")
+    print(f"main_tick_late_ms_p99_without_solver={p99_off:.2f}")
+    print(f"main_tick_late_ratio={p99_on / max(p99_off, 1e-3):.2f}")
+    print(f"live_frames_measured={len(cpu)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
