@@ -107,6 +107,19 @@ def window_features(t: np.ndarray, base: np.ndarray, lags_s) -> np.ndarray:
     return np.concatenate(parts, axis=1)
 
 
+def window_rows(t: np.ndarray, base: np.ndarray, lags_s, n: int) -> np.ndarray:
+    """The last ``n`` rows of :func:`window_features` (t, base: the frames so far, oldest first), computing only
+    those rows: what a live stream needs per new frame, equal to the corresponding rows of the whole batch."""
+    t = np.asarray(t, float)
+    moving = base[:, :9]
+    tq = t[-n:]
+    parts = [base[-n:]]
+    for lag in lags_s:
+        past = sample_at(t, moving, tq - lag)
+        parts.append((moving[-n:] - past) / lag)
+    return np.concatenate(parts, axis=1)
+
+
 def encode(name: str, version: int, params: dict | None, hand_pos: np.ndarray, hand_rot: np.ndarray,
            measurements, t: np.ndarray | None = None) -> np.ndarray:
     """Network inputs (N,D) float32 for N consecutive right-arm frames in the torso frame.

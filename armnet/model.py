@@ -181,7 +181,7 @@ class OnnxPredictor:
         self.reset()
 
     def reset(self) -> None:
-        self._history: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._history: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # stream -> (t (H,), base features (H,10))
 
     def run(self, x: np.ndarray) -> np.ndarray:
         """Raw network outputs (N,K) for inputs (N,D)."""
@@ -191,23 +191,28 @@ class OnnxPredictor:
         """The network inputs (N,D) for these frames, updating the stream's history."""
         if not self.temporal:
             return feats.encode(*self._layout, hand_pos, hand_rot, measurements)
+        # the stream's history is kept as per-frame base features (a ring of the last history_s seconds), so a
+        # new frame costs its own features only; rows equal those of encoding the whole stream at once
         n = len(hand_pos)
-        past_t, past_pos, past_rot = self._history.get(stream, (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3))))
+        past_t, past_base = self._history.get(stream, (np.zeros(0), np.zeros((0, 10))))
         if t is None:
             start = past_t[-1] + 1.0 / self.frame_rate_hz if len(past_t) else 0.0
             t = start + np.arange(n) / self.frame_rate_hz
         t = np.asarray(t, float).reshape(-1)
         if len(t) != n:
             raise ValueError(f"{len(t)} frame times for {n} frames")
+        if np.any(np.diff(t) < 0):
+            raise ValueError("frame times must not decrease")
         if len(past_t) and t[0] <= past_t[-1]:
-            past_t, past_pos, past_rot = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3))
-        all_t = np.concatenate([past_t, t])
-        all_pos = np.concatenate([past_pos, hand_pos])
-        all_rot = np.concatenate([past_rot, hand_rot])
-        x = feats.encode(*self._layout, all_pos, all_rot, measurements, all_t)[-n:]
+            past_t, past_base = np.zeros(0), np.zeros((0, 10))
+        m = measurements
+        base = feats.frame_features(hand_pos, hand_rot, m.shoulder, m.upper_arm_m, m.forearm_m)
+        all_t = np.concatenate([past_t, t]) if len(past_t) else t
+        all_base = np.concatenate([past_base, base]) if len(past_t) else base
+        x = feats.window_rows(all_t, all_base, self._layout[2]["lags_s"], n).astype(np.float32)
         keep = all_t >= all_t[-1] - self.history_s - 2.0 / self.frame_rate_hz
         keep[-2:] = True
-        self._history[stream] = (all_t[keep], all_pos[keep], all_rot[keep])
+        self._history[stream] = (all_t[keep], all_base[keep])
         return x
 
     def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None) -> np.ndarray:

@@ -98,3 +98,60 @@ def test_slerp_and_resampling():
     np.testing.assert_allclose(rr[3], 0.5 * (root[2] + root[3]))
     np.testing.assert_array_equal(rr[0], root[0])
     np.testing.assert_array_equal(rr[5], root[4])
+
+
+def _plain_rig():
+    from armnet.rig_names import detect
+    from armnet.rig_pose import RigGeometry, RigSolver
+
+    from armnet.body import THESIS_USERS
+
+    bones = [("root", None, (0, 0, 0), (0, 0.3, 0)), ("torso", "root", (0, 0, 1.0), (0, 0.2, 1.0)),
+             ("chest", "torso", (0, 0, 1.3), (0, 0.2, 1.3)), ("neck", "chest", (0, 0, 1.5), (0, 0, 1.6)),
+             ("head", "neck", (0, 0, 1.6), (0, 0, 1.8))]
+    for s, x in (("L", 1), ("R", -1)):
+        bones += [(f"upper_arm_fk.{s}", "chest", (x * 0.18, 0, 1.45), (x * 0.46, 0, 1.45)),
+                  (f"forearm_fk.{s}", f"upper_arm_fk.{s}", (x * 0.46, 0, 1.45), (x * 0.72, 0, 1.45)),
+                  (f"hand_fk.{s}", f"forearm_fk.{s}", (x * 0.72, 0, 1.45), (x * 0.8, 0, 1.45))]
+    names = [b[0] for b in bones]
+    parents = [names.index(b[1]) if b[1] else -1 for b in bones]
+    geom = RigGeometry.from_heads_tails(names, parents, [b[2] for b in bones], [b[3] for b in bones])
+    return RigSolver(geom, detect(geom.names).mapping, THESIS_USERS["B"])
+
+
+def test_chunked_take_solve_equals_one_call_and_frame_by_frame(tmp_path):
+    """The bake's chunked solve with the shipped temporal model equals one call for the whole take, and each
+    frame solved alone (as live does, its history carried) equals its row."""
+    from armnet.model import load_predictor
+    from armnet.motion import task_motion
+    from armnet.spine import solve_frames, solve_take_pose
+    from armnet.virtual_sensors import sensor_track
+
+    from armnet.body import THESIS_USERS
+
+    cap = sensor_track(task_motion("rand", THESIS_USERS["B"], seed=1), parts=tuple(STATIONS.values()))
+    tr = cap.track
+    sub = np.arange(0, min(len(tr.t), 300), 4)
+    from armnet.poses import SensorTrack
+
+    track = SensorTrack(tr.t[sub], {s: tr.stations[s][sub] for s in STATIONS}, {})
+    p = takes.write_take_from_track(tmp_path / "B-rand-1.take", track, cap.calibration, TakeLabels("B", "rand", 1))
+    take = open_take(p)
+    frames = take.frames()
+    assert len(frames) == len(sub)
+    np.testing.assert_allclose(np.diff(frames.device_s), np.diff(track.t), atol=1e-9)
+    solver, predictor = _plain_rig(), load_predictor()
+    cal = take.calibration()
+    whole = solve_take_pose(solver, frames, cal, predictor, chunk=10_000)
+    predictor.reset()
+    chunked = solve_take_pose(solver, frames, cal, predictor, chunk=7)
+    np.testing.assert_allclose(chunked.quats, whole.quats, atol=1e-9)
+    np.testing.assert_allclose(chunked.root, whole.root, atol=1e-12)
+    predictor.reset()
+    from armnet.rig_pose import continuous_quaternions
+
+    for k in range(len(frames)):
+        one = solve_frames(solver, frames.slice(k, k + 1), cal, predictor, whole.anchor).rig.quats[0]
+        d = np.minimum(np.abs(one - whole.quats[k]).max(axis=-1), np.abs(one + whole.quats[k]).max(axis=-1))
+        assert d.max() < 1e-6, k
+    assert continuous_quaternions(whole.quats).shape == whole.quats.shape
