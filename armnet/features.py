@@ -112,12 +112,10 @@ def window_rows(t: np.ndarray, base: np.ndarray, lags_s, n: int) -> np.ndarray:
     those rows: what a live stream needs per new frame, equal to the corresponding rows of the whole batch."""
     t = np.asarray(t, float)
     moving = base[:, :9]
-    tq = t[-n:]
-    parts = [base[-n:]]
-    for lag in lags_s:
-        past = sample_at(t, moving, tq - lag)
-        parts.append((moving[-n:] - past) / lag)
-    return np.concatenate(parts, axis=1)
+    lags = np.asarray(lags_s, float)
+    past = sample_at(t, moving, (t[-n:][None, :] - lags[:, None]).reshape(-1)).reshape(len(lags), n, 9)
+    vel = (moving[-n:][None] - past) / lags[:, None, None]  # (L, n, 9): one interpolation for every lag
+    return np.concatenate([base[-n:], vel.transpose(1, 0, 2).reshape(n, -1)], axis=1)
 
 
 def encode(name: str, version: int, params: dict | None, hand_pos: np.ndarray, hand_rot: np.ndarray,

@@ -155,3 +155,16 @@ def test_chunked_take_solve_equals_one_call_and_frame_by_frame(tmp_path):
         d = np.minimum(np.abs(one - whole.quats[k]).max(axis=-1), np.abs(one + whole.quats[k]).max(axis=-1))
         assert d.max() < 1e-6, k
     assert continuous_quaternions(whole.quats).shape == whole.quats.shape
+
+
+def test_window_rows_equal_the_training_features():
+    """The live ring buffer's rows equal the rows training computes for the whole stream (armnet.features)."""
+    from armnet.features import window_features, window_rows
+
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.uniform(0.02, 0.05, 80))
+    base = rng.normal(size=(80, 10))
+    lags = [0.05, 0.1, 0.3]
+    full = window_features(t, base, lags)
+    for n in (1, 3, 80):
+        np.testing.assert_allclose(window_rows(t, base, lags, n), full[-n:], rtol=0, atol=1e-12)
