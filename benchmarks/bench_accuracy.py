@@ -1,9 +1,20 @@
-"""Elbow error with IK on performers held out from training (whole performer groups, never frames), both arms.
+"""Elbow error with IK on people and capture sources a model never saw: LOPO and LOSO folds, per source, both arms.
 
-Prints ``name=value`` lines: the shipped default model next to the thesis-network replica, a quick per-frame MLP,
-the heuristic fallback and IK with the best fixed elbow direction, all on the same frames. The held-out groups are
-those the shipped model was trained without (``training.default_model.HELD_OUT``); the replica and the per-frame
-MLP are trained here on the same training performers (seeded). Needs ARMNET_MOCAP_DIR (or --mocap).
+What it does (bounded: about 5-15 minutes on two cores):
+
+1. Loads every BVH under ARMNET_MOCAP_DIR and ARMNET_MOCAP_EXTRA_DIR (files that do not load are skipped with the
+   reason printed). A source is the first folder (bandai, cmu_daz, cmu_asf).
+2. The shipped model on the performers it was not trained on (its metadata lists its training performers):
+   ``elbow_err_cm_shipped_unseen[_<source>]``, beside the heuristic fallback and the best fixed elbow direction on
+   the same frames.
+3. Leave-one-performer-out (``training.crossval.LOPO_FOLDS``: 7 folds of whole performer groups) and
+   leave-one-source-out (one fold per source): the shipped model's recipe (``training.default_model``) retrained
+   per fold at benchmark size (one seed instead of three, at most ``--epochs`` epochs, at most ``--max-frames``
+   training frames), measured on the held-out arms through the exported ONNX file. Prints
+   ``elbow_err_cm_lopo``, ``elbow_err_p95_cm_lopo``, ``elbow_err_cm_loso`` (+ p95), per source and per fold, and
+   the heuristic's figures on the same frames (``..._heuristic``). Each held-out frame counts once.
+
+``--quick`` stops after step 2.
 """
 
 from __future__ import annotations
@@ -36,47 +47,69 @@ def best_fixed_direction(arms, n_dirs: int = 400, max_frames: int = 6000, seed: 
     return dirs[int(np.argmin(errs))]
 
 
+def _print_summary(prefix: str, results) -> None:
+    from training import evaluate
+
+    s = evaluate.summary(results)["with_ik"]
+    print(f"elbow_err_cm_{prefix}={s['mean_cm']:.2f}")
+    print(f"elbow_err_p95_cm_{prefix}={s['p95_cm']:.2f}")
+
+
+def shipped_unseen(arms, model=None) -> None:
+    """Step 2: the shipped model (and baselines) on every performer it was not trained on, per source."""
+    from armnet.model import FixedDirectionPredictor, HeuristicPredictor, load_predictor
+    from training import evaluate
+
+    shipped = load_predictor(model)
+    seen = set(shipped.meta.get("training", {}).get("performers", []))
+    unseen = [a for a in arms if a.labels["performer"] not in seen]
+    trained_on = [a for a in arms if a.labels["performer"] in seen] or arms
+    print(f"shipped_unseen_performers={','.join(sorted({a.labels['performer'] for a in unseen}))}")
+    print(f"shipped_unseen_frames_both_arms={sum(len(a) for a in unseen)}")
+    predictors = {"shipped": shipped, "heuristic": HeuristicPredictor(),
+                  "fixed_dir": FixedDirectionPredictor(best_fixed_direction(trained_on), "best-fixed-direction")}
+    for name, pred in predictors.items():
+        res = evaluate.run(pred, unseen)
+        _print_summary(f"{name}_unseen", res)
+        for src in sorted({a.labels["source"] for a in unseen}):
+            _print_summary(f"{name}_unseen_{src}", [r for r in res if r.arm.labels["source"] == src])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
+    ap.add_argument("--mocap-extra", default=os.environ.get("ARMNET_MOCAP_EXTRA_DIR"))
     ap.add_argument("--model", default=None, help="model file to measure as 'shipped' (default: the shipped one)")
-    ap.add_argument("--quick", action="store_true", help="skip training the comparison networks")
+    ap.add_argument("--quick", action="store_true", help="only the shipped model on unseen performers (no training)")
+    ap.add_argument("--epochs", type=int, default=10, help="most epochs per fold network")
+    ap.add_argument("--max-frames", type=int, default=30000, help="most training frames (both arms) per fold")
+    ap.add_argument("--protocols", nargs="*", default=["lopo", "loso"])
+    ap.add_argument("--out", default="out/bench_accuracy")
     args = ap.parse_args(argv)
     if not args.mocap:
         print("bench_accuracy: skipped (set ARMNET_MOCAP_DIR)", file=sys.stderr)
         return 0
+    if not args.mocap_extra:
+        print("bench_accuracy: ARMNET_MOCAP_EXTRA_DIR not set; measuring on ARMNET_MOCAP_DIR only", file=sys.stderr)
     torch.set_num_threads(2)
-    from armnet.model import FixedDirectionPredictor, HeuristicPredictor, OnnxPredictor, load_predictor
-    from training import evaluate, pipeline
-    from training.default_model import HELD_OUT
+    from armnet.model import HeuristicPredictor
+    from training import crossval
+    from training.default_model import recipe_predictor
 
     t0 = time.time()
-    train_arms = pipeline.load_mocap_arms(args.mocap, exclude=HELD_OUT)
-    groups = {g: pipeline.load_mocap_arms(args.mocap, performers=(g,)) for g in HELD_OUT}
-    predictors = {"shipped": load_predictor(args.model)}
-    predictors["heuristic"] = HeuristicPredictor()
-    predictors["fixed_dir"] = FixedDirectionPredictor(best_fixed_direction(train_arms), "best-fixed-direction")
+    arms = crossval.load_arms([args.mocap, args.mocap_extra])
+    print(f"sources={','.join(sorted({a.labels['source'] for a in arms}))}")
+    print(f"frames_both_arms={sum(len(a) for a in arms)}")
+    shipped_unseen(arms, args.model)
     if not args.quick:
-        tmp = "out/bench"
-        for name, kind_name in (("thesis_replica", "thesis"), ("frame_mlp", "frame")):
-            kind = pipeline.get_kind(kind_name)
-            net, _, _ = pipeline.train_kind(kind, train_arms, seed=0, progress=False)
-            predictors[name] = OnnxPredictor(pipeline.export_kind(net, kind, f"{tmp}/{name}.onnx", name, train_arms))
-    print(f"held_out_groups={','.join(HELD_OUT)}")
-    print(f"held_out_frames_both_arms={sum(len(a) for g in groups.values() for a in g)}")
-    for name, pred in predictors.items():
-        every = []
-        for g, arms in groups.items():
-            res = evaluate.run(pred, arms)
-            every += res
-            s = evaluate.summary(res)
-            print(f"elbow_err_cm_{name}_{g}={s['with_ik']['mean_cm']:.2f}")
-            print(f"elbow_err_p95_cm_{name}_{g}={s['with_ik']['p95_cm']:.2f}")
-        s = evaluate.summary(every)
-        print(f"elbow_err_cm_{name}={s['with_ik']['mean_cm']:.2f}")
-        print(f"elbow_err_median_cm_{name}={s['with_ik']['median_cm']:.2f}")
-        print(f"elbow_err_p95_cm_{name}={s['with_ik']['p95_cm']:.2f}")
-        print(f"elbow_err_no_ik_cm_{name}={s['without_ik']['mean_cm']:.2f}")
+        fold_list = crossval.folds(arms, tuple(args.protocols))
+        print(f"folds={','.join(f'{f.protocol}:{f.name}' for f in fold_list)}")
+        print(f"fold_recipe=default recipe, 1 seed, <= {args.epochs} epochs, <= {args.max_frames} training frames")
+        results = crossval.run_folds(arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=args.epochs),
+                                     {"heuristic": HeuristicPredictor()}, max_train_frames=args.max_frames,
+                                     out_dir=args.out)
+        crossval.print_figures(crossval.summarise(results, "model"))
+        crossval.print_figures(crossval.summarise(results, "heuristic"), suffix="_heuristic")
     print(f"bench_seconds={time.time() - t0:.0f}")
     return 0
 

@@ -28,6 +28,43 @@ LAGS_S = None                      # None: armnet.features.DEFAULT_LAGS_S
 NAME = "armnet-default-window-v1"
 
 
+def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None = None, progress: bool = True,
+                 frame_members: bool = FRAME_MEMBERS, desc: str = "default model"):
+    """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed) plus, with
+    ``frame_members``, as many per-frame members; ``max_epochs`` shortens training (benchmarks).
+    Returns (ensemble, kind, histories, summary)."""
+    augment = AUGMENT if augment is None else augment
+    config = {"max_epochs": max_epochs} if max_epochs else {}
+    kind = pipeline.get_kind(KIND, **config)
+    if LAGS_S is not None:
+        kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": list(LAGS_S)}))
+    net, hists, summary = pipeline.train_ensemble(kind, train_arms, seeds=seeds, augment=augment,
+                                                  progress=progress, desc=desc)
+    if frame_members:
+        frame_kind = pipeline.get_kind("frame", **config)
+        n_frame = feats.input_size(*frame_kind.layout)
+        frame_net, frame_hists, frame_summary = pipeline.train_ensemble(frame_kind, train_arms, seeds=seeds,
+                                                                        augment=augment, progress=progress,
+                                                                        desc=f"{desc} (per-frame)")
+        net = Ensemble(list(net.members) + [FirstInputs(m, n_frame) for m in frame_net.members]).eval()
+        hists = hists + frame_hists
+        summary = dict(summary, shape=net.shape, frame_members=frame_summary,
+                       description=f"{kind.description}; averaged with {len(seeds)} per-frame hand6d members")
+    return net, kind, hists, summary
+
+
+def recipe_predictor(seeds=(0,), augment=None, max_epochs: int | None = None, progress: bool = False):
+    """``train_fn(train_arms, path) -> OnnxPredictor`` for :func:`training.crossval.run_folds`: the recipe,
+    exported to ``path`` and loaded back through armnet (the run-time path)."""
+
+    def train_fn(train_arms, path):
+        net, kind, _, summary = train_recipe(train_arms, seeds=seeds, augment=augment, max_epochs=max_epochs,
+                                             progress=progress)
+        return armodel.OnnxPredictor(pipeline.export_kind(net, kind, path, Path(path).stem, train_arms, summary))
+
+    return train_fn
+
+
 def train_default(mocap_dir, out: Path | None = None, report_dir: Path = Path("out/training/default"),
                   held_out=HELD_OUT, seeds=SEEDS, progress: bool = True) -> dict:
     """Train, export and measure the default model; returns the report (also written next to the model)."""
@@ -39,21 +76,7 @@ def train_default(mocap_dir, out: Path | None = None, report_dir: Path = Path("o
     test_arms = {g: pipeline.load_mocap_arms(mocap_dir, performers=(g,)) for g in held_out}
     if not train_arms:
         raise ValueError(f"{mocap_dir}: no BVH files to train on")
-    kind = pipeline.get_kind(KIND)
-    if LAGS_S is not None:
-        kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": list(LAGS_S)}))
-    net, hists, summary = pipeline.train_ensemble(kind, train_arms, seeds=seeds, augment=AUGMENT,
-                                                  progress=progress, desc="default model")
-    if FRAME_MEMBERS:
-        frame_kind = pipeline.get_kind("frame")
-        n_frame = feats.input_size(*frame_kind.layout)
-        frame_net, frame_hists, frame_summary = pipeline.train_ensemble(frame_kind, train_arms, seeds=seeds,
-                                                                        augment=AUGMENT, progress=progress,
-                                                                        desc="default model (per-frame)")
-        net = Ensemble(list(net.members) + [FirstInputs(m, n_frame) for m in frame_net.members]).eval()
-        hists = hists + frame_hists
-        summary = dict(summary, shape=net.shape, frame_members=frame_summary,
-                       description=f"{kind.description}; averaged with {len(seeds)} per-frame hand6d members")
+    net, kind, hists, summary = train_recipe(train_arms, seeds=seeds, progress=progress)
     performers = sorted({a.labels["performer"] for a in train_arms})
     training = dict(summary, kind=KIND, description=summary.get("description", kind.description),
                     performers=performers,
