@@ -63,11 +63,10 @@ HIP_DROP_FRACTION = 0.85  # hip pivot below the shoulders, as a fraction of arm 
 
 @dataclass(frozen=True)
 class Style:
-    """A user's way of moving (seeded from the measurements): swivel bias/gains in degrees, speed factor."""
+    """A user's way of moving (seeded from the measurements): where in people's swivel distribution this user's
+    elbows sit (``swivel_z``, standard deviations), pouring elbow lift, speed factor, grip roll, lean gain."""
 
-    alpha0_deg: float
-    height_gain_deg: float
-    across_gain_deg: float
+    swivel_z: float
     pour_gain: float
     speed: float
     grip_psi_deg: float
@@ -78,10 +77,8 @@ def user_style(user: Measurements) -> Style:
     key = json.dumps(user.to_dict(), sort_keys=True).encode()
     rng = np.random.default_rng(zlib.crc32(key))
     n = rng.standard_normal(7)
-    return Style(alpha0_deg=15.0 + 6.0 * n[0], height_gain_deg=35.0 * (1 + 0.15 * n[1]),
-                 across_gain_deg=30.0 * (1 + 0.15 * n[2]), pour_gain=0.3 * (1 + 0.2 * n[3]),
-                 speed=float(np.exp(0.12 * n[4])), grip_psi_deg=-15.0 + 8.0 * n[5],
-                 lean_gain=1.0 + 0.2 * n[6])
+    return Style(swivel_z=float(np.clip(n[0], -2.0, 2.0)), pour_gain=0.3 * (1 + 0.2 * n[3]),
+                 speed=float(np.exp(0.12 * n[4])), grip_psi_deg=-15.0 + 8.0 * n[5], lean_gain=1.0 + 0.2 * n[6])
 
 
 # ---------------------------------------------------------------------------------------------------- scene
@@ -194,18 +191,21 @@ def _swivel_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return r, -q
 
 
+SWIVEL_USER_SHARE = 0.3  # how far (in the table's spread) one user's elbows sit from people's mean swivel
+
+
 def swivel_alpha(hand_rel_shoulder: np.ndarray, psi: np.ndarray, style: Style, L: float) -> np.ndarray:
     """Elbow swivel (radians) for a right-arm hand position relative to the shoulder (torso axes) and
-    pronation ``psi`` (radians), before noise: more flare for a higher hand, a reach across the body, a forearm
-    pronated past 60° and a hand drawn in close to the body."""
+    pronation ``psi`` (radians), before noise: people's mean swivel at that hand position (the shipped table
+    fitted from motion capture, :mod:`armnet.swivel_table`), this user's offset of ``swivel_z`` x
+    ``SWIVEL_USER_SHARE`` spreads, and more flare for a forearm pronated past 60° (the pouring elbow lift)."""
+    from armnet.swivel_table import default_table
+
     p = np.asarray(hand_rel_shoulder)
-    height = np.clip((p[..., 1] + 0.1 * L) / L, -0.15, 1.0)
-    across = np.clip(p[..., 0] / L, -0.5, 1.0)
-    pour = np.maximum(np.degrees(psi) - 60.0, 0.0)
-    folded = np.clip((0.6 * L - np.linalg.norm(p, axis=-1)) / (0.4 * L), 0.0, 1.0)  # hand close: elbow makes room
-    deg = (style.alpha0_deg + style.height_gain_deg * height + style.across_gain_deg * across
-           + style.pour_gain * pour + 15.0 * folded)
-    return np.radians(np.clip(deg, -15.0, 85.0))
+    mean, spread = default_table().lookup(p / L)
+    pour = np.radians(np.maximum(np.degrees(psi) - 60.0, 0.0) * style.pour_gain)
+    alpha = -mean + SWIVEL_USER_SHARE * style.swivel_z * spread + pour  # this model's alpha is the spec's, negated
+    return np.clip(alpha, np.radians(-15.0), np.radians(85.0))
 
 
 class _Arm:
@@ -233,6 +233,7 @@ class _Arm:
         m = self.user
         w = self._to_right_space(torso, wrist_world)
         s = np.broadcast_to(m.shoulder, w.shape)
+        w = _unfold(s, w, m.upper_arm_m, m.forearm_m)
         c = ik_circle(s, w, m.upper_arm_m, m.forearm_m)
         alpha = swivel_alpha(c.hand - s, psi, self.style, m.upper_arm_m + m.forearm_m) + self._noise(t)
         r, q = _swivel_basis(c.axis)
@@ -283,6 +284,18 @@ class _Arm:
         return to_world(s), to_world(elbow), to_world(hand), torso.rot @ hand_rot
 
 
+ELBOW_BEND_MIN = np.radians(20.0)  # the smallest angle between upper arm and forearm (a fully flexed elbow)
+
+
+def _unfold(shoulder, wrist, upper_arm_m: float, forearm_m: float) -> np.ndarray:
+    """Wrists kept at least as far from the shoulder as a fully flexed elbow allows (``ELBOW_BEND_MIN``): a
+    straight path between two targets on either side of the shoulder would otherwise fold the arm shut."""
+    d_min = np.sqrt(upper_arm_m**2 + forearm_m**2 - 2 * upper_arm_m * forearm_m * np.cos(ELBOW_BEND_MIN))
+    v = wrist - shoulder
+    d = np.linalg.norm(v, axis=-1, keepdims=True)
+    return shoulder + v * np.maximum(d, d_min) / np.maximum(d, 1e-9)
+
+
 TRUNK_PUSH = np.radians(70.0)  # swivel added per unit of trunk penetration
 
 
@@ -321,6 +334,15 @@ def _hand_frame(shoulder, elbow, hand, psi) -> np.ndarray:
     z = np.cos(psi)[..., None] * n + np.sin(psi)[..., None] * np.cross(y, n)
     x = np.cross(y, z)
     return np.stack([x, y, z], axis=-1)
+
+
+def hand_roll(shoulder, elbow, hand, hand_rot) -> np.ndarray:
+    """The roll ``psi`` (radians) of right-arm hand frames about the forearm, as :func:`_hand_frame` defines it: the
+    angle of the palm normal (+Z), made normal to the forearm, from the elbow's hinge axis (positive pronates)."""
+    y, n = _forearm_axes(shoulder, elbow, hand)
+    z = np.asarray(hand_rot)[..., :, 2]
+    z = normalize(z - np.sum(z * y, axis=-1, keepdims=True) * y)
+    return np.arctan2(np.sum(np.cross(n, z) * y, axis=-1), np.sum(n * z, axis=-1))
 
 
 # ---------------------------------------------------------------------------------------------------- torso
@@ -403,7 +425,7 @@ def _rand_keys(user, side, style, rng, duration_s, centers) -> list[_Key]:
         pick = int(near[rng.integers(len(near))])
         target = centers[pick]
         t += _reach_time(pos, target, style, rng)
-        psi = np.radians(rng.uniform(-40.0, 80.0))
+        psi = _people_roll(user, side, target, rng)
         keys.append(_Key(t, target, PALM_OFFSET, psi, "reach", pick))
         t += rng.uniform(0.08, 0.25)
         keys.append(_Key(t, target, PALM_OFFSET, psi))
@@ -412,6 +434,20 @@ def _rand_keys(user, side, style, rng, duration_s, centers) -> list[_Key]:
         visited[pick] = True
         pos = target
     return keys
+
+
+ROLL_USER_SHARE = 0.7  # how widely (in the table's spread) the hand roll of one reach scatters about people's mean
+
+
+def _people_roll(user, side, target_world, rng) -> float:
+    """A hand roll (radians) for a reach to ``target_world``: people's mean roll at that hand position (the
+    shipped table, :mod:`armnet.swivel_table`) plus a random ``ROLL_USER_SHARE`` of its spread."""
+    from armnet.swivel_table import default_table
+
+    rel = np.asarray(target_world, float) - torso_rest_origin(user)
+    rel = rel if side == "right" else mirror_points(rel)
+    mean, spread = default_table().lookup_roll((rel - user.shoulder) / _reach(user))
+    return float(mean + ROLL_USER_SHARE * spread * rng.standard_normal())
 
 
 def _segment_distance(points, a, b) -> np.ndarray:

@@ -55,6 +55,13 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_swivel_table(args) -> int:
+    from training import swivel_fit
+
+    print(swivel_fit.main(_mocap(args), args.out, args.mocap_extra))
+    return 0
+
+
 def cmd_experiments(args) -> int:
     from training import experiments
 
@@ -89,6 +96,13 @@ def main(argv=None) -> int:
     e.add_argument("--mocap")
     e.add_argument("--performers", nargs="*")
     e.set_defaults(run=cmd_evaluate)
+
+    w = sub.add_parser("swivel-table", help="fit the built-in subject's elbow swivel table from mocap "
+                                            "(armnet/data/swivel_table.json)")
+    w.add_argument("--mocap")
+    w.add_argument("--mocap-extra", help="a second mocap folder (optional)")
+    w.add_argument("--out", help="default: the package's armnet/data/swivel_table.json")
+    w.set_defaults(run=cmd_swivel_table)
 
     x = sub.add_parser("experiments", help="the thesis's experiments 1-3 on a take collection")
     x.add_argument("--source", default="procedural", choices=["procedural", "mocap"])
