@@ -12,9 +12,10 @@ left arm mirrored in X, ``armnet.ik``):
   working point (palm centre, or the top of a held cylinder) lands exactly on its target;
 - the elbow lies on the IK circle of the shoulder->wrist axis (``armnet.ik.ik_circle``, exact segment lengths) at
   a swivel angle ``alpha`` from "elbow down" (``_swivel_basis``), positive outwards (elbow flaring away from the
-  body). ``alpha`` grows with hand height, with reaches across the body, with forearm pronation beyond 60° (the
-  pouring elbow lift) and as the hand comes close to the body, plus a per-user bias and gains and smooth per-run
-  noise, and is pushed further out where the elbow would enter the trunk (``_trunk_depth``);
+  body). ``alpha`` is people's: the mean swivel at that hand position in real motion capture (the
+  shipped table, ``armnet.swivel_table``), plus a per-user offset within people's spread and smooth per-run
+  noise, and is pushed further out where the elbow would enter the trunk (``_trunk_depth``); a reach's hand roll
+  and wrist bend come from the same table; the wrist never folds the elbow shut (``_unfold``);
 - the hand frame is the forearm frame (Y from wrist to elbow) rolled by the pronation angle ``psi`` about the
   forearm: ``psi = 0`` is thumb-up with the palm (+Z of the hand) facing the elbow's hinge axis, positive pronates;
 - a held cylinder is kept upright when picked up and upside down at the sphere by the roll plus a wrist bend of
@@ -64,10 +65,9 @@ HIP_DROP_FRACTION = 0.85  # hip pivot below the shoulders, as a fraction of arm 
 @dataclass(frozen=True)
 class Style:
     """A user's way of moving (seeded from the measurements): where in people's swivel distribution this user's
-    elbows sit (``swivel_z``, standard deviations), pouring elbow lift, speed factor, grip roll, lean gain."""
+    elbows sit (``swivel_z``, standard deviations), speed factor, grip roll, lean gain."""
 
     swivel_z: float
-    pour_gain: float
     speed: float
     grip_psi_deg: float
     lean_gain: float
@@ -77,8 +77,8 @@ def user_style(user: Measurements) -> Style:
     key = json.dumps(user.to_dict(), sort_keys=True).encode()
     rng = np.random.default_rng(zlib.crc32(key))
     n = rng.standard_normal(7)
-    return Style(swivel_z=float(np.clip(n[0], -2.0, 2.0)), pour_gain=0.3 * (1 + 0.2 * n[3]),
-                 speed=float(np.exp(0.12 * n[4])), grip_psi_deg=-15.0 + 8.0 * n[5], lean_gain=1.0 + 0.2 * n[6])
+    return Style(swivel_z=float(np.clip(n[0], -2.0, 2.0)), speed=float(np.exp(0.12 * n[4])),
+                 grip_psi_deg=-15.0 + 8.0 * n[5], lean_gain=1.0 + 0.2 * n[6])
 
 
 # ---------------------------------------------------------------------------------------------------- scene
@@ -195,16 +195,15 @@ SWIVEL_USER_SHARE = 0.3  # how far (in the table's spread) one user's elbows sit
 
 
 def swivel_alpha(hand_rel_shoulder: np.ndarray, psi: np.ndarray, style: Style, L: float) -> np.ndarray:
-    """Elbow swivel (radians) for a right-arm hand position relative to the shoulder (torso axes) and
-    pronation ``psi`` (radians), before noise: people's mean swivel at that hand position (the shipped table
-    fitted from motion capture, :mod:`armnet.swivel_table`), this user's offset of ``swivel_z`` x
-    ``SWIVEL_USER_SHARE`` spreads, and more flare for a forearm pronated past 60° (the pouring elbow lift)."""
+    """Elbow swivel (radians) for a right-arm hand position relative to the shoulder (torso axes), before noise:
+    people's mean swivel at that hand position (the shipped table fitted from motion capture,
+    :mod:`armnet.swivel_table`) and this user's offset of ``swivel_z`` x ``SWIVEL_USER_SHARE`` spreads. ``psi``
+    (the hand roll) is not used: in people the swivel hardly moves with the roll at a given hand position (the
+    table's ``roll_slope`` is about 0)."""
     from armnet.swivel_table import default_table
 
-    p = np.asarray(hand_rel_shoulder)
-    mean, spread = default_table().lookup(p / L)
-    pour = np.radians(np.maximum(np.degrees(psi) - 60.0, 0.0) * style.pour_gain)
-    alpha = -mean + SWIVEL_USER_SHARE * style.swivel_z * spread + pour  # this model's alpha is the spec's, negated
+    mean, spread = default_table().lookup(np.asarray(hand_rel_shoulder) / L)
+    alpha = -mean + SWIVEL_USER_SHARE * style.swivel_z * spread  # this model's alpha is the spec's, negated
     return np.clip(alpha, np.radians(-15.0), np.radians(85.0))
 
 
@@ -397,6 +396,7 @@ class _Key:
     thumb: np.ndarray | None = None  # world direction for the thumb side: psi then picks the branch, dev is added
     dev: float = 0.0
     rel: int | None = None  # psi is relative to the solved psi of key ``rel``
+    tilt: np.ndarray | None = None  # wrist bend (rotation vector, hand frame) of a key without a thumb direction
 
 
 def _reach_time(a, b, style: Style, rng) -> float:
@@ -425,10 +425,10 @@ def _rand_keys(user, side, style, rng, duration_s, centers) -> list[_Key]:
         pick = int(near[rng.integers(len(near))])
         target = centers[pick]
         t += _reach_time(pos, target, style, rng)
-        psi = _people_roll(user, side, target, rng)
-        keys.append(_Key(t, target, PALM_OFFSET, psi, "reach", pick))
+        psi, tilt = _people_hand(user, side, target, rng)
+        keys.append(_Key(t, target, PALM_OFFSET, psi, "reach", pick, tilt=tilt))
         t += rng.uniform(0.08, 0.25)
-        keys.append(_Key(t, target, PALM_OFFSET, psi))
+        keys.append(_Key(t, target, PALM_OFFSET, psi, tilt=tilt))
         seg = _segment_distance(centers, pos, target)
         visited |= seg <= SPHERE_RADIUS_M + HAND_CONTACT_M * 0.5
         visited[pick] = True
@@ -439,15 +439,17 @@ def _rand_keys(user, side, style, rng, duration_s, centers) -> list[_Key]:
 ROLL_USER_SHARE = 0.7  # how widely (in the table's spread) the hand roll of one reach scatters about people's mean
 
 
-def _people_roll(user, side, target_world, rng) -> float:
-    """A hand roll (radians) for a reach to ``target_world``: people's mean roll at that hand position (the
-    shipped table, :mod:`armnet.swivel_table`) plus a random ``ROLL_USER_SHARE`` of its spread."""
+def _people_hand(user, side, target_world, rng) -> tuple[float, np.ndarray]:
+    """Hand roll (radians) and wrist bend (rotation vector, hand frame) for a reach to ``target_world``: people's
+    mean roll at that hand position (the shipped table, :mod:`armnet.swivel_table`) plus a random
+    ``ROLL_USER_SHARE`` of its spread, and people's mean wrist bend there."""
     from armnet.swivel_table import default_table
 
     rel = np.asarray(target_world, float) - torso_rest_origin(user)
     rel = rel if side == "right" else mirror_points(rel)
-    mean, spread = default_table().lookup_roll((rel - user.shoulder) / _reach(user))
-    return float(mean + ROLL_USER_SHARE * spread * rng.standard_normal())
+    p = (rel - user.shoulder) / _reach(user)
+    mean, spread = default_table().lookup_roll(p)
+    return float(mean + ROLL_USER_SHARE * spread * rng.standard_normal()), default_table().lookup_tilt(p)
 
 
 def _segment_distance(points, a, b) -> np.ndarray:
@@ -543,7 +545,8 @@ def _solve_keys(arm: _Arm, torso: _Torso, keys: list[_Key], lean_at) -> tuple[np
     dev = np.array([k.dev for k in keys])
     rel = [(i, k.rel) for i, k in enumerate(keys) if k.rel is not None]
     tp = torso.poses(kt, lean_at(kt))
-    wrist, psi, tilt = target.copy(), nominal.copy(), np.zeros((len(keys), 3))
+    wrist, psi = target.copy(), nominal.copy()
+    tilt = np.array([k.tilt if k.tilt is not None else np.zeros(3) for k in keys], dtype=float)
     for _ in range(15):
         if thumbed.any():
             best = arm.psi_for_thumb(kt, tp, wrist, psi, thumb)

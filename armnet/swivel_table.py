@@ -33,6 +33,8 @@ class SwivelTable:
     spread: np.ndarray
     roll_vec: np.ndarray
     roll_spread: np.ndarray
+    tilt: np.ndarray
+    roll_slope: np.ndarray
     meta: dict
 
     def _interp(self, values: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -64,11 +66,15 @@ class SwivelTable:
         v = self._interp(self.roll_vec, hand_rel_shoulder_over_reach)
         return np.arctan2(v[..., 1], v[..., 0]), self._interp(self.roll_spread, hand_rel_shoulder_over_reach)
 
+    def lookup_tilt(self, hand_rel_shoulder_over_reach: np.ndarray) -> np.ndarray:
+        """Mean wrist bend (rotation vector in the hand frame, radians) (..., 3)."""
+        return self._interp(self.tilt, hand_rel_shoulder_over_reach)
+
     def to_dict(self) -> dict:
         r = lambda a: np.round(np.asarray(a, float), 4).tolist()  # noqa: E731
         return {"format": FORMAT, "format_version": FORMAT_VERSION, "axes": [r(a) for a in self.axes],
                 "vec": r(self.vec), "spread": r(self.spread), "roll_vec": r(self.roll_vec),
-                "roll_spread": r(self.roll_spread), "meta": self.meta}
+                "roll_spread": r(self.roll_spread), "tilt": r(self.tilt), "roll_slope": r(self.roll_slope), "meta": self.meta}
 
     @staticmethod
     def from_dict(d: dict, source: str = "swivel table") -> "SwivelTable":
@@ -76,13 +82,13 @@ class SwivelTable:
             raise ValueError(f"{source}: not an {FORMAT} v{FORMAT_VERSION} file")
         axes = tuple(np.asarray(a, float) for a in d["axes"])
         try:
-            arrays = [np.asarray(d[k], float) for k in ("vec", "spread", "roll_vec", "roll_spread")]
+            arrays = [np.asarray(d[k], float) for k in ("vec", "spread", "roll_vec", "roll_spread", "tilt", "roll_slope")]
         except (KeyError, ValueError, TypeError) as exc:
             raise ValueError(f"{source}: bad or missing table arrays ({exc})") from None
         shape = tuple(len(a) for a in axes)
         if len(axes) != 3 or any(len(a) < 2 or np.any(np.diff(a) <= 0) for a in axes):
             raise ValueError(f"{source}: axes must be three increasing lists of at least two values")
-        for a, want in zip(arrays, (shape + (2,), shape, shape + (2,), shape)):
+        for a, want in zip(arrays, (shape + (2,), shape, shape + (2,), shape, shape + (3,), shape)):
             if a.shape != want or not np.isfinite(a).all():
                 raise ValueError(f"{source}: an array of shape {a.shape} (want {want}, finite) does not match the axes")
         return SwivelTable(axes, *arrays, dict(d.get("meta", {})))

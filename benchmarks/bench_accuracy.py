@@ -7,14 +7,15 @@ What it does (bounded: about 5-15 minutes on two cores):
 2. The shipped model on the performers it was not trained on (its metadata lists its training performers):
    ``elbow_err_cm_shipped_unseen[_<source>]``, beside the heuristic fallback and the best fixed elbow direction on
    the same frames.
-3. Leave-one-performer-out (``training.crossval.LOPO_FOLDS``: 7 folds of whole performer groups) and
+3. Leave-one-performer-out (``training.crossval.LOPO_FOLDS``: 5 folds of whole performer groups) and
    leave-one-source-out (one fold per source): the shipped model's recipe (``training.default_model``) retrained
    per fold at benchmark size (one seed instead of three, at most ``--epochs`` epochs, at most ``--max-frames``
    training frames), measured on the held-out arms through the exported ONNX file. Prints
    ``elbow_err_cm_lopo``, ``elbow_err_p95_cm_lopo``, ``elbow_err_cm_loso`` (+ p95), per source and per fold, and
    the heuristic's figures on the same frames (``..._heuristic``). Each held-out frame counts once.
 
-``--quick`` stops after step 2.
+Also: ``elbow_err_cm_builtin_<shipped|heuristic>_<side>``, the built-in procedural subject (armnet.motion, rand
+task, every thesis user, exact joints). ``--quick`` stops after step 2.
 """
 
 from __future__ import annotations
@@ -75,19 +76,39 @@ def shipped_unseen(arms, model=None) -> None:
             _print_summary(f"{name}_unseen_{src}", [r for r in res if r.arm.labels["source"] == src])
 
 
+def builtin_subject(model=None, seconds: float = 20.0) -> None:
+    """The built-in procedural subject (armnet.motion, its swivel and hand roll from people's table), rand task
+    for each thesis user, exact joints (no sensor error): the shipped model against the heuristic, per arm."""
+    from armnet.body import THESIS_USERS
+    from armnet.model import HeuristicPredictor, load_predictor
+    from armnet.motion import task_motion
+    from training import data, evaluate
+
+    preds = {"shipped": load_predictor(model), "heuristic": HeuristicPredictor()}
+    res = {(n, s): [] for n in preds for s in ("right", "left")}
+    for user in THESIS_USERS.values():
+        motion = task_motion("rand", user, seed=1, duration_s=seconds, rate_hz=60.0)
+        for arm in data.arms_from_motion(motion):
+            for name, pred in preds.items():
+                res[name, arm.labels["side"]].append(evaluate.run_arm(pred, arm))
+    for (name, side), r in res.items():
+        print(f"elbow_err_cm_builtin_{name}_{side}={evaluate.summary(r)['with_ik']['mean_cm']:.2f}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
     ap.add_argument("--mocap-extra", default=os.environ.get("ARMNET_MOCAP_EXTRA_DIR"))
     ap.add_argument("--model", default=None, help="model file to measure as 'shipped' (default: the shipped one)")
     ap.add_argument("--quick", action="store_true", help="only the shipped model on unseen performers (no training)")
-    ap.add_argument("--epochs", type=int, default=10, help="most epochs per fold network")
-    ap.add_argument("--max-frames", type=int, default=30000, help="most training frames (both arms) per fold")
+    ap.add_argument("--epochs", type=int, default=6, help="most epochs per fold network")
+    ap.add_argument("--max-frames", type=int, default=20000, help="most training frames (both arms) per fold")
     ap.add_argument("--protocols", nargs="*", default=["lopo", "loso"])
     ap.add_argument("--out", default="out/bench_accuracy")
     args = ap.parse_args(argv)
     if not args.mocap:
-        print("bench_accuracy: skipped (set ARMNET_MOCAP_DIR)", file=sys.stderr)
+        builtin_subject(args.model)
+        print("bench_accuracy: mocap figures skipped (set ARMNET_MOCAP_DIR)", file=sys.stderr)
         return 0
     if not args.mocap_extra:
         print("bench_accuracy: ARMNET_MOCAP_EXTRA_DIR not set; measuring on ARMNET_MOCAP_DIR only", file=sys.stderr)
@@ -97,6 +118,7 @@ def main(argv=None) -> int:
     from training.default_model import recipe_predictor
 
     t0 = time.time()
+    builtin_subject(args.model)
     arms = crossval.load_arms([args.mocap, args.mocap_extra])
     print(f"sources={','.join(sorted({a.labels['source'] for a in arms}))}")
     print(f"frames_both_arms={sum(len(a) for a in arms)}")

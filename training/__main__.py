@@ -62,6 +62,14 @@ def cmd_swivel_table(args) -> int:
     return 0
 
 
+def cmd_ablation(args) -> int:
+    from training import ablation
+
+    ablation.run([_mocap(args), args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")], Path(args.out),
+                 epochs=args.epochs, max_frames=args.max_frames)
+    return 0
+
+
 def cmd_experiments(args) -> int:
     from training import experiments
 
@@ -103,6 +111,14 @@ def main(argv=None) -> int:
     w.add_argument("--mocap-extra", help="a second mocap folder (optional)")
     w.add_argument("--out", help="default: the package's armnet/data/swivel_table.json")
     w.set_defaults(run=cmd_swivel_table)
+
+    a = sub.add_parser("ablation", help="the ablation table of docs/training.md (LOPO/LOSO folds per variant)")
+    a.add_argument("--mocap")
+    a.add_argument("--mocap-extra", help="default: ARMNET_MOCAP_EXTRA_DIR")
+    a.add_argument("--epochs", type=int, default=6)
+    a.add_argument("--max-frames", type=int, default=20000)
+    a.add_argument("--out", default="out/ablation")
+    a.set_defaults(run=cmd_ablation)
 
     x = sub.add_parser("experiments", help="the thesis's experiments 1-3 on a take collection")
     x.add_argument("--source", default="procedural", choices=["procedural", "mocap"])

@@ -20,8 +20,8 @@ from training.data import Arm, CleanReport
 
 # LOPO folds: whole performer groups held out together (groups of CMU subjects keep the number of folds small).
 LOPO_FOLDS: dict[str, tuple[str, ...]] = {
-    "bandai2B": ("bandai2B",), "bandai2A": ("bandai2A",), "bandai1": ("bandai1",), "bandai1n": ("bandai1n",),
-    "cmu13_14": ("cmu13", "cmu14"), "cmu7_8": ("cmu7", "cmu8"), "cmu3_9_10_12": ("cmu3", "cmu9", "cmu10", "cmu12"),
+    "bandai2B": ("bandai2B",), "bandai2A": ("bandai2A",), "bandai1_1n": ("bandai1", "bandai1n"),
+    "cmu13_14": ("cmu13", "cmu14"), "cmu3_7_8_9_10_12": ("cmu3", "cmu7", "cmu8", "cmu9", "cmu10", "cmu12"),
 }
 
 

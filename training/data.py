@@ -155,6 +155,98 @@ def add_sensor_noise(arm: Arm, rng: np.random.Generator, pos_sd_m: float = 0.003
     return replace(arm, hand_pos=pos, hand_rot=arm.hand_rot @ noise @ fixed, labels=dict(arm.labels, noisy=True))
 
 
+def _small_rotation(rng: np.random.Generator, sd_rad: float, n: int | None = None) -> np.ndarray:
+    """Random rotation(s) about a uniform axis by a normal angle of ``sd_rad`` (3,3) or (n,3,3)."""
+    from armnet.rotations import axis_angle_matrix
+
+    size = () if n is None else (n,)
+    return axis_angle_matrix(rng.normal(size=size + (3,)), rng.normal(0, sd_rad, size))
+
+
+def remount(arm: Arm, rng: np.random.Generator, hand_rot_sd_deg: float = 8.0, hand_offset_sd_m: float = 0.015,
+            torso_rot_sd_deg: float = 5.0, torso_offset_sd_m: float = 0.02) -> Arm:
+    """The arm as a re-attached pair of sensors would report it (one draw per take): the hand sensor's frame
+    turned by a random rotation and its wrist estimate shifted in the hand frame (the target elbow stays); the
+    torso sensor's frame turned and moved, which moves everything in the torso frame (hand, elbow, and the
+    calibrated shoulder with it)."""
+    r_h = _small_rotation(rng, np.radians(hand_rot_sd_deg))
+    hand_pos = arm.hand_pos + arm.hand_rot @ rng.normal(0, hand_offset_sd_m, 3)
+    hand_rot = arm.hand_rot @ r_h
+    r_t, o_t = _small_rotation(rng, np.radians(torso_rot_sd_deg)), rng.normal(0, torso_offset_sd_m, 3)
+    to_t = lambda p: (np.asarray(p) - o_t) @ r_t  # noqa: E731  (R^T (p - o) for row vectors)
+    s_new = to_t(arm.shoulder)
+    m = replace(arm.measurements, shoulder_half_width_m=float(max(-s_new[0], 0.01)),
+                right_shoulder_m=tuple(float(v) for v in s_new))
+    return replace(arm, hand_pos=to_t(hand_pos), hand_rot=np.einsum("ji,njk->nik", r_t, hand_rot),
+                   elbow=to_t(arm.elbow), shoulder=s_new, measurements=m, labels=dict(arm.labels, remounted=True))
+
+
+def room_error(arm: Arm, rng: np.random.Generator, drift_m: float = 0.02, pos_sd_m: float = 0.0008,
+               rot_sd_deg: float = 0.15, drift_rot_deg: float = 1.0, period_s: float = 4.0) -> Arm:
+    """FASTRAK errors on the hand: a smooth position drift within about ``drift_m`` (the thesis's +-2 cm
+    in-room error, varying as the hand moves through the field) and ``drift_rot_deg`` of slow rotation drift,
+    plus the manual's white noise (0.08 cm RMS position, 0.15 deg RMS orientation). The target elbow stays."""
+    from armnet.rotations import axis_angle_matrix
+
+    n, t = len(arm), arm.t - arm.t[0]
+    f = rng.uniform(0.5, 2.0, (3, 3)) / period_s   # three slow sinusoids per axis
+    ph = rng.uniform(0, 2 * np.pi, (3, 3))
+    wave = np.sin(2 * np.pi * f[None] * t[:, None, None] + ph[None]).mean(2)  # (n,3) in about [-1, 1]
+    pos = arm.hand_pos + drift_m * wave + rng.normal(0, pos_sd_m, (n, 3))
+    drift = axis_angle_matrix(wave, np.radians(drift_rot_deg) * np.linalg.norm(wave, axis=1))
+    rot = arm.hand_rot @ drift @ _small_rotation(rng, np.radians(rot_sd_deg), n)
+    return replace(arm, hand_pos=pos, hand_rot=rot, labels=dict(arm.labels, room_error=True))
+
+
+def resample(arm: Arm, rng: np.random.Generator, rate_hz: tuple[float, float] = (30.0, 120.0),
+             drop_share: float = 0.03, jitter: float = 0.1) -> Arm:
+    """The arm as a tracker of another rate would see it: frames at a random rate in ``rate_hz`` with timing
+    jitter (a share ``jitter`` of the frame time), interpolated (positions linearly, rotations linearly then
+    made orthonormal), and a share ``drop_share`` of the samples dropped (their times missing)."""
+    from armnet.rotations import orthonormalize
+
+    if len(arm) < 2:
+        return arm
+    rate = float(rng.uniform(*rate_hz))
+    t_new = np.arange(arm.t[0], arm.t[-1], 1.0 / rate)
+    t_new = np.clip(t_new + rng.uniform(-jitter, jitter, len(t_new)) / rate, arm.t[0], arm.t[-1])
+    t_new = np.sort(t_new)
+    keep = rng.random(len(t_new)) >= drop_share
+    keep[0] = True
+    t_new = t_new[keep]
+    pos = feats.sample_at(arm.t, arm.hand_pos, t_new)
+    elbow = feats.sample_at(arm.t, arm.elbow, t_new)
+    rot = orthonormalize(feats.sample_at(arm.t, arm.hand_rot.reshape(-1, 9), t_new).reshape(-1, 3, 3))
+    return replace(arm, t=t_new, hand_pos=pos, hand_rot=rot, elbow=elbow,
+                   labels=dict(arm.labels, rate_hz=round(rate, 1)))
+
+
+def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
+    """Augmented copies of ``arms`` for ``spec`` (training.pipeline's ``augment`` dict): ``proportions`` and
+    ``noise`` copies as before; ``sensors`` copies, each remounted (:func:`remount`), with room error
+    (:func:`room_error`), at another frame rate with dropped samples (:func:`resample`) and with other bone
+    proportions: the parts of that chain named in ``sensors_parts`` (default all of them)."""
+    out = []
+    if spec.get("proportions"):
+        out += augment_proportions(arms, int(spec["proportions"]), rng)
+    for _ in range(int(spec.get("noise") or 0)):
+        out += [add_sensor_noise(a, rng) for a in arms]
+    parts = set(spec.get("sensors_parts", ("mount", "room", "rate", "proportions")))
+    for _ in range(int(spec.get("sensors") or 0)):
+        for a in arms:
+            if "proportions" in parts:
+                f_ua, f_la, f_s = 1 + rng.uniform(-0.12, 0.12, 3)
+                a = rescale_arm(a, a.measurements.upper_arm_m * f_ua, a.measurements.forearm_m * f_la, f_s)
+            if "mount" in parts:
+                a = remount(a, rng)
+            if "room" in parts:
+                a = room_error(a, rng)
+            if "rate" in parts:
+                a = resample(a, rng)
+            out.append(a)
+    return out
+
+
 # ----------------------------------------------------------------------------------------------------- sets
 def cut_to(arms: list[Arm], n_frames: int, rng: np.random.Generator) -> list[Arm]:
     """Cut a multi-user/multi-task set down to about ``n_frames`` (4.2.3 'cut down in size'): every arm keeps the

@@ -29,15 +29,15 @@ NAME = "armnet-default-window-v1"
 
 
 def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None = None, progress: bool = True,
-                 frame_members: bool = FRAME_MEMBERS, desc: str = "default model"):
+                 frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S):
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed) plus, with
     ``frame_members``, as many per-frame members; ``max_epochs`` shortens training (benchmarks).
     Returns (ensemble, kind, histories, summary)."""
     augment = AUGMENT if augment is None else augment
     config = {"max_epochs": max_epochs} if max_epochs else {}
     kind = pipeline.get_kind(KIND, **config)
-    if LAGS_S is not None:
-        kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": list(LAGS_S)}))
+    if lags_s is not None:
+        kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
     net, hists, summary = pipeline.train_ensemble(kind, train_arms, seeds=seeds, augment=augment,
                                                   progress=progress, desc=desc)
     if frame_members:
@@ -53,13 +53,13 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     return net, kind, hists, summary
 
 
-def recipe_predictor(seeds=(0,), augment=None, max_epochs: int | None = None, progress: bool = False):
+def recipe_predictor(seeds=(0,), augment=None, max_epochs: int | None = None, progress: bool = False, **recipe):
     """``train_fn(train_arms, path) -> OnnxPredictor`` for :func:`training.crossval.run_folds`: the recipe,
     exported to ``path`` and loaded back through armnet (the run-time path)."""
 
     def train_fn(train_arms, path):
         net, kind, _, summary = train_recipe(train_arms, seeds=seeds, augment=augment, max_epochs=max_epochs,
-                                             progress=progress)
+                                             progress=progress, **recipe)
         return armodel.OnnxPredictor(pipeline.export_kind(net, kind, path, Path(path).stem, train_arms, summary))
 
     return train_fn

@@ -100,17 +100,13 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
     """Train one model of ``kind``: 90/10 split of ``train_arms`` into training/validation by one-second blocks
     (or ``val_arms`` as validation), optional augmentation of the training part, randomised order.
 
-    ``augment``: ``{"proportions": copies, "noise": copies, "mirror": bool}``. Returns (net, history, summary)."""
+    ``augment``: ``{"proportions": copies, "noise": copies, "sensors": copies, "sensors_parts": [...]}``
+    (:func:`training.data.augment`). Returns (net, history, summary)."""
     rng = np.random.default_rng(seed)
     spec = armspec.get_spec(*kind.spec)
     arms = [replace(a, labels=dict(a.labels, origin=i)) for i, a in enumerate(train_arms)]
     aug = dict(augment or {})
-    extra = []
-    if aug.get("proportions"):
-        extra += data.augment_proportions(arms, int(aug["proportions"]), rng)
-    if aug.get("noise"):
-        for _ in range(int(aug["noise"])):
-            extra += [data.add_sensor_noise(a, rng) for a in arms]
+    extra = data.augment(arms, aug, rng)
     p_main = data.patterns(arms, kind.layout, spec)
     if val_arms is None:
         train_p, val_p = data.split_train_val(p_main, val_share, rng)

@@ -1,0 +1,77 @@
+"""The ablation table of docs/training.md: ``python -m training ablation --mocap DIR --mocap-extra DIR``.
+
+Each variant is the default recipe (``training.default_model.train_recipe``) with one choice changed, trained on the
+same folds (``training.crossval``: whole performers or whole sources held out) at the same reduced size (one seed,
+``epochs``, ``max_frames``), and measured on the held-out arms through its exported ONNX file. Writes
+``<out>/ablation.json`` and ``<out>/ablation.md`` (the table) and prints the table.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from training import crossval
+
+LONG_LAGS_S = (1 / 30, 2 / 30, 4 / 30, 8 / 30, 16 / 30, 1.0)
+
+VARIANTS: dict[str, dict] = {
+    "shipped recipe (window + per-frame members, no augmentation)": {},
+    "+ sensor augmentation (mounting, room error, 30-120 Hz, drops, proportions)": {"augment": {"sensors": 1}},
+    "+ mounting augmentation only": {"augment": {"sensors": 1, "sensors_parts": ["mount"]}},
+    "+ sensor augmentation, 1 s causal context": {"augment": {"sensors": 1}, "lags_s": LONG_LAGS_S},
+    "window members only (no per-frame members)": {"frame_members": False},
+}
+FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:bandai", "loso:cmu_daz")
+
+
+def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6, max_frames: int = 20000,
+        log=sys.stderr) -> dict:
+    from training.default_model import recipe_predictor
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    arms = crossval.load_arms(mocap_dirs, log=log)
+    fold_list = [f for f in crossval.folds(arms) if f"{f.protocol}:{f.name}" in fold_names]
+    report = {"folds": [f"{f.protocol}:{f.name}" for f in fold_list], "epochs": epochs, "max_frames": max_frames,
+              "variants": {}}
+    path = out / "ablation.json"
+    if path.exists():  # resume: keep variants already measured with the same settings
+        old = json.loads(path.read_text())
+        if {k: old.get(k) for k in ("folds", "epochs", "max_frames")} == {k: report[k] for k in ("folds", "epochs", "max_frames")}:
+            report["variants"] = old.get("variants", {})
+    for name, recipe in (variants or VARIANTS).items():
+        if name in report["variants"]:
+            continue
+        t0 = time.time()
+        print(f"variant: {name}", file=log)
+        results = crossval.run_folds(arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=epochs, **recipe),
+                                     max_train_frames=max_frames, out_dir=out / "models", log=log)
+        report["variants"][name] = {"recipe": {k: (list(v) if isinstance(v, tuple) else v) for k, v in recipe.items()},
+                                    "summary": crossval.summarise(results), "seconds": round(time.time() - t0)}
+        path.write_text(json.dumps(report, indent=1))
+    table = markdown(report)
+    (out / "ablation.md").write_text(table)
+    print(table)
+    return report
+
+
+def markdown(report: dict) -> str:
+    """The table: one row per variant, mean (p95) elbow error in cm with IK per fold and per protocol."""
+    folds = report["folds"]
+    head = "| variant | " + " | ".join(f.replace(":", " ") for f in folds) + " | LOPO mean (p95) | LOSO mean |"
+    lines = [head, "|" + "---|" * (len(folds) + 3)]
+    for name, v in report["variants"].items():
+        s = v["summary"]
+        cells = []
+        for f in folds:
+            protocol, fold = f.split(":")
+            x = s.get(protocol, {}).get("per_fold", {}).get(fold)
+            cells.append(f"{x['mean_cm']:.2f} ({x['p95_cm']:.1f})" if x else "-")
+        lopo, loso = s.get("lopo", {}).get("overall"), s.get("loso", {}).get("overall")
+        cells.append(f"{lopo['mean_cm']:.2f} ({lopo['p95_cm']:.1f})" if lopo else "-")
+        cells.append(f"{loso['mean_cm']:.2f}" if loso else "-")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
