@@ -40,7 +40,8 @@ def cmd_train(args) -> int:
 def cmd_train_default(args) -> int:
     from training.default_model import train_default
 
-    report = train_default(_mocap(args), Path(args.out) if args.out else None, Path(args.report_dir))
+    extra = args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")
+    report = train_default([_mocap(args), extra], Path(args.out) if args.out else None, Path(args.report_dir))
     print(json.dumps({"errors_held_out": report["errors_held_out"], "training": report["training"]}, indent=1))
     return 0
 
@@ -95,6 +96,7 @@ def main(argv=None) -> int:
 
     d = sub.add_parser("train-default", help="reproduce the shipped default model (armnet/data/default_model.onnx)")
     d.add_argument("--mocap")
+    d.add_argument("--mocap-extra", help="a second mocap folder (default: ARMNET_MOCAP_EXTRA_DIR)")
     d.add_argument("--out", help="default: the package's armnet/data/default_model.onnx")
     d.add_argument("--report-dir", default="out/training/default")
     d.set_defaults(run=cmd_train_default)

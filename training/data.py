@@ -211,6 +211,7 @@ def resample(arm: Arm, rng: np.random.Generator, rate_hz: tuple[float, float] = 
     t_new = np.arange(arm.t[0], arm.t[-1], 1.0 / rate)
     t_new = np.clip(t_new + rng.uniform(-jitter, jitter, len(t_new)) / rate, arm.t[0], arm.t[-1])
     t_new = np.sort(t_new)
+    t_new[0] = arm.t[0]  # the copy starts with its original (same one-second blocks for the split)
     keep = rng.random(len(t_new)) >= drop_share
     keep[0] = True
     t_new = t_new[keep]

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import time
+
+import numpy as np
 from dataclasses import replace
 from pathlib import Path
 
@@ -22,10 +24,12 @@ from training.train import plot_curves
 KIND = "window"
 FRAME_MEMBERS = True               # add per-frame (hand6d) members: they generalise better across sources
 HELD_OUT = ("bandai2B", "cmu14")   # one Bandai actor (styles masculine, normal) and one CMU subject
-AUGMENT: dict = {}  # proportion/noise augmentation measured no better on held-out performers (docs/training.md)
-SEEDS = (0, 1, 2)                  # an ensemble of three seeded networks, averaged inside one ONNX graph
+AUGMENT: dict = {"sensors": 1}    # one augmented copy per arm: remounted sensors, room error, 30-120 Hz, proportions
+SEEDS = (0,)                       # one window and one per-frame member, averaged inside one ONNX graph
+MAX_EPOCHS = 15                    # bounded so the recipe runs in well under an hour on two cores
+MAX_FRAMES = 50000                 # training frames (both arms) before augmentation, every take keeping its share
 LAGS_S = None                      # None: armnet.features.DEFAULT_LAGS_S
-NAME = "armnet-default-window-v1"
+NAME = "armnet-default-window-v2"
 
 
 def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None = None, progress: bool = True,
@@ -65,24 +69,31 @@ def recipe_predictor(seeds=(0,), augment=None, max_epochs: int | None = None, pr
     return train_fn
 
 
-def train_default(mocap_dir, out: Path | None = None, report_dir: Path = Path("out/training/default"),
+def train_default(mocap_dirs, out: Path | None = None, report_dir: Path = Path("out/training/default"),
                   held_out=HELD_OUT, seeds=SEEDS, progress: bool = True) -> dict:
-    """Train, export and measure the default model; returns the report (also written next to the model)."""
+    """Train, export and measure the default model on every BVH under ``mocap_dirs`` (a folder or a list of
+    folders) but the ``held_out`` performers; returns the report (also written next to the model)."""
+    from training import crossval
+
     out = Path(out) if out else armodel.default_model_path()
     report_dir = Path(report_dir)
     t0 = time.time()
     clean = CleanReport()
-    train_arms = pipeline.load_mocap_arms(mocap_dir, exclude=held_out, report=clean)
-    test_arms = {g: pipeline.load_mocap_arms(mocap_dir, performers=(g,)) for g in held_out}
+    dirs = [mocap_dirs] if isinstance(mocap_dirs, (str, Path)) else [d for d in mocap_dirs if d]
+    every = crossval.load_arms(dirs, report=clean)
+    train_arms = [a for a in every if a.labels["performer"] not in held_out]
+    test_arms = {g: [a for a in every if a.labels["performer"] == g] for g in held_out}
     if not train_arms:
-        raise ValueError(f"{mocap_dir}: no BVH files to train on")
-    net, kind, hists, summary = train_recipe(train_arms, seeds=seeds, progress=progress)
+        raise ValueError(f"{', '.join(map(str, dirs))}: no BVH files to train on")
+    train_arms = crossval.cap_frames(train_arms, MAX_FRAMES, np.random.default_rng(0))
+    net, kind, hists, summary = train_recipe(train_arms, seeds=seeds, progress=progress, max_epochs=MAX_EPOCHS)
     performers = sorted({a.labels["performer"] for a in train_arms})
     training = dict(summary, kind=KIND, description=summary.get("description", kind.description),
                     performers=performers,
                     files=len({a.labels["file"] for a in train_arms}), frames_per_arm=sum(len(a) for a in train_arms) // 2,
                     arms="right + mirrored left", held_out=list(held_out), cleaning=clean.as_dict(),
-                    command="python -m training train-default --mocap <mocap dir>")
+                    sources=sorted({a.labels["source"] for a in train_arms}), max_frames=MAX_FRAMES,
+                    command="python -m training train-default --mocap <mocap dir> --mocap-extra <mocap-extra dir>")
     # measure on the held-out groups through the exported file (the run-time path)
     tmp = report_dir / "candidate.onnx"
     pipeline.export_kind(net, kind, tmp, NAME, train_arms, training)
