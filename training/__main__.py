@@ -71,6 +71,14 @@ def cmd_ablation(args) -> int:
     return 0
 
 
+def cmd_error_analysis(args) -> int:
+    from training import error_analysis
+
+    print(error_analysis.run([_mocap(args), args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")],
+                             Path(args.out), args.model))
+    return 0
+
+
 def cmd_experiments(args) -> int:
     from training import experiments
 
@@ -121,6 +129,14 @@ def main(argv=None) -> int:
     a.add_argument("--max-frames", type=int, default=20000)
     a.add_argument("--out", default="out/ablation")
     a.set_defaults(run=cmd_ablation)
+
+    r = sub.add_parser("error-analysis", help="plots of elbow error by flexion, hand height, bend, speed, source "
+                                              "(docs/error_analysis)")
+    r.add_argument("--mocap")
+    r.add_argument("--mocap-extra", help="default: ARMNET_MOCAP_EXTRA_DIR")
+    r.add_argument("--model", help="default: the shipped model")
+    r.add_argument("--out", default="docs/error_analysis")
+    r.set_defaults(run=cmd_error_analysis)
 
     x = sub.add_parser("experiments", help="the thesis's experiments 1-3 on a take collection")
     x.add_argument("--source", default="procedural", choices=["procedural", "mocap"])

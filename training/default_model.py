@@ -26,8 +26,8 @@ FRAME_MEMBERS = True               # add per-frame (hand6d) members: they genera
 HELD_OUT = ("bandai2B", "cmu14")   # one Bandai actor (styles masculine, normal) and one CMU subject
 AUGMENT: dict = {"sensors": 1}    # one augmented copy per arm: remounted sensors, room error, 30-120 Hz, proportions
 SEEDS = (0,)                       # one window and one per-frame member, averaged inside one ONNX graph
-MAX_EPOCHS = 15                    # bounded so the recipe runs in well under an hour on two cores
-MAX_FRAMES = 50000                 # training frames (both arms) before augmentation, every take keeping its share
+MAX_EPOCHS = 10                    # bounded so the recipe runs in about half an hour on two busy cores
+MAX_FRAMES = 30000                 # training frames (both arms) before augmentation, every take keeping its share
 LAGS_S = None                      # None: armnet.features.DEFAULT_LAGS_S
 NAME = "armnet-default-window-v2"
 
