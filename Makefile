@@ -3,6 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 export ARMNET_MOCAP_DIR ?= $(abspath ../shared/mocap)
+export ARMNET_MOCAP_EXTRA_DIR ?= $(abspath ../shared/mocap-extra)
 export ARMNET_FASTRAK_CAPTURE ?= $(abspath ../shared/reference/fastrak_capture/real_ascii_capture.raw)
 
 .PHONY: venv test test-core test-core-np1 demo bench clean
