@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
         if calibration is not None:
             stations = {s: calibration.stations.get(s, p) for s, p in stations.items()}
         first, anchor = [], None
-        if args.upright:  # the header is written before any sample: hold the first second back
+        if args.upright and calibration is not None:  # the header is written before any sample: hold 1 s back
             end = time.monotonic() + UPRIGHT_S
             while time.monotonic() < end:
                 time.sleep(0.05)
