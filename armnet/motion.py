@@ -12,9 +12,10 @@ left arm mirrored in X, ``armnet.ik``):
   working point (palm centre, or the top of a held cylinder) lands exactly on its target;
 - the elbow lies on the IK circle of the shoulder->wrist axis (``armnet.ik.ik_circle``, exact segment lengths) at
   a swivel angle ``alpha`` from "elbow down" (``_swivel_basis``), positive outwards (elbow flaring away from the
-  body). ``alpha`` grows with hand height, with reaches across the body, with forearm pronation beyond 60° (the
-  pouring elbow lift) and as the hand comes close to the body, plus a per-user bias and gains and smooth per-run
-  noise, and is pushed further out where the elbow would enter the trunk (``_trunk_depth``);
+  body). ``alpha`` is people's: the mean swivel at that hand position in real motion capture (the
+  shipped table, ``armnet.swivel_table``), plus a per-user offset within people's spread and smooth per-run
+  noise, and is pushed further out where the elbow would enter the trunk (``_trunk_depth``); a reach's hand roll
+  and wrist bend come from the same table; the wrist never folds the elbow shut (``_unfold``);
 - the hand frame is the forearm frame (Y from wrist to elbow) rolled by the pronation angle ``psi`` about the
   forearm: ``psi = 0`` is thumb-up with the palm (+Z of the hand) facing the elbow's hinge axis, positive pronates;
 - a held cylinder is kept upright when picked up and upside down at the sphere by the roll plus a wrist bend of
@@ -63,12 +64,10 @@ HIP_DROP_FRACTION = 0.85  # hip pivot below the shoulders, as a fraction of arm 
 
 @dataclass(frozen=True)
 class Style:
-    """A user's way of moving (seeded from the measurements): swivel bias/gains in degrees, speed factor."""
+    """A user's way of moving (seeded from the measurements): where in people's swivel distribution this user's
+    elbows sit (``swivel_z``, standard deviations), speed factor, grip roll, lean gain."""
 
-    alpha0_deg: float
-    height_gain_deg: float
-    across_gain_deg: float
-    pour_gain: float
+    swivel_z: float
     speed: float
     grip_psi_deg: float
     lean_gain: float
@@ -78,10 +77,8 @@ def user_style(user: Measurements) -> Style:
     key = json.dumps(user.to_dict(), sort_keys=True).encode()
     rng = np.random.default_rng(zlib.crc32(key))
     n = rng.standard_normal(7)
-    return Style(alpha0_deg=15.0 + 6.0 * n[0], height_gain_deg=35.0 * (1 + 0.15 * n[1]),
-                 across_gain_deg=30.0 * (1 + 0.15 * n[2]), pour_gain=0.3 * (1 + 0.2 * n[3]),
-                 speed=float(np.exp(0.12 * n[4])), grip_psi_deg=-15.0 + 8.0 * n[5],
-                 lean_gain=1.0 + 0.2 * n[6])
+    return Style(swivel_z=float(np.clip(n[0], -2.0, 2.0)), speed=float(np.exp(0.12 * n[4])),
+                 grip_psi_deg=-15.0 + 8.0 * n[5], lean_gain=1.0 + 0.2 * n[6])
 
 
 # ---------------------------------------------------------------------------------------------------- scene
@@ -194,18 +191,20 @@ def _swivel_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return r, -q
 
 
+SWIVEL_USER_SHARE = 0.3  # how far (in the table's spread) one user's elbows sit from people's mean swivel
+
+
 def swivel_alpha(hand_rel_shoulder: np.ndarray, psi: np.ndarray, style: Style, L: float) -> np.ndarray:
-    """Elbow swivel (radians) for a right-arm hand position relative to the shoulder (torso axes) and
-    pronation ``psi`` (radians), before noise: more flare for a higher hand, a reach across the body, a forearm
-    pronated past 60° and a hand drawn in close to the body."""
-    p = np.asarray(hand_rel_shoulder)
-    height = np.clip((p[..., 1] + 0.1 * L) / L, -0.15, 1.0)
-    across = np.clip(p[..., 0] / L, -0.5, 1.0)
-    pour = np.maximum(np.degrees(psi) - 60.0, 0.0)
-    folded = np.clip((0.6 * L - np.linalg.norm(p, axis=-1)) / (0.4 * L), 0.0, 1.0)  # hand close: elbow makes room
-    deg = (style.alpha0_deg + style.height_gain_deg * height + style.across_gain_deg * across
-           + style.pour_gain * pour + 15.0 * folded)
-    return np.radians(np.clip(deg, -15.0, 85.0))
+    """Elbow swivel (radians) for a right-arm hand position relative to the shoulder (torso axes), before noise:
+    people's mean swivel at that hand position (the shipped table fitted from motion capture,
+    :mod:`armnet.swivel_table`) and this user's offset of ``swivel_z`` x ``SWIVEL_USER_SHARE`` spreads. ``psi``
+    (the hand roll) is not used: in people the swivel hardly moves with the roll at a given hand position (the
+    table's ``roll_slope`` is about 0)."""
+    from armnet.swivel_table import default_table
+
+    mean, spread = default_table().lookup(np.asarray(hand_rel_shoulder) / L)
+    alpha = -mean + SWIVEL_USER_SHARE * style.swivel_z * spread  # this model's alpha is the spec's, negated
+    return np.clip(alpha, np.radians(-15.0), np.radians(85.0))
 
 
 class _Arm:
@@ -233,6 +232,7 @@ class _Arm:
         m = self.user
         w = self._to_right_space(torso, wrist_world)
         s = np.broadcast_to(m.shoulder, w.shape)
+        w = _unfold(s, w, m.upper_arm_m, m.forearm_m)
         c = ik_circle(s, w, m.upper_arm_m, m.forearm_m)
         alpha = swivel_alpha(c.hand - s, psi, self.style, m.upper_arm_m + m.forearm_m) + self._noise(t)
         r, q = _swivel_basis(c.axis)
@@ -283,6 +283,18 @@ class _Arm:
         return to_world(s), to_world(elbow), to_world(hand), torso.rot @ hand_rot
 
 
+ELBOW_BEND_MIN = np.radians(20.0)  # the smallest angle between upper arm and forearm (a fully flexed elbow)
+
+
+def _unfold(shoulder, wrist, upper_arm_m: float, forearm_m: float) -> np.ndarray:
+    """Wrists kept at least as far from the shoulder as a fully flexed elbow allows (``ELBOW_BEND_MIN``): a
+    straight path between two targets on either side of the shoulder would otherwise fold the arm shut."""
+    d_min = np.sqrt(upper_arm_m**2 + forearm_m**2 - 2 * upper_arm_m * forearm_m * np.cos(ELBOW_BEND_MIN))
+    v = wrist - shoulder
+    d = np.linalg.norm(v, axis=-1, keepdims=True)
+    return shoulder + v * np.maximum(d, d_min) / np.maximum(d, 1e-9)
+
+
 TRUNK_PUSH = np.radians(70.0)  # swivel added per unit of trunk penetration
 
 
@@ -321,6 +333,15 @@ def _hand_frame(shoulder, elbow, hand, psi) -> np.ndarray:
     z = np.cos(psi)[..., None] * n + np.sin(psi)[..., None] * np.cross(y, n)
     x = np.cross(y, z)
     return np.stack([x, y, z], axis=-1)
+
+
+def hand_roll(shoulder, elbow, hand, hand_rot) -> np.ndarray:
+    """The roll ``psi`` (radians) of right-arm hand frames about the forearm, as :func:`_hand_frame` defines it: the
+    angle of the palm normal (+Z), made normal to the forearm, from the elbow's hinge axis (positive pronates)."""
+    y, n = _forearm_axes(shoulder, elbow, hand)
+    z = np.asarray(hand_rot)[..., :, 2]
+    z = normalize(z - np.sum(z * y, axis=-1, keepdims=True) * y)
+    return np.arctan2(np.sum(np.cross(n, z) * y, axis=-1), np.sum(n * z, axis=-1))
 
 
 # ---------------------------------------------------------------------------------------------------- torso
@@ -375,6 +396,7 @@ class _Key:
     thumb: np.ndarray | None = None  # world direction for the thumb side: psi then picks the branch, dev is added
     dev: float = 0.0
     rel: int | None = None  # psi is relative to the solved psi of key ``rel``
+    tilt: np.ndarray | None = None  # wrist bend (rotation vector, hand frame) of a key without a thumb direction
 
 
 def _reach_time(a, b, style: Style, rng) -> float:
@@ -403,15 +425,31 @@ def _rand_keys(user, side, style, rng, duration_s, centers) -> list[_Key]:
         pick = int(near[rng.integers(len(near))])
         target = centers[pick]
         t += _reach_time(pos, target, style, rng)
-        psi = np.radians(rng.uniform(-40.0, 80.0))
-        keys.append(_Key(t, target, PALM_OFFSET, psi, "reach", pick))
+        psi, tilt = _people_hand(user, side, target, rng)
+        keys.append(_Key(t, target, PALM_OFFSET, psi, "reach", pick, tilt=tilt))
         t += rng.uniform(0.08, 0.25)
-        keys.append(_Key(t, target, PALM_OFFSET, psi))
+        keys.append(_Key(t, target, PALM_OFFSET, psi, tilt=tilt))
         seg = _segment_distance(centers, pos, target)
         visited |= seg <= SPHERE_RADIUS_M + HAND_CONTACT_M * 0.5
         visited[pick] = True
         pos = target
     return keys
+
+
+ROLL_USER_SHARE = 0.7  # how widely (in the table's spread) the hand roll of one reach scatters about people's mean
+
+
+def _people_hand(user, side, target_world, rng) -> tuple[float, np.ndarray]:
+    """Hand roll (radians) and wrist bend (rotation vector, hand frame) for a reach to ``target_world``: people's
+    mean roll at that hand position (the shipped table, :mod:`armnet.swivel_table`) plus a random
+    ``ROLL_USER_SHARE`` of its spread, and people's mean wrist bend there."""
+    from armnet.swivel_table import default_table
+
+    rel = np.asarray(target_world, float) - torso_rest_origin(user)
+    rel = rel if side == "right" else mirror_points(rel)
+    p = (rel - user.shoulder) / _reach(user)
+    mean, spread = default_table().lookup_roll(p)
+    return float(mean + ROLL_USER_SHARE * spread * rng.standard_normal()), default_table().lookup_tilt(p)
 
 
 def _segment_distance(points, a, b) -> np.ndarray:
@@ -507,7 +545,8 @@ def _solve_keys(arm: _Arm, torso: _Torso, keys: list[_Key], lean_at) -> tuple[np
     dev = np.array([k.dev for k in keys])
     rel = [(i, k.rel) for i, k in enumerate(keys) if k.rel is not None]
     tp = torso.poses(kt, lean_at(kt))
-    wrist, psi, tilt = target.copy(), nominal.copy(), np.zeros((len(keys), 3))
+    wrist, psi = target.copy(), nominal.copy()
+    tilt = np.array([k.tilt if k.tilt is not None else np.zeros(3) for k in keys], dtype=float)
     for _ in range(15):
         if thumbed.any():
             best = arm.psi_for_thumb(kt, tp, wrist, psi, thumb)
@@ -539,12 +578,28 @@ def _gaze(t, targets_t, targets) -> np.ndarray:
     return _min_jerk(t, key_t, key_v)
 
 
-def _head_poses(torso: Poses, gaze_point: np.ndarray) -> Poses:
+HEAD_MAX_DEG_S = 360.0  # the head turns at most this fast about each axis (fast human head turns: 300-400 deg/s)
+
+
+def _rate_limited(x: np.ndarray, max_step: float) -> np.ndarray:
+    """``x`` (N,) followed with steps of at most ``max_step``: no sample-to-sample jump."""
+    out = np.empty_like(x)
+    out[0] = x[0]
+    for i in range(1, len(x)):
+        out[i] = out[i - 1] + min(max(x[i] - out[i - 1], -max_step), max_step)
+    return out
+
+
+def _head_poses(torso: Poses, gaze_point: np.ndarray, rate_hz: float) -> Poses:
+    """The head at the neck, turned (yaw, then pitch, torso axes) 80 % of the way to the gaze point within its
+    range, never faster than ``HEAD_MAX_DEG_S``: a gaze that switches between the hands' targets, or passes
+    beside the head, turns the head smoothly instead of flipping it."""
     pos = torso.pos + apply(torso.rot, np.broadcast_to(NECK_M, torso.pos.shape))
     d = apply(transpose(torso.rot), gaze_point - pos)
-    yaw = np.clip(0.8 * np.arctan2(d[:, 0], np.maximum(d[:, 2], 1e-3)), -np.radians(60), np.radians(60))
+    yaw = np.clip(0.8 * np.arctan2(d[:, 0], d[:, 2]), -np.radians(60), np.radians(60))
     pitch = np.clip(0.8 * np.arctan2(-d[:, 1], np.hypot(d[:, 0], d[:, 2])), -np.radians(35), np.radians(50))
-    return Poses(pos, torso.rot @ rot_y(yaw) @ rot_x(pitch))
+    step = np.radians(HEAD_MAX_DEG_S) / rate_hz
+    return Poses(pos, torso.rot @ rot_y(_rate_limited(yaw, step)) @ rot_x(_rate_limited(pitch, step)))
 
 
 def task_motion(task: str, user: Measurements, seed: int = 0, duration_s: float | None = None,
@@ -606,7 +661,7 @@ def task_motion(task: str, user: Measurements, seed: int = 0, duration_s: float 
     # the head looks at the newest target of the working hand(s)
     gaze_keys = sorted(keys["right"] + keys["left"], key=lambda k: k.t) if task == "rand" else keys[active]
     gaze = _gaze(t, np.array([k.t for k in gaze_keys]), np.array([k.target for k in gaze_keys]))
-    head = _head_poses(torso, gaze)
+    head = _head_poses(torso, gaze, rate_hz)
 
     motion = BodyMotion(t=t, torso=torso, head=head, shoulder=shoulder, elbow=elbow, wrist=wrist, hand=hand)
     events = (_rand_events(motion, np.asarray(scene["spheres"]["centers"])) if task == "rand"

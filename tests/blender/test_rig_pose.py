@@ -295,24 +295,27 @@ def test_live_and_bake_honour_animated_inbetween_bones(scene, sess):
     assert bpy.ops.armnet.record_stop() == {'FINISHED'}
     sess.stop_live()
     scene.armnet.bake_take = str(take_path)
+    scene.armnet.bake_sample_keys = True   # keys at the device's samples: playback there is the solve itself
     assert bpy.ops.armnet.bake() == {'FINISHED'}, sess.STATE.status
     action = rig.animation_data.action
     compat = ext.submodule("compat")
     paths = {fc.data_path for fc in compat.fcurves(action)}
     for name in inbetween:   # the in-between animation is part of the baked action
         assert f'pose.bones["{name}"].rotation_quaternion' in paths, name
+    from armnet.spine import solve_frames
+
     bake = ext.submodule("bake")
-    out = bake.solve_take(take_path, solver, HeuristicPredictor(),
-                          passive=lambda t: live.passive_state.over_frames(scene, rig,
-                                                                           bake.scene_frames(scene, t)))
-    frames = bake.scene_frames(scene, out["t"])
-    rp_all = out["rig"]
+    out = bake.solve_take(take_path, solver, HeuristicPredictor())
+    fps = bake.scene_fps(scene)
+    frames = scene.frame_start + (out["t"] - out["t"][0]) * fps
+    body = solve_frames(solver, out["frames"], out["calibration"], HeuristicPredictor(), out["take"].stage_anchor(),
+                        live.passive_state.over_frames(scene, rig, frames))
+    rp_all = body.rig
     rots = []
-    for i in range(0, len(frames)):
+    for i in range(len(frames)):
         whole = int(np.floor(frames[i]))
         scene.frame_set(whole, subframe=float(frames[i] - whole))
-        rp = _row(rp_all, i)
-        rots.append(check_rig_follows(rig, solver, rp, f"bake frame {frames[i]:.2f}"))
+        rots.append(check_rig_follows(rig, solver, _row(rp_all, i), f"bake frame {frames[i]:.2f}"))
     assert len(rots) > 30
     assert np.all(np.diff(frames) < 1.5), np.diff(frames).max()   # about 30 Hz
     # the head bone carries the head sensor's orientation as is, and the emulated task turns the head by up to
