@@ -24,6 +24,9 @@ from dataclasses import dataclass, field
 
 SIDES = ("left", "right")
 SIDE_ROLES = ("upper_arm", "forearm", "hand", "index", "pinky")
+#: Roles only the BVH importer reads (armnet.skeletons): the bone carrying the wrist's flexion when it is not the
+#: wrist joint, a finger along the hand's long axis, the thumb.
+BVH_SIDE_ROLES = ("hand_bone", "finger", "thumb")
 CENTRE_ROLES = ("root", "chest", "neck", "head")
 ROLES = CENTRE_ROLES + tuple(f"{side}_{role}" for side in SIDES for role in SIDE_ROLES)
 #: Roles a mapping must have for the live solve to run.
@@ -89,6 +92,7 @@ CONVENTIONS: tuple[Convention, ...] = (
             "hand": ("{S}Hand",),
             "index": ("{S}HandIndex1",),
             "pinky": ("{S}HandPinky1",),
+            "finger": ("{S}HandMiddle1",),
         },
     ),
     Convention(
@@ -103,6 +107,7 @@ CONVENTIONS: tuple[Convention, ...] = (
             "hand": ("{S}Hand",),
             "index": ("{S}Index1",),
             "pinky": ("{S}Pinky1",),
+            "finger": ("{S}Mid1",),
         },
     ),
     Convention(
@@ -197,6 +202,9 @@ CONVENTIONS: tuple[Convention, ...] = (
             "upper_arm": ("{S}humerus",),
             "forearm": ("{S}radius",),
             "hand": ("{S}wrist",),
+            "hand_bone": ("{S}hand",),
+            "finger": ("{S}fingers",),
+            "thumb": ("{S}thumb",),
         },
     ),
 )
@@ -235,7 +243,7 @@ class Detection:
 def _targets(convention: Convention):
     """(role, candidate name casefolded) pairs of ``convention``, sides substituted."""
     for role, candidates in convention.roles.items():
-        if role in SIDE_ROLES:
+        if role in SIDE_ROLES or role in BVH_SIDE_ROLES:
             for side in SIDES:
                 for cand in candidates:
                     yield f"{side}_{role}", cand.replace("{S}", convention.sides[side]).casefold()

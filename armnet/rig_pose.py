@@ -126,6 +126,23 @@ def bone_rest_rotation(vector: np.ndarray, roll: float) -> np.ndarray:
     return b @ roll_m
 
 
+def rest_pose_warnings(upper: dict, fore: dict) -> list[str]:
+    """Why a rest pose is implausible for anatomical frames (T, A and arms-down poses are fine): per side the
+    upper-arm and forearm vectors (shoulder -> elbow, elbow -> wrist) in the character frame (X left, Y up)."""
+    out = []
+    for side in SIDES:
+        u, f = normalize(np.asarray(upper[side], float)), normalize(np.asarray(fore[side], float))
+        outward = u[0] * (1 if side == "left" else -1)
+        if u[1] > 0.7:
+            out.append(f"the {side} upper arm points up in the rest pose ({np.degrees(np.arcsin(min(u[1], 1))):.0f} "
+                       "degrees above horizontal); the rest pose should be a T, A or arms-down pose")
+        elif outward < -0.3:
+            out.append(f"the {side} upper arm points across the body in the rest pose")
+        elif np.dot(u, f) < 0.0:
+            out.append(f"the {side} elbow is bent by more than 90 degrees in the rest pose")
+    return out
+
+
 def stage_anchor(torso: Poses, up: np.ndarray = TRANSMITTER_UP) -> Poses:
     """The stage frame (one pose) from torso part poses in the transmitter frame: the mean heading, no tilt."""
     up = normalize(np.asarray(up, float))
@@ -228,11 +245,14 @@ class RigSolver:
 
         # Character frame K (armature space) and the torso origin between the shoulders.
         sh = {s: g.head(idx[f"{s}_upper_arm"]) for s in SIDES}
-        left = sh["left"] - sh["right"]
+        left = left_raw = sh["left"] - sh["right"]
         if np.linalg.norm(left) < 1e-9:
             raise RigError("the rig's shoulders coincide")
         left = normalize(left)
-        up = g.head(idx["head"]) - g.head(idx["root"])
+        # up: chest -> neck, the torso frame's own rule (armnet.skeletons), else root -> head
+        up = g.head(idx["neck"]) - g.head(chest) if "neck" in idx else np.zeros(3)
+        if np.linalg.norm(up - np.dot(up, left) * left) < 1e-6 * np.linalg.norm(left_raw):
+            up = g.head(idx["head"]) - g.head(idx["root"])
         up = up - np.dot(up, left) * left
         if np.linalg.norm(up) < 1e-9:
             up = g.rest[idx["head"], :3, 1] - np.dot(g.rest[idx["head"], :3, 1], left) * left
@@ -271,6 +291,9 @@ class RigSolver:
             for role, f in (("upper_arm", upper_rest), ("forearm", fore_rest), ("hand", hand_rest)):
                 self.rest_frames[f"{s}_{role}"] = self.K @ canon_r(f)
         self.rest_frames["chest"] = self.K
+        self.warnings = rest_pose_warnings({s: self.K.T @ (g.head(idx[f"{s}_forearm"]) - sh[s]) for s in SIDES},
+                                           {s: self.K.T @ (g.head(idx[f"{s}_hand"]) - g.head(idx[f"{s}_forearm"]))
+                                            for s in SIDES})
         self.rest_frames["head"] = self.K
 
         # Bones to write and the chain to evaluate (driven bones and their ancestors, parents first).

@@ -59,7 +59,7 @@ class RigMap:
 
     name: str
     joints: dict[str, str]
-    unit_m: float = 0.01
+    unit_m: float | None = 0.01   # None: from the skeleton's proportions (:func:`unit_from_skeleton`)
     skip_frames: int = 0
     thumb_axis: dict[str, list[float]] = field(default_factory=dict)
 
@@ -76,7 +76,7 @@ class RigMap:
                 f"{side}_thumb" in self.joints) or side in self.thumb_axis
             if not has_palm:
                 raise ValueError(f"rig map {self.name!r}: {side} hand needs index+pinky, thumb or thumb_axis")
-        if not self.unit_m > 0 or self.skip_frames < 0:
+        if (self.unit_m is not None and not self.unit_m > 0) or self.skip_frames < 0:
             raise ValueError(f"rig map {self.name!r}: unit_m must be > 0 and skip_frames >= 0")
 
     @staticmethod
@@ -94,22 +94,48 @@ class RigMap:
                 "skip_frames": self.skip_frames, "thumb_axis": {k: list(v) for k, v in self.thumb_axis.items()}}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "RigMap":
-        return cls(str(d.get("name", "custom")), {str(k): str(v) for k, v in d["joints"].items()},
-                   float(d.get("unit_m", 0.01)), int(d.get("skip_frames", 0)),
-                   {str(k): [float(x) for x in v] for k, v in d.get("thumb_axis", {}).items()})
+    def from_dict(cls, d: dict, where: str = "rig mapping") -> "RigMap":
+        """From the shape of :meth:`to_dict`; ValueError starting with ``where`` for anything else."""
+        if not isinstance(d, dict):
+            raise ValueError(f"{where}: must be a JSON object with 'joints', not a {type(d).__name__}")
+        joints = d.get("joints")
+        if not isinstance(joints, dict) or not all(isinstance(k, str) and isinstance(v, str)
+                                                   for k, v in joints.items()):
+            raise ValueError(f"{where}: 'joints' must be an object of role -> joint name (strings)")
+        unit, skip = d.get("unit_m", 0.01), d.get("skip_frames", 0)
+        if unit is not None and isinstance(unit, bool) or not isinstance(unit, (int, float)) or not (np.isfinite(unit) and unit > 0):
+            raise ValueError(f"{where}: unit_m must be a positive number of metres (or null: from the "
+                             f"skeleton), not {unit!r}")
+        if isinstance(skip, bool) or not isinstance(skip, int) or skip < 0:
+            raise ValueError(f"{where}: skip_frames must be a whole number >= 0, not {skip!r}")
+        thumb = d.get("thumb_axis", {})
+        if not isinstance(thumb, dict) or not all(
+                isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                            for x in v) for v in thumb.values()):
+            raise ValueError(f"{where}: thumb_axis must map a side to three numbers")
+        name = d.get("name", "custom")
+        try:
+            return cls(str(name), dict(joints), None if unit is None else float(unit), int(skip),
+                       {str(k): [float(x) for x in v] for k, v in thumb.items()})
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
 
     @classmethod
     def from_json(cls, path: str | Path) -> "RigMap":
-        """A user-supplied mapping file (the shape of :meth:`to_dict`)."""
+        """A user-supplied mapping file (the shape of :meth:`to_dict`); ValueError naming the file for anything
+        that is not one (not UTF-8, not JSON, nested too deep, wrong shapes or values)."""
         try:
             with open(path, encoding="utf-8") as f:
                 data = json.load(f)
-            return cls.from_dict(data)
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{path}: rig mapping is not UTF-8 text ({exc.reason})") from None
         except json.JSONDecodeError as exc:
             raise ValueError(f"{path}:{exc.lineno}: rig mapping is not valid JSON ({exc.msg})") from None
-        except (KeyError, TypeError) as exc:
-            raise ValueError(f"{path}: rig mapping lacks or mistypes {exc}") from None
+        except RecursionError:
+            raise ValueError(f"{path}: rig mapping is nested too deeply") from None
+        except OSError as exc:
+            raise ValueError(f"{path}: cannot read the rig mapping ({exc.strerror})") from None
+        return cls.from_dict(data, str(path))
 
 
 def _sided(core: dict[str, str], left: dict[str, str], right: dict[str, str]) -> dict[str, str]:
@@ -148,22 +174,23 @@ PRESETS: dict[str, RigMap] = {
         _sided({"chest": "chest", "neck": "neck", "head": "head"}, _DAZ_LEFT,
                {k: "r" + v[1:] for k, v in _DAZ_LEFT.items()}),
         0.01, 8),
-    # CMU MotionBuilder-friendly: LeftHand twists only, LeftFingerBase carries wrist flexion; 1 unit = 1/0.45 inch.
+    # CMU MotionBuilder-friendly: LeftHand twists only, LeftFingerBase carries wrist flexion; 1 unit = 1/0.45 inch
+    # there, but other MotionBuilder exports differ: the unit comes from the skeleton (as for Mixamo and CC).
     "cmu_motionbuilder": RigMap(
         "cmu_motionbuilder",
         _sided({"chest": "Spine1", "neck": "Neck", "head": "Head"}, _MB_LEFT,
                {**_mirror_names(_MB_LEFT, "Left", "Right"), "thumb": "RThumb"}),
-        INCH_M / 0.45, 0),
+        None, 0),
     "mixamo": RigMap(
         "mixamo",
         _sided({"chest": "mixamorig:Spine2", "neck": "mixamorig:Neck", "head": "mixamorig:Head"}, _MIXAMO_LEFT,
                _mirror_names(_MIXAMO_LEFT, "Left", "Right")),
-        0.01, 0),
+        None, 0),
     "character_creator": RigMap(
         "character_creator",
         _sided({"chest": "CC_Base_Spine02", "neck": "CC_Base_NeckTwist01", "head": "CC_Base_Head"}, _CC_LEFT,
                _mirror_names(_CC_LEFT, "_L_", "_R_")),
-        0.01, 0),
+        None, 0),
 }
 
 _NAMESPACE = re.compile(r"^[^:]*:")
@@ -187,18 +214,102 @@ def resolve(rig: RigMap, motion: BvhMotion) -> RigMap:
             joints[role] = actual
     if missing:
         raise ValueError(f"{motion.path}: rig {rig.name!r} needs joints not in the file: {', '.join(missing)}")
-    return RigMap(rig.name, joints, rig.unit_m, rig.skip_frames, rig.thumb_axis)
+    unit = rig.unit_m if rig.unit_m is not None else skeleton_unit(motion, joints)
+    return RigMap(rig.name, joints, unit, rig.skip_frames, rig.thumb_axis)
+
+
+def skeleton_unit(motion: BvhMotion, joints: dict[str, str]) -> float:
+    """:func:`unit_from_skeleton` of ``motion``'s rest pose for resolved ``joints`` (role -> joint name)."""
+    rest = rest_positions(motion, 1.0)
+    at = lambda role: rest[motion.index(joints[role])]  # noqa: E731
+    arm = np.mean([np.linalg.norm(at(f"{s}_elbow") - at(f"{s}_shoulder")) +
+                   np.linalg.norm(at(f"{s}_wrist") - at(f"{s}_elbow")) for s in SIDES])
+    return unit_from_skeleton(motion.path, 0.5 * np.linalg.norm(at("left_shoulder") - at("right_shoulder")), arm)
 
 
 def detect(motion: BvhMotion) -> RigMap:
-    """The preset whose joints are all in ``motion``, resolved to its spelling; ValueError when none fits."""
+    """The preset whose joints are all in ``motion``, resolved to its spelling; else the naming table
+    (:func:`armnet.rig_names.detect`, by names, affixes and chain structure) with the unit from the skeleton's
+    proportions (:func:`unit_from_skeleton`); ValueError when nothing fits."""
     for rig in PRESETS.values():
         try:
             return resolve(rig, motion)
         except ValueError:
             continue
-    raise ValueError(f"{motion.path}: no skeleton preset ({', '.join(PRESETS)}) matches its joints; "
-                     "give a rig mapping JSON (see armnet.skeletons.RigMap)")
+    rig = detect_by_table(motion)
+    if rig is None:
+        raise ValueError(f"{motion.path}: no skeleton preset ({', '.join(PRESETS)}) matches its joints; "
+                         "give a rig mapping JSON (see armnet.skeletons.RigMap)")
+    return rig
+
+
+#: File units a skeleton's proportions are snapped to (metres per unit): m, cm, mm, inch, CMU ASF (1/0.45 inch).
+KNOWN_UNITS_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": INCH_M, "ASF unit": INCH_M / 0.45}
+ADULT_ARM_M = 0.55   # shoulder -> wrist of an adult
+ADULT_SHOULDER_RATIO = (0.15, 0.75)   # shoulder half-width over shoulder -> wrist
+
+
+def unit_from_skeleton(path, shoulder_half_width: float, arm: float) -> float:
+    """The file unit (metres) from a skeleton's rest proportions in file units: its arm (shoulder -> wrist) taken
+    as an adult's, snapped to the nearest known unit (:data:`KNOWN_UNITS_M`); ValueError naming the file when
+    the proportions are not a person's or the size fits no known unit."""
+    if not arm > 0 or not np.isfinite(arm):
+        raise ValueError(f"{path}: the arms have no length in the rest pose")
+    ratio = shoulder_half_width / arm
+    if not ADULT_SHOULDER_RATIO[0] <= ratio <= ADULT_SHOULDER_RATIO[1]:
+        raise ValueError(f"{path}: implausible proportions: shoulder half-width is {ratio:.2f} of the arm's "
+                         f"length (a person: {ADULT_SHOULDER_RATIO[0]}-{ADULT_SHOULDER_RATIO[1]})")
+    guess = ADULT_ARM_M / arm
+    name, unit = min(KNOWN_UNITS_M.items(), key=lambda kv: abs(np.log(kv[1] / guess)))
+    if abs(np.log(unit / guess)) > np.log(1.6):
+        raise ValueError(f"{path}: the arm is {arm:.4g} file units long: no known unit (m, cm, mm, inch, ASF) "
+                         "makes that a person's; give unit_m in a rig mapping JSON")
+    return unit
+
+
+def detect_by_table(motion: BvhMotion) -> RigMap | None:
+    """A RigMap from the one naming table (:mod:`armnet.rig_names`) and the file's hierarchy, or None."""
+    from armnet import rig_names
+
+    joints_only = [n for n, end in zip(motion.names, motion.is_end) if not end]
+    parents = {n: (motion.names[p] if p >= 0 else None) for n, p, end in
+               zip(motion.names, motion.parents, motion.is_end) if not end}
+    det = rig_names.detect(joints_only, parents)
+    if det.missing or "neck" not in det.mapping:
+        return None
+    m = det.mapping
+    joints = {"chest": m["chest"], "neck": m["neck"], "head": m["head"]}
+    for side in SIDES:
+        joints.update({f"{side}_shoulder": m[f"{side}_upper_arm"], f"{side}_elbow": m[f"{side}_forearm"],
+                       f"{side}_wrist": m[f"{side}_hand"]})
+        for role, key in (("hand_bone", "hand"), ("finger", "finger"), ("index", "index"), ("pinky", "pinky"),
+                          ("thumb", "thumb")):
+            if m.get(f"{side}_{role}"):
+                joints[f"{side}_{key}"] = m[f"{side}_{role}"]
+    rest = rest_positions(motion, 1.0)
+    at = lambda name: rest[motion.index(name)]  # noqa: E731
+    # a neck joint at the chest's own position (CMU ASF's lowerneck) gives no up axis: take the next one up
+    path = [m["head"]]
+    while path[-1] != joints["chest"] and parents.get(path[-1]) is not None:
+        path.append(parents[path[-1]])
+    below_head = path[::-1][1:]   # chest -> ... -> head, without the chest
+    for name in below_head:
+        if np.linalg.norm(at(name) - at(joints["chest"])) > 1e-6 * max(np.abs(rest).max(), 1e-9):
+            if below_head.index(name) >= below_head.index(joints["neck"]) if joints["neck"] in below_head else True:
+                joints["neck"] = name if name != m["head"] else joints["neck"]
+                break
+    sh = {s: at(joints[f"{s}_shoulder"]) for s in SIDES}
+    unit = skeleton_unit(motion, joints)
+    # no fingers: the palm faces down in the rest pose's T (thumbs forward), as armnet.rig_pose assumes
+    left = sh["left"] - sh["right"]
+    up = at(joints["neck"]) - at(joints["chest"])
+    fwd = np.cross(left, up)
+    thumb = {}
+    for side in SIDES:
+        palm = (f"{side}_index" in joints and f"{side}_pinky" in joints) or f"{side}_thumb" in joints
+        if not palm and np.linalg.norm(fwd) > 1e-9:
+            thumb[side] = list(fwd / np.linalg.norm(fwd))
+    return RigMap(det.convention, joints, unit, 0, thumb)
 
 
 def rig_for(motion: BvhMotion, rig: RigMap | str | Path | None = None) -> RigMap:
@@ -245,7 +356,12 @@ def _hand_rest_frame(motion: BvhMotion, rig: RigMap, side: str, rest: np.ndarray
     if rig.joint(f"{side}_index") and rig.joint(f"{side}_pinky"):
         thumb_dir = at("index") - at("pinky")
     elif rig.joint(f"{side}_thumb"):
-        thumb_dir = at("thumb") - wrist
+        thumb = at("thumb")
+        if np.linalg.norm(thumb - wrist) < 1e-9:   # a thumb joint at the wrist (CMU ASF): along its child
+            j = motion.index(rig.joint(f"{side}_thumb"))
+            kids = [k for k, p in enumerate(motion.parents) if p == j]
+            thumb = rest[kids[0]] if kids else thumb
+        thumb_dir = thumb - wrist
     else:
         thumb_dir = np.asarray(rig.thumb_axis[side], dtype=float)  # rest global rotation is the identity
     return frame_from_axes(y, thumb_dir if side == "left" else -thumb_dir)
