@@ -367,3 +367,49 @@ def convention(name: str) -> Convention:
         if conv.name == name:
             return conv
     raise KeyError(f"unknown rig naming convention {name!r}; known: {[c.name for c in CONVENTIONS]}")
+
+
+# ------------------------------------------------------------------------------------------- bone-map presets
+#: add-on role -> BVH joint role (armnet.skeletons.RigMap): a bone's head is its joint
+BVH_JOINT_ROLES = {"chest": "chest", "neck": "neck", "head": "head"}
+for _s in SIDES:
+    BVH_JOINT_ROLES.update({f"{_s}_upper_arm": f"{_s}_shoulder", f"{_s}_forearm": f"{_s}_elbow",
+                            f"{_s}_hand": f"{_s}_wrist", f"{_s}_index": f"{_s}_index", f"{_s}_pinky": f"{_s}_pinky"})
+
+
+def bone_map_to_dict(mapping: dict[str, str], name: str = "custom") -> dict:
+    """A bone-map preset (JSON-ready): ``bones`` (role -> bone, the add-on's roles) and the same as ``joints``
+    (armnet.skeletons.RigMap's roles), so one file serves the Rig panel and ``armnet predict --rig FILE``;
+    ``unit_m`` null: from the skeleton."""
+    bones = {r: b for r, b in mapping.items() if b and r in ROLES}
+    joints = {BVH_JOINT_ROLES[r]: b for r, b in bones.items() if r in BVH_JOINT_ROLES}
+    return {"name": name, "bones": bones, "joints": joints, "unit_m": None, "skip_frames": 0}
+
+
+def bone_map_from_dict(d, where: str = "bone map") -> dict[str, str]:
+    """role -> bone from a preset (:func:`bone_map_to_dict`); ValueError starting with ``where`` otherwise."""
+    bones = d.get("bones") if isinstance(d, dict) else None
+    if not isinstance(bones, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in bones.items()):
+        raise ValueError(f"{where}: needs 'bones', an object of role -> bone name (strings)")
+    unknown = sorted(set(bones) - set(ROLES))
+    if unknown:
+        raise ValueError(f"{where}: unknown roles {unknown}; known: {list(ROLES)}")
+    return dict(bones)
+
+
+def read_bone_map(path) -> dict[str, str]:
+    """A bone-map preset file -> role -> bone; ValueError naming the file for anything that is not one."""
+    import json
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: bone map is not UTF-8 text ({exc.reason})") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}:{exc.lineno}: bone map is not valid JSON ({exc.msg})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: bone map is nested too deeply") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the bone map ({exc.strerror})") from None
+    return bone_map_from_dict(data, str(path))

@@ -71,11 +71,6 @@ class RigMap:
             f"{s}_{r}" for s in SIDES for r in OPTIONAL_SIDE_ROLES}
         if unknown:
             raise ValueError(f"rig map {self.name!r}: unknown roles {sorted(unknown)}")
-        for side in SIDES:
-            has_palm = (f"{side}_index" in self.joints and f"{side}_pinky" in self.joints) or (
-                f"{side}_thumb" in self.joints) or side in self.thumb_axis
-            if not has_palm:
-                raise ValueError(f"rig map {self.name!r}: {side} hand needs index+pinky, thumb or thumb_axis")
         if (self.unit_m is not None and not self.unit_m > 0) or self.skip_frames < 0:
             raise ValueError(f"rig map {self.name!r}: unit_m must be > 0 and skip_frames >= 0")
 
@@ -99,11 +94,17 @@ class RigMap:
         if not isinstance(d, dict):
             raise ValueError(f"{where}: must be a JSON object with 'joints', not a {type(d).__name__}")
         joints = d.get("joints")
+        if joints is None and "bones" in d:   # a bone-map preset from the Rig panel (armnet.rig_names)
+            from armnet.rig_names import BVH_JOINT_ROLES, bone_map_from_dict
+
+            joints = {BVH_JOINT_ROLES[r]: b for r, b in bone_map_from_dict(d, where).items() if r in BVH_JOINT_ROLES}
+            d = dict(d, unit_m=d.get("unit_m"))
         if not isinstance(joints, dict) or not all(isinstance(k, str) and isinstance(v, str)
                                                    for k, v in joints.items()):
             raise ValueError(f"{where}: 'joints' must be an object of role -> joint name (strings)")
         unit, skip = d.get("unit_m", 0.01), d.get("skip_frames", 0)
-        if unit is not None and isinstance(unit, bool) or not isinstance(unit, (int, float)) or not (np.isfinite(unit) and unit > 0):
+        if unit is not None and (isinstance(unit, bool) or not isinstance(unit, (int, float))
+                                 or not (np.isfinite(unit) and unit > 0)):
             raise ValueError(f"{where}: unit_m must be a positive number of metres (or null: from the "
                              f"skeleton), not {unit!r}")
         if isinstance(skip, bool) or not isinstance(skip, int) or skip < 0:
@@ -286,30 +287,8 @@ def detect_by_table(motion: BvhMotion) -> RigMap | None:
                           ("thumb", "thumb")):
             if m.get(f"{side}_{role}"):
                 joints[f"{side}_{key}"] = m[f"{side}_{role}"]
-    rest = rest_positions(motion, 1.0)
-    at = lambda name: rest[motion.index(name)]  # noqa: E731
-    # a neck joint at the chest's own position (CMU ASF's lowerneck) gives no up axis: take the next one up
-    path = [m["head"]]
-    while path[-1] != joints["chest"] and parents.get(path[-1]) is not None:
-        path.append(parents[path[-1]])
-    below_head = path[::-1][1:]   # chest -> ... -> head, without the chest
-    for name in below_head:
-        if np.linalg.norm(at(name) - at(joints["chest"])) > 1e-6 * max(np.abs(rest).max(), 1e-9):
-            if below_head.index(name) >= below_head.index(joints["neck"]) if joints["neck"] in below_head else True:
-                joints["neck"] = name if name != m["head"] else joints["neck"]
-                break
-    sh = {s: at(joints[f"{s}_shoulder"]) for s in SIDES}
     unit = skeleton_unit(motion, joints)
-    # no fingers: the palm faces down in the rest pose's T (thumbs forward), as armnet.rig_pose assumes
-    left = sh["left"] - sh["right"]
-    up = at(joints["neck"]) - at(joints["chest"])
-    fwd = np.cross(left, up)
-    thumb = {}
-    for side in SIDES:
-        palm = (f"{side}_index" in joints and f"{side}_pinky" in joints) or f"{side}_thumb" in joints
-        if not palm and np.linalg.norm(fwd) > 1e-9:
-            thumb[side] = list(fwd / np.linalg.norm(fwd))
-    return RigMap(det.convention, joints, unit, 0, thumb)
+    return RigMap(det.convention, joints, unit, 0)   # no fingers: the palm from the rest pose (_hand_rest_frame)
 
 
 def rig_for(motion: BvhMotion, rig: RigMap | str | Path | None = None) -> RigMap:
@@ -337,8 +316,9 @@ def anatomical_offsets(motion: BvhMotion, rig: RigMap) -> AnatomicalOffsets:
     rest = rest_positions(motion, 1.0)
     at = lambda role: rest[motion.index(rig.joint(role))]  # noqa: E731
     left_right = at("left_shoulder") - at("right_shoulder")
-    chest = frame_from_axes(at("neck") - at("chest"), left_right)
-    head = frame_from_axes(at("head") - at("neck"), left_right)
+    neck = _neck_point(motion, rig, rest)
+    chest = frame_from_axes(neck - at("chest"), left_right)
+    head = frame_from_axes(at("head") - neck, left_right)
     hand = {side: _hand_rest_frame(motion, rig, side, rest) for side in SIDES}
     for name, m in [("chest", chest), ("head", head)] + [(f"{s} hand", hand[s]) for s in SIDES]:
         if abs(np.linalg.det(m) - 1.0) > 1e-6:
@@ -346,8 +326,25 @@ def anatomical_offsets(motion: BvhMotion, rig: RigMap) -> AnatomicalOffsets:
     return AnatomicalOffsets(chest, head, hand)
 
 
+def _neck_point(motion: BvhMotion, rig: RigMap, rest: np.ndarray) -> np.ndarray:
+    """The neck joint's rest position, or when it sits on the chest joint (CMU ASF's lowerneck) the next joint
+    toward the head that does not."""
+    chest, neck = motion.index(rig.joint("chest")), motion.index(rig.joint("neck"))
+    path = [motion.index(rig.joint("head"))]
+    while path[-1] not in (chest, -1):
+        path.append(int(motion.parents[path[-1]]))
+    path = path[::-1]   # chest ... head
+    start = path.index(neck) if neck in path else len(path) - 1
+    scale = max(float(np.abs(rest).max()), 1e-12)
+    for j in path[start:]:
+        if np.linalg.norm(rest[j] - rest[chest]) > 1e-6 * scale:
+            return rest[j]
+    return rest[neck]
+
+
 def _hand_rest_frame(motion: BvhMotion, rig: RigMap, side: str, rest: np.ndarray) -> np.ndarray:
     at = lambda role: rest[motion.index(rig.joint(f"{side}_{role}"))]  # noqa: E731
+    at_joint = lambda name: rest[motion.index(name)]  # noqa: E731
     wrist = at("wrist")
     tip = at("finger") if rig.joint(f"{side}_finger") else None
     if tip is None or np.linalg.norm(tip - wrist) < 1e-9:
@@ -362,6 +359,9 @@ def _hand_rest_frame(motion: BvhMotion, rig: RigMap, side: str, rest: np.ndarray
             kids = [k for k, p in enumerate(motion.parents) if p == j]
             thumb = rest[kids[0]] if kids else thumb
         thumb_dir = thumb - wrist
-    else:
+    elif side in rig.thumb_axis:
         thumb_dir = np.asarray(rig.thumb_axis[side], dtype=float)  # rest global rotation is the identity
+    else:   # no fingers and no axis: the palm faces down in the rest pose (thumbs forward), as armnet.rig_pose
+        left = at_joint(rig.joint("left_shoulder")) - at_joint(rig.joint("right_shoulder"))
+        thumb_dir = np.cross(left, _neck_point(motion, rig, rest) - at_joint(rig.joint("chest")))
     return frame_from_axes(y, thumb_dir if side == "left" else -thumb_dir)

@@ -156,3 +156,29 @@ def test_predict_takes_a_bone_map_preset_file(tmp_path):
     out = tmp_path / "p.csv"
     assert cli.main(["predict", "--bvh", str(fams["bandai"]), "--rig", str(path), "--out", str(out),
                      "--model", "heuristic"]) == 0
+
+
+def test_a_bone_map_preset_from_the_rig_panel_drives_predict(tmp_path):
+    """The Rig panel's preset (armnet.rig_names.bone_map_to_dict) of a BVH-imported rig is a valid
+    ``armnet predict --rig FILE``: its bones are the BVH's joints."""
+    from armnet import cli, rig_names
+
+    fams = {k.split("/")[1]: v for k, v in _families().items()}
+    if "cmu_asf" not in fams:
+        pytest.skip("ARMNET_MOCAP_EXTRA_DIR not set: real mocap tests skipped")
+    motion = read_bvh(fams["cmu_asf"])
+    names = [n for n, e in zip(motion.names, motion.is_end) if not e]
+    det = rig_names.detect(names, {n: (motion.names[p] if p >= 0 else None)
+                                   for n, p, e in zip(motion.names, motion.parents, motion.is_end) if not e})
+    path = tmp_path / "asf_map.json"
+    path.write_text(json.dumps(rig_names.bone_map_to_dict(det.mapping, "asf")))
+    assert rig_names.read_bone_map(path) == {r: b for r, b in det.mapping.items() if r in rig_names.ROLES}
+    rig = rig_for(motion, path)
+    assert rig.name == "asf" and rig.unit_m == pytest.approx(0.0254 / 0.45)
+    out = tmp_path / "p.csv"
+    assert cli.main(["predict", "--bvh", str(fams["cmu_asf"]), "--rig", str(path), "--out", str(out),
+                     "--model", "heuristic"]) == 0
+    bad = tmp_path / "bad_map.json"
+    bad.write_text('{"bones": {"elbow": "x"}}')
+    with pytest.raises(ValueError, match="bad_map.json: unknown roles"):
+        rig_names.read_bone_map(bad)
