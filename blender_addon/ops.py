@@ -298,10 +298,85 @@ class ARMNET_OT_bake(bpy.types.Operator):
         return {'FINISHED'}
 
 
+class ARMNET_OT_save_bone_map(bpy.types.Operator):
+    """Save the Rig panel's bone mapping as a JSON preset (also usable as `armnet predict --rig FILE`)"""
+    bl_idname = "armnet.save_bone_map"
+    bl_label = "Save Bone Map"
+
+    filepath: StringProperty(subtype='FILE_PATH')
+    filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
+
+    def invoke(self, context, event):
+        if not self.filepath:
+            self.filepath = "bone_map.json"
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        from . import rig
+
+        ok, path = _guard(self, rig.save_bone_map, context.scene.armnet, bpy.path.abspath(self.filepath))
+        if not ok:
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Saved bone map {path}")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_load_bone_map(bpy.types.Operator):
+    """Load a bone-mapping JSON preset into the Rig panel"""
+    bl_idname = "armnet.load_bone_map"
+    bl_label = "Load Bone Map"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    filepath: StringProperty(subtype='FILE_PATH')
+    filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        from . import rig
+
+        ok, missing = _guard(self, rig.load_bone_map, context.scene.armnet, bpy.path.abspath(self.filepath))
+        if not ok:
+            return {'CANCELLED'}
+        if missing:
+            msg = f"Loaded bone map; bones not in the rig: {', '.join(missing)}"
+            STATE.status = ("WARNING", msg)
+            self.report({'WARNING'}, msg)
+        else:
+            self.report({'INFO'}, "Loaded bone map")
+        return {'FINISHED'}
+
+
+class ARMNET_OT_reset_inbetween(bpy.types.Operator):
+    """Put the bones ArmNet does not drive (spine segments, clavicles, neck, ...) back to rest and key them there
+    (their animation is removed)"""
+    bl_idname = "armnet.reset_inbetween"
+    bl_label = "Reset In-between Bones"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        from . import rig
+
+        def run():
+            s = context.scene.armnet
+            arm, solver = session.build_solver(s, session.measurements_from_settings(s))
+            return rig.reset_inbetween(arm, solver, context.scene.frame_current)
+
+        ok, names = _guard(self, run)
+        if not ok:
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"{len(names)} in-between bones at rest and keyed")
+        return {'FINISHED'}
+
+
 classes = (ARMNET_OT_report, ARMNET_OT_connect, ARMNET_OT_disconnect, ARMNET_OT_calibrate_upright,
            ARMNET_OT_save_user, ARMNET_OT_load_user, ARMNET_OT_detect_bones, ARMNET_OT_scale_to_user,
            ARMNET_OT_check_model, ARMNET_OT_live_start, ARMNET_OT_live_stop, ARMNET_OT_build_task,
-           ARMNET_OT_record_start, ARMNET_OT_record_stop, ARMNET_OT_bake)
+           ARMNET_OT_record_start, ARMNET_OT_record_stop, ARMNET_OT_bake, ARMNET_OT_save_bone_map,
+           ARMNET_OT_load_bone_map, ARMNET_OT_reset_inbetween)
 
 
 register, unregister = bpy.utils.register_classes_factory(classes)

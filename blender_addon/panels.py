@@ -108,6 +108,10 @@ class ARMNET_PT_rig(_Panel, bpy.types.Panel):
                 col.prop_search(s, prop, arm.data, "bones")
             else:
                 col.prop(s, prop)
+        row = layout.row(align=True)
+        row.operator("armnet.save_bone_map", icon='EXPORT')
+        row.operator("armnet.load_bone_map", icon='IMPORT')
+        layout.operator("armnet.reset_inbetween", icon='LOOP_BACK')
         layout.prop(s, "rig_scaling")
         layout.operator("armnet.scale_to_user", icon='FULLSCREEN_ENTER')
         row = layout.row()

@@ -202,3 +202,32 @@ def reset_inbetween(arm_obj, solver, frame: int) -> list[str]:
                                                                                             "rotation_euler")
         pb.keyframe_insert(rot, frame=frame)
     return names
+
+
+def save_bone_map(settings, path: str):
+    """The panel's mapping as a preset file (:func:`armnet.rig_names.bone_map_to_dict`)."""
+    import json
+    from pathlib import Path
+
+    name = settings.armature.name if settings.armature is not None else Path(path).stem
+    out = Path(path)
+    if out.suffix.lower() != ".json":
+        out = out.with_suffix(".json")
+    out.write_text(json.dumps(rig_names.bone_map_to_dict(mapping_from_settings(settings), name), indent=1))
+    return out
+
+
+def load_bone_map(settings, path: str) -> list[str]:
+    """A preset into the panel (every role; absent roles cleared). Returns the bones not in the current rig."""
+    from .session import SessionError
+
+    try:
+        bones = rig_names.read_bone_map(path)
+    except ValueError as exc:
+        raise SessionError(str(exc)) from None
+    for role, prop in ROLE_PROPS.items():
+        setattr(settings, prop, bones.get(role, ""))
+    settings.rig_convention = f"preset {path.rsplit('/', 1)[-1]}"
+    arm = settings.armature
+    have = set(arm.data.bones.keys()) if arm is not None and arm.type == 'ARMATURE' else set()
+    return [b for b in bones.values() if b not in have]

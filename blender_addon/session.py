@@ -429,6 +429,8 @@ def start_live(context) -> Live:
     STATE.live.worker = SolveThread(dev, STATE.live)
     STATE.live.worker.start()
     notify("INFO", f"Live on {arm.name} with {label}")
+    if solver.warnings:   # an implausible rest pose: the anatomical frames may be off
+        notify("WARNING", f"rig {arm.name}: {'; '.join(solver.warnings)}")
     ensure_timer()
     return STATE.live
 

@@ -1,0 +1,171 @@
+"""The rig matrix in real Blender: every naming convention built from names and rest poses (tests/rig_matrix.py)
+and every mocap family imported with Blender's own BVH importer, at rest and with the in-between bones posed or
+animated: detected, solved, and Blender's evaluated hands on their targets; bone-map presets; resetting the
+in-between bones."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+from conftest import ext
+from test_rig_pose import _pose_inbetween, _smooth_motion, check_no_jumps, check_rig_follows
+
+from armnet.body import THESIS_USERS
+from armnet.rig_pose import RigSolver
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import rig_matrix  # noqa: E402
+
+
+def _armature(bones, name):
+    data = bpy.data.armatures.new(name)
+    obj = bpy.data.objects.new(name, data)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode='EDIT')
+    for n, parent, head, tail, roll in bones:
+        b = data.edit_bones.new(n)
+        b.head, b.tail, b.roll = tuple(head), tuple(tail), roll
+        if parent:
+            b.parent = data.edit_bones[parent]
+    bpy.ops.object.mode_set(mode='OBJECT')
+    return obj
+
+
+def _drive_and_check(scene, rig, user, mode, label, frames=20):
+    rigmod = ext.submodule("rig")
+    s = scene.armnet
+    s.armature = rig
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    mapping = rigmod.mapping_from_settings(s)
+    solver = RigSolver(rigmod.geometry(rig), mapping, user)
+    rng = np.random.default_rng(4)
+    inbetween = [n for n in solver.passive_names if n != mapping["root"]
+                 and not solver.arm_chain[solver.chain_pos[solver.geometry.index[n]]]]
+    if mode != "rest":
+        assert inbetween, label
+        _pose_inbetween(rig, inbetween, rng, animated=mode == "animated", frames=(1, frames // 2, frames))
+    state = rigmod.PassiveState(rig, solver)
+    writer = rigmod.PoseWriter(rig, solver.driven_names, mapping["root"])
+    torso, head, arms = _smooth_motion(frames, user, rng)
+    rots = []
+    for f in range(1, frames + 1):
+        scene.frame_set(f)
+        rp = solver.solve(torso[f - 1:f], head[f - 1:f], {k: a.rows(slice(f - 1, f)) for k, a in arms.items()},
+                          state.read(rig))
+        writer.write(rp.quats[0], rp.root_location[0])
+        bpy.context.view_layer.update()
+        rots.append(check_rig_follows(rig, solver, rp, f"{label} {mode} frame {f}"))
+    check_no_jumps(rots, f"{label} {mode}")
+    return solver
+
+
+@pytest.mark.parametrize("mode", ["rest", "posed"])
+@pytest.mark.parametrize("name", sorted(rig_matrix.RIGS))
+def test_rig_matrix_in_blender(scene, name, mode):
+    user = THESIS_USERS["B"]
+    scale = 100.0 if name in ("character_creator", "unreal") else 1.0
+    bones, want = rig_matrix.build(name, user, "A" if name == "vroid" else "T", scale, seed=3)
+    rig = _armature(bones, name)
+    solver = _drive_and_check(scene, rig, user, mode, name)
+    assert solver.mapping == {**solver.mapping, **want}
+    assert scene.armnet.rig_convention.startswith(
+        next(c.label for c in __import__("armnet.rig_names").rig_names.CONVENTIONS
+             if c.name == rig_matrix.RIGS[name][0]))
+
+
+def _families():
+    out = {}
+    for d in (os.environ.get("ARMNET_MOCAP_DIR"), os.environ.get("ARMNET_MOCAP_EXTRA_DIR")):
+        if d:
+            for f in sorted(Path(d).rglob("*.bvh")):
+                out.setdefault(f.parent.name, f)
+    return out
+
+
+@pytest.mark.parametrize("mode", ["rest", "animated"])
+@pytest.mark.parametrize("family", ["bandai", "cmu_daz", "cmu_asf"])
+def test_mocap_families_imported_with_blenders_bvh_importer(scene, family, mode):
+    """Blender's own BVH importer (its animation on every bone): at rest (animation cleared), or as imported,
+    at a frame deep in the clip where spine, clavicles and neck are animated."""
+    fams = _families()
+    if family not in fams:
+        pytest.skip("ARMNET_MOCAP_DIR / ARMNET_MOCAP_EXTRA_DIR not set: real mocap tests skipped")
+    bpy.ops.import_anim.bvh(filepath=str(fams[family]), frame_start=1, use_fps_scale=False)
+    rig = bpy.context.object
+    assert rig.type == 'ARMATURE'
+    user = THESIS_USERS["B"]
+    rigmod = ext.submodule("rig")
+    s = scene.armnet
+    s.armature = rig
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    assert "missing" not in s.rig_convention, s.rig_convention
+    mapping = rigmod.mapping_from_settings(s)
+    solver = RigSolver(rigmod.geometry(rig), mapping, user)
+    if mode == "rest":
+        rig.animation_data_clear()
+        for pb in rig.pose.bones:
+            pb.matrix_basis.identity()
+    bpy.context.view_layer.update()
+    state = rigmod.PassiveState(rig, solver)
+    writer = rigmod.PoseWriter(rig, solver.driven_names, mapping["root"])
+    # the importer's keys on the driven bones are replaced by ours each frame, as live does
+    torso, head, arms = _smooth_motion(12, user, np.random.default_rng(1))
+    rots = []
+    for k, f in enumerate(range(200, 212)):
+        scene.frame_set(f)
+        passive = state.read(rig)
+        if mode == "animated":
+            assert np.abs(passive[0, :, :3, :3] - np.eye(3)).max() > 1e-3   # the clip poses them
+        rp = solver.solve(torso[k:k + 1], head[k:k + 1], {a: v.rows(slice(k, k + 1)) for a, v in arms.items()},
+                          passive)
+        writer.write(rp.quats[0], rp.root_location[0])
+        bpy.context.view_layer.update()
+        rots.append(check_rig_follows(rig, solver, rp, f"{family} {mode} frame {f}"))
+    check_no_jumps(rots, f"{family} {mode}")
+
+
+def test_bone_map_presets_round_trip(scene, tmp_path):
+    bones, _ = rig_matrix.build("daz_genesis", THESIS_USERS["B"])
+    rig = _armature(bones, "Daz")
+    s = scene.armnet
+    s.armature = rig
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    rigmod = ext.submodule("rig")
+    before = rigmod.mapping_from_settings(s)
+    path = tmp_path / "daz_map.json"
+    assert bpy.ops.armnet.save_bone_map(filepath=str(path)) == {'FINISHED'}
+    s.bone_left_hand = ""
+    s.bone_chest = "head"
+    assert bpy.ops.armnet.load_bone_map(filepath=str(path)) == {'FINISHED'}
+    assert rigmod.mapping_from_settings(s) == before
+    bad = tmp_path / "bad.json"
+    bad.write_bytes(b"\xff\xfe")
+    with pytest.raises(RuntimeError, match="bad.json: bone map is not UTF-8"):   # the operator's ERROR report
+        bpy.ops.armnet.load_bone_map(filepath=str(bad))
+    sess = ext.submodule("session")
+    assert sess.STATE.status[0] == "ERROR" and "bad.json" in sess.STATE.status[1]
+
+
+def test_reset_inbetween_bones_to_rest_and_key_them(scene):
+    user = THESIS_USERS["B"]
+    bones, _ = rig_matrix.build("mixamo", user)
+    rig = _armature(bones, "Mix")
+    s = scene.armnet
+    s.armature = rig
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    names = ["mixamorig:Spine", "mixamorig:Neck", "mixamorig:LeftShoulder"]
+    _pose_inbetween(rig, names, np.random.default_rng(0), animated=True)
+    assert bpy.ops.armnet.reset_inbetween() == {'FINISHED'}
+    for f in (1, 15, 30):
+        scene.frame_set(f)
+        for n in names:
+            np.testing.assert_allclose(np.array(rig.pose.bones[n].matrix_basis), np.eye(4), atol=1e-6)
+    compat = ext.submodule("compat")
+    paths = {fc.data_path for fc in compat.fcurves(rig.animation_data.action)}
+    assert f'pose.bones["{names[0]}"].rotation_quaternion' in paths
