@@ -237,9 +237,10 @@ def detect(motion: BvhMotion) -> RigMap:
             return resolve(rig, motion)
         except ValueError:
             continue
-    rig = detect_by_table(motion)
+    rig, det = detect_by_table(motion)
     if rig is None:
-        raise ValueError(f"{motion.path}: no skeleton preset ({', '.join(PRESETS)}) matches its joints; "
+        raise ValueError(f"{motion.path}: no skeleton preset ({', '.join(PRESETS)}) matches its joints "
+                         f"(nearest naming convention: {det.describe()}); "
                          "give a rig mapping JSON (see armnet.skeletons.RigMap)")
     return rig
 
@@ -268,8 +269,9 @@ def unit_from_skeleton(path, shoulder_half_width: float, arm: float) -> float:
     return unit
 
 
-def detect_by_table(motion: BvhMotion) -> RigMap | None:
-    """A RigMap from the one naming table (:mod:`armnet.rig_names`) and the file's hierarchy, or None."""
+def detect_by_table(motion: BvhMotion):
+    """(RigMap or None, the detection) from the one naming table (:mod:`armnet.rig_names`) and the file's
+    hierarchy."""
     from armnet import rig_names
 
     joints_only = [n for n, end in zip(motion.names, motion.is_end) if not end]
@@ -277,7 +279,7 @@ def detect_by_table(motion: BvhMotion) -> RigMap | None:
                zip(motion.names, motion.parents, motion.is_end) if not end}
     det = rig_names.detect(joints_only, parents)
     if det.missing or "neck" not in det.mapping:
-        return None
+        return None, det
     m = det.mapping
     joints = {"chest": m["chest"], "neck": m["neck"], "head": m["head"]}
     for side in SIDES:
@@ -288,7 +290,7 @@ def detect_by_table(motion: BvhMotion) -> RigMap | None:
             if m.get(f"{side}_{role}"):
                 joints[f"{side}_{key}"] = m[f"{side}_{role}"]
     unit = skeleton_unit(motion, joints)
-    return RigMap(det.convention, joints, unit, 0)   # no fingers: the palm from the rest pose (_hand_rest_frame)
+    return RigMap(det.convention, joints, unit, 0), det   # no fingers: the palm from the rest pose (_hand_rest_frame)
 
 
 def rig_for(motion: BvhMotion, rig: RigMap | str | Path | None = None) -> RigMap:

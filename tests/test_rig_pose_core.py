@@ -125,3 +125,37 @@ def test_rig_matrix_detected_and_hands_on_targets(rig, pose, posed):
             if np.linalg.norm(rp.targets[f"{side}_hand"][f] - rp.shoulders[side][f]) < \
                     (m.upper_arm_m + m.forearm_m) * scale * (1 - 1e-4):
                 assert np.linalg.norm(hand - rp.targets[f"{side}_hand"][f]) < 1e-3 * scale, (side, f)
+
+
+def test_character_up_axis_is_chest_to_neck_like_the_torso_frame():
+    """A rig whose head sits forward of its hips (root -> head 3.6 degrees off chest -> neck, as on a Daz
+    figure): the character frame's up is chest -> neck, the rule the torso frame of armnet.skeletons uses, so a
+    skeleton driven by its own motion has no constant wrist offset."""
+    user = THESIS_USERS["B"]
+    bones, _ = rig_matrix.build("daz_genesis", user)
+    tilt = np.tan(np.radians(3.6)) * 0.8
+    bones = [(n, p, h + ([0, -tilt, 0] if n == "head" else 0), t + ([0, -tilt, 0] if n == "head" else 0), r)
+             for n, p, h, t, r in bones]
+    geom = rig_matrix.geometry(bones)
+    det = detect(geom.names, {b[0]: b[1] for b in bones})
+    solver = RigSolver(geom, det.mapping, user)
+    chest, neck = geom.head(geom.index[det.mapping["chest"]]), geom.head(geom.index[det.mapping["neck"]])
+    up = (neck - chest) / np.linalg.norm(neck - chest)
+    np.testing.assert_allclose(solver.K[:, 1], up, atol=1e-9)
+    assert solver.warnings == []
+
+
+def test_implausible_rest_pose_is_warned():
+    user = THESIS_USERS["B"]
+    bones, _ = rig_matrix.build("mixamo", user)
+    up = []
+    for n, p, h, t, r in bones:   # every arm bone straight up from the shoulder
+        if any(k in n for k in ("Arm", "ForeArm", "Hand")) and "Shoulder" not in n:
+            side = 1 if "Left" in n else -1
+            base = np.array([side * user.shoulder_half_width_m, 0, 1.45])
+            h = base + [0, 0, np.linalg.norm(h - base)]
+            t = base + [0, 0, np.linalg.norm(t - base)]
+        up.append((n, p, h, t, r))
+    geom = rig_matrix.geometry(up)
+    solver = RigSolver(geom, detect(geom.names, {b[0]: b[1] for b in up}).mapping, user)
+    assert any("points up" in w for w in solver.warnings), solver.warnings

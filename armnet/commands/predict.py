@@ -60,7 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", default=None,
                         help="model file (.onnx) or 'heuristic'; default the shipped default model")
     parser.add_argument("--rig", default=None,
-                        help="skeleton preset name or rig mapping JSON; default: detected from joint names")
+                        help="skeleton preset name, rig mapping JSON or a Rig panel bone-map preset; default: "
+                             "detected from joint names and structure (units from the skeleton)")
     parser.add_argument("--skip-frames", type=int, default=None, help="leading frames to drop (default: rig's)")
 
 
@@ -71,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     write_csv(args.out, motion.meta["frames"], elbows)
     name = getattr(predictor, "name", type(predictor).__name__)
     err = error_summary(np.concatenate([elbow_distances(motion.elbow[s], elbows[s]) for s in ("left", "right")]))
+    print(f"{args.bvh}: skeleton {motion.meta['rig']} ({motion.meta['unit_m']:g} m per file unit)")
     print(f"{args.out}: {len(motion)} frames, predictor {name}; elbow error against the BVH's own elbows: "
           f"mean {err['mean_cm']:.2f} cm, median {err['median_cm']:.2f} cm, p95 {err['p95_cm']:.2f} cm")
     return 0
