@@ -105,6 +105,7 @@ def bake(context, take_path: str, solver, predictor, arm_obj, action_name: str =
 
     scene = context.scene
     fps = scene_fps(scene)
+    rig.apply_switches(arm_obj)   # e.g. a generated Rigify rig's IK/FK switches to FK, as live
     state = rig.PassiveState(arm_obj, solver)   # the in-between bones as animated at each sample's scene frame
     out = solve_take(take_path, solver, predictor, calibration,
                      passive=lambda t: state.over_frames(scene, arm_obj, scene.frame_start + (t - t[0]) * fps))

@@ -77,7 +77,6 @@ def build(rig: str, user, pose: str = "T", scale: float = 1.0, seed: int = 0):
     rng = np.random.default_rng(seed)
     ls, ua, fa = user.shoulder_half_width_m, user.upper_arm_m, user.forearm_m
     y0 = 1.45
-    heights = {"root": 1.0, "chest": 1.3}
     bones, roles = [], {}
     # centre chain: hips 1.0 -> chest 1.3 -> shoulders at 1.45 -> neck -> head top 1.8
     i_chest = [r for _, r in centre].index("chest")

@@ -8,7 +8,7 @@ import pytest
 
 from armnet.body import THESIS_USERS
 from armnet.rig_names import detect
-from armnet.rig_pose import RigError, RigGeometry, RigSolver
+from armnet.rig_pose import RigGeometry, RigSolver
 
 
 def _generated_rigify_like():
