@@ -9,6 +9,7 @@ One session at a time, held in :data:`STATE`. Every failure becomes a :class:`Se
 from __future__ import annotations
 
 import json
+import sys
 import threading
 import time
 import traceback
@@ -31,6 +32,7 @@ DEFAULT_STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
 TAKE_UNITS = {"inches": "in", "cm": "cm"}
 CONNECT_TIMEOUT_S = 8.0     # emulator: no first frame within this is "device not answering"
 CONNECT_TIMEOUT_DEVICE_S = 30.0  # a real FASTRAK may need the reader's ^Y reset (about 10 s self-test) first
+GIL_SWITCH_S = 0.0005      # the interpreter's thread switch interval while the solver thread runs
 LOST_TIMEOUT_S = 3.0        # no new frame for this long during a session: the device is lost, the session ends
 
 
@@ -548,6 +550,9 @@ class SolveThread(threading.Thread):
         from armnet.fastrak.frames import FrameAssembler
 
         frames = FrameAssembler(self.stations)
+        switch = sys.getswitchinterval()
+        # the solver holds the GIL for most of a frame: hand it to Blender's main thread within 0.5 ms, not 5 ms
+        sys.setswitchinterval(min(switch, GIL_SWITCH_S))
         try:
             ready = getattr(self.dev.reader, "records_ready", None)
             while not self.stop_event.is_set():
@@ -570,6 +575,8 @@ class SolveThread(threading.Thread):
                         self._solve(done, t, k)
         except BaseException as exc:  # reported by live_tick on the main thread
             self.error = exc
+        finally:
+            sys.setswitchinterval(switch)
 
     def _solve(self, frame, t: float, index: int) -> None:
         t0 = time.perf_counter()
