@@ -39,6 +39,7 @@ import importlib
 import itertools
 import threading
 import urllib.parse
+import weakref
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -56,6 +57,8 @@ _motion_loader: Callable[..., Any] | None = None
 _lock = threading.Lock()
 _devices: dict[str, _Plugged] = {}
 _names = itertools.count(1)
+#: every FastrakSerial open now (what a leak check looks at)
+OPEN_PORTS: weakref.WeakSet[FastrakSerial] = weakref.WeakSet()
 
 
 @dataclass
@@ -147,6 +150,8 @@ class FastrakSerial(SerialBase):
     """A pyserial port whose far end is an in-process :class:`FastrakDevice` (see the module docstring).
     Line settings are accepted and ignored; the device's ``baud`` limits its throughput."""
 
+    is_open: bool
+
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self.device: FastrakDevice | None = None
         self.clock: DeviceClock | None = None
@@ -166,6 +171,7 @@ class FastrakSerial(SerialBase):
             if not device.plugged(clock.monotonic()):
                 raise SerialException(f"could not open port {self._port}: the cable is pulled")
             plugged.open_port = self
+            OPEN_PORTS.add(self)
         self.device, self.clock = device, clock
         self.is_open = True
 
@@ -173,6 +179,7 @@ class FastrakSerial(SerialBase):
         if self.is_open:
             self.is_open = False
             with _lock:
+                OPEN_PORTS.discard(self)
                 plugged = _devices.get(self._port or "")
                 if plugged is not None and plugged.open_port is self:
                     plugged.open_port = None
