@@ -3,21 +3,22 @@ random task, tiled), baked onto a Mixamo-named rig with the shipped model, one k
 
 - ``bake_1h_s``: the whole bake (open the take, device clock, frames, solve, resample, keys); target <= 5.
 - ``bake_vs_key_write_ratio``: that time / writing the same number of keys with ``foreach_set`` alone; <= 6.
-- ``bake_1h_peak_mb``: the peak of Python/numpy memory during the bake (tracemalloc) plus Blender's growth of the
-  resident set; target <= 500.  ``bake_10min_s`` beside them (linear growth).
+- ``bake_1h_peak_mb``: growth of the process's peak resident set during the bake (numpy and Blender's keys; the
+  take is written by a child process); target <= 500.  ``bake_10min_s`` beside them (linear growth).
+  ``ARMNET_BENCH_BAKE_HOURS`` bakes a shorter or longer take and scales the 1 h figures.
 
 Runs in a bpy venv (``ARMNET_BPY_PYTHON`` or ``.venv-bpy45/bin/python`` beside the repository).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import resource
 import subprocess
 import sys
 import tempfile
 import time
-import tracemalloc
 from importlib.util import find_spec
 from pathlib import Path
 
@@ -64,6 +65,9 @@ def _rss_mb() -> float:
 
 
 def main() -> int:
+    if sys.argv[1:2] == ["--make"]:  # a child process writes the take, so its arrays do not count here
+        make_take(Path(sys.argv[2]), float(sys.argv[3]))
+        return 0
     ext.install(ext.extension_zip())
     from conftest import mixamo_rig
 
@@ -78,41 +82,39 @@ def main() -> int:
     bpy.context.scene.render.fps = 30
     hours = float(os.environ.get("ARMNET_BENCH_BAKE_HOURS", "1"))
     results = {}
+    rss_base = _rss_mb()
     with tempfile.TemporaryDirectory() as tmp:
         for label, seconds in (("10min", 600.0), ("1h", 3600.0 * hours)):
-            path = make_take(Path(tmp) / f"B-rand-{label}.take", seconds)
-            cal = bake.Calibration.from_dict(__import__("json").loads((path / "header.json").read_text())[
-                "calibration"])
+            path = Path(tmp) / f"B-rand-{label}.take"
+            subprocess.check_call([sys.executable, "-P", __file__, "--make", str(path), str(seconds)],
+                                  stdout=subprocess.DEVNULL)
+            cal = bake.Calibration.from_dict(json.loads((path / "header.json").read_text())["calibration"])
             arm, solver = sess.build_solver(s, cal.measurements)
             predictor, model = sess.load_model("")
-            rss0 = _rss_mb()
-            tracemalloc.start()
             t0 = time.perf_counter()
             out = bake.bake(bpy.context, str(path), solver, predictor, arm, f"bake-{label}")
             dt = time.perf_counter() - t0
-            _, peak = tracemalloc.get_traced_memory()
-            tracemalloc.stop()
-            results[label] = (dt, out, peak / 2**20, _rss_mb() - rss0)
+            results[label] = (dt, _rss_mb() - rss_base)  # the 1 h take's peak is the larger
             if label == "1h":
                 # the same number of keys written with foreach_set alone (the floor of any bake)
-                frames, quats, root = out["frames"], None, None
-                n, bones = len(frames), out["pose"].bones
+                frames, bones = out["frames"], out["pose"].bones
+                n = len(frames)
                 quats = np.tile(np.array([1.0, 0, 0, 0]), (n, len(bones), 1))
                 root = np.zeros((n, 3))
                 t1 = time.perf_counter()
                 bake.write_action(bpy.context, arm, bones, quats, solver.mapping["root"], root, frames, "keys-only")
                 key_s = time.perf_counter() - t1
-                print(f"bake_1h_keys={n * (4 * len(bones) + 3)}")
+                keys = n * (4 * len(bones) + 3)
+            del out
             for a in list(bpy.data.actions):
                 bpy.data.actions.remove(a)
-    dt1, _, peak_py, rss_growth = results["1h"]
+    dt1, rss_growth = results["1h"]
     print(f"bake_model={model.replace(' ', '_')}")
+    print(f"bake_1h_keys={keys}")
     print(f"bake_10min_s={results['10min'][0]:.2f}")
-    print(f"bake_1h_s={dt1 / hours:.2f}" if hours == 1 else f"bake_1h_s={dt1 / hours:.2f}  # scaled from {hours} h")
+    print(f"bake_1h_s={dt1 / hours:.2f}")
     print(f"bake_vs_key_write_ratio={dt1 / key_s:.2f}")
-    print(f"bake_1h_peak_mb={max(peak_py, rss_growth):.0f}")
-    print(f"bake_1h_tracemalloc_peak_mb={peak_py:.0f}")
-    print(f"bake_1h_rss_growth_mb={rss_growth:.0f}")
+    print(f"bake_1h_peak_mb={rss_growth / hours:.0f}")
     return 0
 
 
