@@ -169,7 +169,7 @@ def scene_key_times(device_s: np.ndarray, fps: float, frame_start: int = 1) -> t
     return frame_start + j.astype(float), t[0] + j / fps
 
 
-CHUNK_FRAMES = 8192  # frames solved per call in a bake: bounded memory, still vectorised
+CHUNK_FRAMES = 2048  # frames solved per call in a bake: bounded memory (and heap), still vectorised
 
 
 @dataclass
@@ -203,20 +203,26 @@ def solve_take_pose(solver, frames: Frames, calibration, predictor, anchor: Pose
         quats[i0:i0 + len(rp.quats)] = rp.quats
         root[i0:i0 + len(rp.quats)] = rp.root_location
         del body, rp
-    from armnet.rig_pose import continuous_quaternions
+    return TakePose(bones, make_continuous(quats), root, frames.device_s, anchor, first)
 
-    return TakePose(bones, continuous_quaternions(quats, axis=0), root, frames.device_s, anchor, first)
+
+def make_continuous(q: np.ndarray) -> np.ndarray:
+    """Flip quaternion signs in place along axis 0 (time) so consecutive ones share a hemisphere (as
+    :func:`armnet.rig_pose.continuous_quaternions`, without a copy of a whole take); returns ``q``."""
+    if len(q) > 1:
+        flip = np.sum(q[1:] * q[:-1], axis=-1) < 0
+        flips = (np.cumsum(flip, axis=0) % 2).astype(bool)
+        q[1:][flips] *= -1
+    return q
 
 
 def resample_take_pose(pose: TakePose, t: np.ndarray, chunk: int = 4 * CHUNK_FRAMES):
     """:func:`resample_pose` of a solved take at times ``t``, in chunks (bounded temporaries); quats (M,D,4)
     kept in one hemisphere from key to key."""
-    from armnet.rig_pose import continuous_quaternions
-
     m = len(t)
     q = np.empty((m,) + pose.quats.shape[1:])
     r = np.empty((m, 3))
     for i0 in range(0, m, chunk):
         sl = slice(i0, min(m, i0 + chunk))
         q[sl], r[sl] = resample_pose(pose.t, pose.quats, pose.root, t[sl])
-    return continuous_quaternions(q, axis=0), r
+    return make_continuous(q), r

@@ -55,10 +55,12 @@ def _interp_linear() -> int:
 
 
 def write_action(context, arm_obj, bones: list[str], quats: np.ndarray, root: str, root_loc: np.ndarray,
-                 frames: np.ndarray, name: str):
-    """An action on ``arm_obj`` with quaternion keys (N frames) for ``bones`` and location keys for ``root``."""
+                 frames: np.ndarray, name: str, continuous: bool = False):
+    """An action on ``arm_obj`` with quaternion keys (N frames) for ``bones`` and location keys for ``root``
+    (``continuous``: the quaternions already keep one hemisphere from key to key)."""
     wm = context.window_manager
-    quats = continuous_quaternions(quats, axis=0)  # (a no-op for the bake's own, already continuous)
+    if not continuous:
+        quats = continuous_quaternions(quats, axis=0)
     action = bpy.data.actions.new(name)
     if not compat.LAYERED_ACTIONS:  # slots carry the ID type from 4.4; Action.id_root is gone in 5.0
         action.id_root = 'OBJECT'
@@ -101,6 +103,9 @@ def bake(context, take_path: str, solver, predictor, arm_obj, action_name: str =
     ``report`` says what was keyed."""
     out = solve_take(take_path, solver, predictor, calibration)
     pose, t = out["pose"], out["t"]
+    take_name, take_path = out["take"].name, out["take"].path
+    source, index = out["calibration_source"], out["frames"].index
+    del out  # the take's rows and frames are not needed for the keys: bounded memory for long takes
     scene = context.scene
     fps = scene_fps(scene)
     if sample_keys:
@@ -111,14 +116,15 @@ def bake(context, take_path: str, solver, predictor, arm_obj, action_name: str =
         frames, times = scene_key_times(t, fps, scene.frame_start)
         quats, root = resample_take_pose(pose, times)
         what = f"{len(frames)} keys on scene frames {int(frames[0])}-{int(frames[-1])}"
-    name = action_name or out["take"].name
-    action = write_action(context, arm_obj, pose.bones, quats, solver.mapping["root"], root, frames, name)
+    name = action_name or take_name
+    action = write_action(context, arm_obj, pose.bones, quats, solver.mapping["root"], root, frames, name,
+                          continuous=True)
     scene.frame_end = max(scene.frame_end, int(np.ceil(frames[-1])))
     span = float(t[-1] - t[0])
-    gaps = int(np.sum(np.diff(out["frames"].index) > np.median(np.diff(out["frames"].index)))) if len(t) > 2 else 0
+    gaps = int(np.sum(np.diff(index) > np.median(np.diff(index)))) if len(t) > 2 else 0
     report = (f"Baked {what} into {action.name} from {len(t)} device frames ({span:.2f} s on the device clock"
               f"{f', {gaps} gap(s) bridged' if gaps else ''})")
-    if out["calibration_source"] == "scene":
+    if source == "scene":
         report += "; the take has no calibration: used the scene's"
-    return {"action": action, "frames": frames, "pose": pose, "t": t, "take": out["take"], "report": report,
-            "solve": out["solve"], "take_frames": out["frames"], "calibration_source": out["calibration_source"]}
+    return {"action": action, "frames": frames, "pose": pose, "t": t, "take_path": take_path, "report": report,
+            "calibration_source": source}
