@@ -183,7 +183,8 @@ class LiveClock:
         self._env = float("inf")   # running lower envelope of arrival - index * cycle
 
     def add(self, stations: Sequence[int], arrival_s: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-        """Indices (int64) and device times (s) of a batch of records in arrival order."""
+        """Indices (int64) and device times (s) of a batch of records in arrival order (a record of a station
+        that is not active gets its predecessor's index)."""
         n_b = len(stations)
         out = np.empty(n_b, dtype=np.int64)
         if n_b == 0:
@@ -193,8 +194,9 @@ class LiveClock:
         k, pos = self._k, self._pos
         for s in stations:
             p = self._lut.get(int(s))
-            if p is None:
-                raise ValueError(f"record of station {s}, not among the active stations {list(self.active)}")
+            if p is None:  # not an active station (a damaged stream): it takes no cycle of its own
+                ks.append(max(k, 0))
+                continue
             if pos is None:
                 k = 0
             else:

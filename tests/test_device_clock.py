@@ -139,3 +139,9 @@ def test_bad_input_is_refused():
         device_times([1, 2, 5], [0.0, 0.1, 0.2], [1, 2])
     with pytest.raises(ValueError, match="NaN"):
         device_times([1, 2], [0.0, float("nan")])
+
+
+def test_live_clock_ignores_a_station_that_is_not_active():
+    clock = LiveClock([1, 2])
+    k, t = clock.add([1, 2, 3, 1, 2], [0.0, 0.01, 0.01, 0.02, 0.03])
+    assert k.tolist() == [0, 1, 1, 2, 3] and np.allclose(t, k * CYCLE_S)
