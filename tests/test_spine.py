@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+
 from armnet import takes
 from armnet.device_clock import CYCLE_S
 from armnet.fastrak.codec import Record
@@ -101,10 +102,9 @@ def test_slerp_and_resampling():
 
 
 def _plain_rig():
+    from armnet.body import THESIS_USERS
     from armnet.rig_names import detect
     from armnet.rig_pose import RigGeometry, RigSolver
-
-    from armnet.body import THESIS_USERS
 
     bones = [("root", None, (0, 0, 0), (0, 0.3, 0)), ("torso", "root", (0, 0, 1.0), (0, 0.2, 1.0)),
              ("chest", "torso", (0, 0, 1.3), (0, 0.2, 1.3)), ("neck", "chest", (0, 0, 1.5), (0, 0, 1.6)),
@@ -122,12 +122,11 @@ def _plain_rig():
 def test_chunked_take_solve_equals_one_call_and_frame_by_frame(tmp_path):
     """The bake's chunked solve with the shipped temporal model equals one call for the whole take, and each
     frame solved alone (as live does, its history carried) equals its row."""
+    from armnet.body import THESIS_USERS
     from armnet.model import load_predictor
     from armnet.motion import task_motion
     from armnet.spine import solve_frames, solve_take_pose
     from armnet.virtual_sensors import sensor_track
-
-    from armnet.body import THESIS_USERS
 
     cap = sensor_track(task_motion("rand", THESIS_USERS["B"], seed=1), parts=tuple(STATIONS.values()))
     tr = cap.track
