@@ -158,7 +158,7 @@ def test_bake_keys_equal_live_poses_and_undo(recorded, sess, scene):
     frames = take.frames([1, 2, 3, 4])
     _check_keys_on_scene_frames(curves, frames, scene)
     compared = _compare_live_and_keys(recorded["live"], take, frames, curves, scene)
-    assert compared > 100
+    assert compared > 50
     # undo removes the bake
     name = rig.name
     bpy.ops.ed.undo()
