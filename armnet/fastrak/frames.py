@@ -4,6 +4,8 @@ reader's ``latest_frame``, the Blender add-on's solver thread and the bake of a 
 The FASTRAK reports the active stations of one cycle in increasing station order, so a record whose station is
 not above the previous record's starts a new cycle; a frame is complete when the highest station's record
 arrives and every station has reported in that cycle (a damaged or lost record drops its cycle's frame).
+``armnet.spine.complete_frame_rows`` applies the same rule column-wise to a take's rows (``Take.frames()``); a
+frame's time is its last record's device time (``armnet.device_clock``), not its arrival.
 """
 
 from __future__ import annotations
