@@ -84,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
             while time.monotonic() < end:
                 time.sleep(0.05)
                 first += reader.drain_records()
+            assert calibration is not None  # --upright needs --calibration (checked above)
             calibration, anchor = upright_from_records(calibration, first, args.units)
         writer = TakeWriter(out, labels=labels, stations=stations, units=args.units,
                             output_list={s: list(items) for s in setup.stations}, source=f"fastrak:{args.port}",
