@@ -15,7 +15,7 @@ import sys
 import tempfile
 import time
 
-from armnet.fastrak.emulator import Emulator
+from armnet.fastrak.emulator import Emulator, pty_available
 from armnet.fastrak.faults import FAULT_KINDS, parse_faults
 
 from .motion_source import load_motion
@@ -52,6 +52,9 @@ def _stop_on_sigterm(signum, frame) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not pty_available():
+        raise ValueError("this OS has no pseudo-terminals for other programs to open; armnet's own driver reaches "
+                         'an emulated FASTRAK in process: armnet record --port "fastrak://?stations=4"')
     link = args.link or default_link()
     if args.link is None and os.path.exists(link):
         raise ValueError(f"{link} points at a live pty (another `armnet emulate`?); stop it, remove the link, "
