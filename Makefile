@@ -34,30 +34,46 @@ clean:
 	rm -rf $(VENV) $(VENV)-bpy* dist out
 
 # --- Blender: bpy (Blender as a Python module) venvs, the extension zip(s), tests under each Blender ---
-# Two venvs, one per supported Blender line; each has numpy<2 (Blender ships numpy 1.26), pyserial, onnxruntime,
-# pytest and armnet (editable; the extras dev and blender of pyproject.toml). Never onnx or torch there: they break `import bpy`.
+# The version matrix: the oldest release the manifest declares (4.2.0), the 4.5 LTS, 5.0, and the newest 5.x on
+# Python 3.13. The development lines (45, 50) get numpy<2 (Blender ships 1.26), pyserial, onnxruntime, pytest
+# and armnet (editable; the extras dev and blender of pyproject.toml): they build the zip and run the core tests
+# on numpy 1.26. The edge lines (42, 53) are bpy and pytest only, like a user's Blender: everything else the
+# add-on needs must come from the zip's wheels. Never onnx or torch in any of them: they break `import bpy`.
 BPY_PY ?= python3.11
 BPY_VERSIONS := 45 50
+BPY_EDGE_VERSIONS := 42 53
+BPY_SPEC_42 := bpy==4.2.0
 BPY_SPEC_45 := bpy==4.5.*
 BPY_SPEC_50 := bpy==5.0.*
+BPY_SPEC_53 := bpy==5.3.*
+BPY_PY_42 ?= $(BPY_PY)
+BPY_PY_53 ?= env PYENV_VERSION=3.13.0 python3.13
 BPY_VENVS := $(foreach v,$(BPY_VERSIONS),$(VENV)-bpy$(v))
+BPY_EDGE_VENVS := $(foreach v,$(BPY_EDGE_VERSIONS),$(VENV)-bpy$(v))
 
-.PHONY: bpy-envs extension test-blender demo-blender
+.PHONY: bpy-envs bpy-edge-envs extension test-blender demo-blender
 
 bpy-envs: $(foreach v,$(BPY_VENVS),$(v)/.installed)
+bpy-edge-envs: $(foreach v,$(BPY_EDGE_VENVS),$(v)/.edge-installed)
 $(VENV)-bpy%/.installed: pyproject.toml
 	$(BPY_PY) -m venv $(VENV)-bpy$*
 	$(VENV)-bpy$*/bin/pip install -q "$(BPY_SPEC_$*)" -e '.[dev,blender]'
 	$(VENV)-bpy$*/bin/python -c "import bpy, numpy, onnxruntime, serial; print('bpy', bpy.app.version_string, 'numpy', numpy.__version__)"
+	touch $@
+$(VENV)-bpy%/.edge-installed:
+	$(BPY_PY_$*) -m venv $(VENV)-bpy$*
+	$(VENV)-bpy$*/bin/pip install -q "$(BPY_SPEC_$*)" 'pytest>=8'
+	$(VENV)-bpy$*/bin/python -c "import bpy, numpy; print('bpy', bpy.app.version_string, 'numpy', numpy.__version__)"
 	touch $@
 
 # dist/armnet-<version>-<platform>.zip for every platform, validated by Blender's own extension validator.
 extension: bpy-envs
 	$(VENV)-bpy45/bin/python tools/build_extension.py
 
-# The Blender tests install the linux-x64 zip into a throwaway Blender user folder under each Blender.
-test-blender: extension
-	@for v in $(BPY_VENVS); do echo "# tests/blender under $$v"; $$v/bin/python -P -m pytest -q tests/blender || exit 1; done
+# The Blender tests install the linux-x64 zip into a throwaway Blender user folder under each Blender of the
+# matrix (the same zip for all: it carries the Python 3.11 and 3.13 wheels).
+test-blender: extension bpy-edge-envs
+	@for v in $(BPY_VENVS) $(BPY_EDGE_VENVS); do echo "# tests/blender under $$v"; $$v/bin/python -P -m pytest -q tests/blender || exit 1; done
 
 # The Blender half of the main job (the lead's `demo` calls this script): writes out/demo.blend.
 demo-blender: extension

@@ -7,10 +7,21 @@ bone rotations (armnet.rig_pose); the add-on maps those onto Blender data. See d
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import bpy
 from bpy.app.handlers import persistent
 
-from . import ops, panels, props, session
+from . import compat
+
+# Before anything imports a bundled binary package (Blender 4.2.0 may have installed another Python's wheel).
+try:
+    compat.ensure_matching_wheels(Path(__file__).parent,
+                                  bpy.utils.extension_path_user(__package__, path="python-wheels", create=True))
+except ValueError:  # not installed as an extension (a plain add-on folder): no bundled wheels to check
+    pass
+
+from . import ops, panels, props, session  # noqa: E402
 
 
 @persistent

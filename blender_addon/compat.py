@@ -76,3 +76,60 @@ def remove_fcurves(action, slot, data_paths: set[str]) -> None:
                 if slot is None or bag.slot == slot:
                     for fc in [f for f in bag.fcurves if f.data_path in data_paths]:
                         bag.fcurves.remove(fc)
+
+
+# ------------------------------------------------------------------------------------------ bundled wheels
+def _wheel_tags(filename: str) -> tuple[str, str, str, str]:
+    """(distribution, python tag, abi tag, platform tag) of a wheel file name."""
+    parts = filename[:-4].split("-")
+    return parts[0], parts[-3], parts[-2], parts[-1]
+
+
+def _installed_python_tags(dist_name: str) -> set[str] | None:
+    """The Python tags of the installed wheel of ``dist_name`` (None when it is not installed)."""
+    from importlib import metadata
+
+    try:
+        text = metadata.distribution(dist_name).read_text("WHEEL") or ""
+    except metadata.PackageNotFoundError:
+        return None
+    return {line.split(":", 1)[1].strip().split("-")[0] for line in text.splitlines() if line.startswith("Tag:")}
+
+
+def ensure_matching_wheels(addon_dir, cache_dir) -> list[str]:
+    """Blender 4.2.0 installs every bundled wheel whatever its Python tag (4.2.1 and later skip the wheels of
+    other Pythons), so of the cp311 and cp313 onnxruntime wheels the last one wins and its binary does not load
+    (``No module named 'onnxruntime.capi.onnxruntime_pybind11_state'``). For each bundled binary wheel built for
+    this Python whose distribution is installed from another Python's wheel, unpack the right one into
+    ``cache_dir`` (once) and put that first on ``sys.path``. Returns the wheel names unpacked or reused."""
+    import sys
+    import zipfile
+    from pathlib import Path
+
+    here = f"cp{sys.version_info[0]}{sys.version_info[1]}"
+    used = []
+    for whl in sorted(Path(addon_dir, "wheels").glob("*.whl")):
+        dist, py, _abi, _plat = _wheel_tags(whl.name)
+        if py != here:
+            continue
+        tags = _installed_python_tags(dist)
+        if tags is None or here in tags:
+            continue
+        target = Path(cache_dir) / whl.stem
+        stamp = target / ".unpacked"
+        if not stamp.is_file():
+            target.mkdir(parents=True, exist_ok=True)
+            with zipfile.ZipFile(whl) as zf:
+                zf.extractall(target)
+            stamp.write_text(whl.name)
+        if str(target) not in sys.path:
+            sys.path.insert(0, str(target))
+        top = dist.lower().replace("-", "_")
+        for name in [m for m in sys.modules if m == top or m.startswith(top + ".")]:
+            del sys.modules[name]  # a half-imported wrong binary must not stay cached
+        used.append(whl.name)
+    if used:
+        from importlib import invalidate_caches
+
+        invalidate_caches()
+    return used

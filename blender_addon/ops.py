@@ -297,10 +297,29 @@ class ARMNET_OT_bake(bpy.types.Operator):
         return {'FINISHED'}
 
 
+class ARMNET_OT_move_old_data(bpy.types.Operator):
+    """Move takes and saved users left in the extension's folder (deleted on uninstall) to the data folder"""
+    bl_idname = "armnet.move_old_data"
+    bl_label = "Move to Data Folder"
+
+    def execute(self, context):
+        from . import user_data
+
+        ok, out = _guard(self, user_data.move_legacy, context)
+        if not ok:
+            return {'CANCELLED'}
+        moved, problems = out
+        for msg in problems:
+            self.report({'WARNING'}, msg)
+        where = moved[0].parent.parent if moved else user_data.data_folder(context)
+        self.report({'INFO'}, f"Moved {len(moved)} files to {where}")
+        return {'FINISHED'}
+
+
 classes = (ARMNET_OT_report, ARMNET_OT_connect, ARMNET_OT_disconnect, ARMNET_OT_calibrate_upright,
            ARMNET_OT_save_user, ARMNET_OT_load_user, ARMNET_OT_detect_bones, ARMNET_OT_scale_to_user,
            ARMNET_OT_check_model, ARMNET_OT_live_start, ARMNET_OT_live_stop, ARMNET_OT_build_task,
-           ARMNET_OT_record_start, ARMNET_OT_record_stop, ARMNET_OT_bake)
+           ARMNET_OT_record_start, ARMNET_OT_record_stop, ARMNET_OT_bake, ARMNET_OT_move_old_data)
 
 
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -190,6 +190,26 @@ class ARMNET_PT_record(_Panel, bpy.types.Panel):
             layout.label(text=f"{STATE.recording.path.name}: {STATE.recording.rows} records")
         if s.last_take:
             layout.prop(s, "last_take")
+        _data_folder(layout, context)
+
+
+def _data_folder(layout, context) -> None:
+    """Where takes and users go (user_data), changeable; files left in the old location offered for moving."""
+    from . import user_data
+
+    s = context.scene.armnet
+    box = layout.box()
+    box.prop(s, "data_folder")
+    try:
+        box.label(text=f"Takes: {user_data.folder('takes', context, create=False)}", icon='FILE_FOLDER')
+        old = user_data.legacy_files(context)
+    except Exception as exc:  # a bad path must not break the panel
+        box.label(text=f"Data folder: {exc}", icon='ERROR')
+        return
+    if old:
+        what = ", ".join(f"{len(v)} {k.replace('_', ' ')}" for k, v in old.items())
+        box.label(text=f"{what} in the extension folder (deleted on uninstall)", icon='ERROR')
+        box.operator("armnet.move_old_data", icon='FORWARD')
 
 
 class ARMNET_PT_bake(_Panel, bpy.types.Panel):

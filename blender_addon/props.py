@@ -41,8 +41,11 @@ class ArmNetPreferences(bpy.types.AddonPreferences):
     baud: EnumProperty(name="Baud rate", items=[(b, b, "") for b in BAUDS], default="115200")
     default_model: StringProperty(name="Default model", subtype='FILE_PATH', default="",
                                   description="ONNX arm model used when a scene names none (empty: shipped model)")
+    data_folder: StringProperty(name="Data folder", subtype='DIR_PATH', default="",
+                                description="User-wide folder for takes, saved users and bone maps (empty: "
+                                            "ARMNET_DATA_DIR, else the platform's per-user data folder)")
     takes_folder: StringProperty(name="Takes folder", subtype='DIR_PATH', default="",
-                                 description="Where takes are recorded (empty: the extension's user folder)")
+                                 description="Where takes are recorded (empty: the data folder's takes/)")
 
     def port_name(self) -> str:
         if self.serial_port == CUSTOM:
@@ -56,6 +59,7 @@ class ArmNetPreferences(bpy.types.AddonPreferences):
             layout.prop(self, "custom_port")
         layout.prop(self, "baud")
         layout.prop(self, "default_model")
+        layout.prop(self, "data_folder")
         layout.prop(self, "takes_folder")
 
 
@@ -115,6 +119,10 @@ _annotations = {
     "take_session": IntProperty(name="Session", default=1, min=1),
     "take_run": IntProperty(name="Run", default=1, min=1),
     "recording": BoolProperty(name="Recording", default=False, options={'SKIP_SAVE'}),
+    "data_folder": StringProperty(name="Data folder", subtype='DIR_PATH', default="",
+                                  description="This file's folder for takes, saved users and bone maps; survives "
+                                              "uninstalling ArmNet (empty: the preferences' data folder; "
+                                              "//ArmNet: beside the .blend)"),
     "last_take": StringProperty(name="Last take", subtype='DIR_PATH', default=""),
     "grasp": BoolProperty(name="Grasp", default=False, description="Hold the nearest cylinder (or press G)"),
     # Bake

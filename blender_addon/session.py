@@ -185,7 +185,9 @@ def upright_from_device(s) -> np.ndarray:
 
 
 def users_dir() -> Path:
-    return Path(bpy.utils.extension_path_user(__package__, path="users", create=True))
+    from . import user_data
+
+    return user_data.folder("users")
 
 
 def save_user(s) -> Path:
@@ -449,11 +451,9 @@ def swap_model(path: str) -> str:
 
 # -------------------------------------------------------------------------------------------------- recording
 def takes_dir(context=None) -> Path:
-    p = prefs(context)
-    folder = bpy.path.abspath(p.takes_folder) if p and p.takes_folder else ""
-    path = Path(folder) if folder else Path(bpy.utils.extension_path_user(__package__, path="takes", create=True))
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    from . import user_data
+
+    return user_data.folder("takes", context)
 
 
 def start_recording(context) -> Recording:

@@ -1,6 +1,7 @@
 """Run the built ArmNet extension inside Blender-as-a-module (bpy), for the Blender tests, the demo and the
 benchmark. Import this BEFORE ``bpy``: it points Blender's user folder at a throwaway directory (so installing the
-extension never touches a real Blender configuration) unless ``BLENDER_USER_RESOURCES`` is already set.
+extension never touches a real Blender configuration) unless ``BLENDER_USER_RESOURCES`` is already set, and the
+add-on's data folder likewise (``ARMNET_DATA_DIR``).
 
     from tools import blender_ext_session as ext   # or: import blender_ext_session (tools/ on sys.path)
     zip_path = ext.extension_zip()                 # dist/armnet-<version>-linux_x64.zip, built when missing
@@ -19,6 +20,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 if "BLENDER_USER_RESOURCES" not in os.environ:
     os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="armnet-blender-user-")
+if "ARMNET_DATA_DIR" not in os.environ:  # the add-on's user-wide data folder (takes, users), also throwaway
+    os.environ["ARMNET_DATA_DIR"] = tempfile.mkdtemp(prefix="armnet-data-")
 
 REPO = "user_default"
 EXT_ID = tomllib.loads((ROOT / "blender_manifest.toml").read_text())["id"]
@@ -105,3 +108,25 @@ def submodule(name: str):
     import importlib
 
     return importlib.import_module(f"{MODULE}.{name}")
+
+
+EXIT_STATUS = [0]
+
+
+def exit_cleanly_on_old_bpy() -> None:
+    """bpy 4.2 as a module crashes at process exit (SIGSEGV in ``bpy_class_free`` from ``~SpaceType``, after
+    Python is finalised) once an add-on registered panels; a real Blender does not. There, end the process from
+    ``atexit`` (after Python's own clean-up) with ``EXIT_STATUS[0]``, skipping the C exit handlers."""
+    import atexit
+
+    import bpy
+
+    if bpy.app.version[:2] != (4, 2):
+        return
+
+    def _exit():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(EXIT_STATUS[0])
+
+    atexit.register(_exit)

@@ -23,6 +23,11 @@ import numpy as np
 
 # Install before any test module imports armnet, so every import of armnet is the extension's bundled wheel.
 _ADDON = ext.install(ext.extension_zip())
+ext.exit_cleanly_on_old_bpy()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    ext.EXIT_STATUS[0] = int(exitstatus)
 
 MIXAMO = ("Hips", "Spine", "Spine1", "Spine2", "Neck", "Head")
 
@@ -68,6 +73,7 @@ def scene(addon, sess, tmp_path):
     s.drive_camera = False
     s.take_run = 1
     s.grasp = False
+    s.data_folder = ""
     bpy.context.scene.render.fps = 30
     bpy.context.scene.frame_start = 1
     yield bpy.context.scene

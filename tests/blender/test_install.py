@@ -16,7 +16,7 @@ from conftest import ext
 
 OPERATORS = ("connect", "disconnect", "calibrate_upright", "save_user", "load_user", "detect_bones",
              "scale_to_user", "check_model", "live_start", "live_stop", "build_task", "record_start",
-             "record_stop", "bake", "report")
+             "record_stop", "bake", "move_old_data", "report")
 PANELS = ("device", "calibration", "rig", "model", "live", "record", "bake")
 
 
@@ -69,12 +69,15 @@ def test_installed_from_zip_uses_bundled_wheels(addon):
         (shim / "numpy").symlink_to(numpy_dir / "numpy")
         if (numpy_dir / "numpy.libs").exists():
             (shim / "numpy.libs").symlink_to(numpy_dir / "numpy.libs")
-    code = ("import sys; sys.path[:0] = [%r, %r]\n"
+    # the wheels folders as the add-on set them up (on Blender 4.2.0 it unpacks the right onnxruntime itself)
+    user = os.environ["BLENDER_USER_RESOURCES"]
+    paths = [p for p in sys.path if p.startswith(user) and p != str(site)] + [str(site)]
+    code = ("import sys; sys.path[:0] = %r + [%r]\n"
             "import onnxruntime, serial, armnet, armnet.fastrak.reader, armnet.model\n"
             "assert all(m.__file__.startswith(%r) for m in (onnxruntime, serial, armnet)), "
             "[onnxruntime.__file__, serial.__file__]\n"
             "p = armnet.model.load_predictor('heuristic'); print('ok', onnxruntime.__version__)") % (
-        str(site), str(shim), str(site))
+        paths, str(shim), user)
     out = subprocess.run([sys.executable, "-S", "-c", code], capture_output=True, text=True)
     assert out.returncode == 0 and "ok" in out.stdout, out.stdout + out.stderr
 
