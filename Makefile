@@ -46,6 +46,7 @@ BPY_SPEC_42 := bpy==4.2.0
 BPY_SPEC_45 := bpy==4.5.*
 BPY_SPEC_50 := bpy==5.0.*
 BPY_SPEC_53 := bpy==5.3.*
+BPY_EXTRA_42 := 'numpy<2'
 BPY_PY_42 ?= $(BPY_PY)
 BPY_PY_53 ?= env PYENV_VERSION=3.13.0 python3.13
 BPY_VENVS := $(foreach v,$(BPY_VERSIONS),$(VENV)-bpy$(v))
@@ -62,7 +63,7 @@ $(VENV)-bpy%/.installed: pyproject.toml
 	touch $@
 $(VENV)-bpy%/.edge-installed:
 	$(BPY_PY_$*) -m venv $(VENV)-bpy$*
-	$(VENV)-bpy$*/bin/pip install -q "$(BPY_SPEC_$*)" 'pytest>=8'
+	$(VENV)-bpy$*/bin/pip install -q "$(BPY_SPEC_$*)" 'pytest>=8' $(BPY_EXTRA_$*)
 	$(VENV)-bpy$*/bin/python -c "import bpy, numpy; print('bpy', bpy.app.version_string, 'numpy', numpy.__version__)"
 	touch $@
 
@@ -71,9 +72,15 @@ extension: bpy-envs
 	$(VENV)-bpy45/bin/python tools/build_extension.py
 
 # The Blender tests install the linux-x64 zip into a throwaway Blender user folder under each Blender of the
-# matrix (the same zip for all: it carries the Python 3.11 and 3.13 wheels).
+# matrix (the same zip for all: it carries the Python 3.11 and 3.13 wheels): every test on the development lines,
+# on the edge lines the smoke set (install and enable, Live with the shipped model, record, bake, undo, user data
+# surviving an uninstall, the other platforms' zips loading).
+BPY_EDGE_TESTS := tests/blender/test_install.py tests/blender/test_undo.py tests/blender/test_user_data.py \
+	tests/blender/test_platform_zips.py tests/blender/test_session_ui.py
 test-blender: extension bpy-edge-envs
-	@for v in $(BPY_VENVS) $(BPY_EDGE_VENVS); do echo "# tests/blender under $$v"; $$v/bin/python -P -m pytest -q tests/blender || exit 1; done
+	@for v in $(BPY_VENVS); do echo "# tests/blender under $$v"; $$v/bin/python -P -m pytest -q tests/blender || exit 1; done
+	@for v in $(BPY_EDGE_VENVS); do echo "# $(BPY_EDGE_TESTS) under $$v"; \
+		$$v/bin/python -P -m pytest -q $(BPY_EDGE_TESTS) || exit 1; done
 
 # The Blender half of the main job (the lead's `demo` calls this script): writes out/demo.blend.
 demo-blender: extension

@@ -45,6 +45,7 @@ class ARMNET_OT_connect(bpy.types.Operator):
     """Open the serial port (or start the emulator) and read the tracker in the background"""
     bl_idname = "armnet.connect"
     bl_label = "Connect"
+    bl_options = {'REGISTER', 'UNDO'}
 
     port: StringProperty(name="Port", default="", description="Override the preferences' port")
 
@@ -70,6 +71,7 @@ class ARMNET_OT_calibrate_upright(bpy.types.Operator):
     """Sit-upright initialisation: the torso correction from the torso sensor's current orientation"""
     bl_idname = "armnet.calibrate_upright"
     bl_label = "Sit Upright"
+    bl_options = {'REGISTER', 'UNDO'}
 
     def execute(self, context):
         ok, _ = _guard(self, session.upright_from_device, context.scene.armnet)
@@ -165,6 +167,7 @@ class ARMNET_OT_live_start(bpy.types.Operator):
     """Animate the rig live from the tracker (Esc stops)"""
     bl_idname = "armnet.live_start"
     bl_label = "Start Live"
+    bl_options = {'REGISTER', 'UNDO'}
 
     _timer = None
 
@@ -189,9 +192,11 @@ class ARMNET_OT_live_start(bpy.types.Operator):
         if event.type == 'ESC' and event.value == 'PRESS':
             session.stop_live("Live stopped (Esc)")
             self._finish(context)
-            return {'CANCELLED'}
-        if event.type == 'G' and event.value in {'PRESS', 'RELEASE'} and event.shift is False:
+            return {'FINISHED'}  # the undo step: the rig as live left it
+        if event.type == 'G' and event.value in {'PRESS', 'RELEASE'} and not (event.shift or event.ctrl or
+                                                                             event.alt or event.oskey):
             context.scene.armnet.grasp = event.value == 'PRESS'
+            return {'RUNNING_MODAL'}  # the grasp key is ours while live: it must not also move the selection
         if event.type == 'TIMER':
             session.live_tick(context)
         return {'PASS_THROUGH'}
@@ -240,6 +245,7 @@ class ARMNET_OT_record_start(bpy.types.Operator):
     """Record every tracker record to a take"""
     bl_idname = "armnet.record_start"
     bl_label = "Record"
+    bl_options = {'REGISTER', 'UNDO'}
 
     def execute(self, context):
         ok, rec = _guard(self, session.start_recording, context)
@@ -253,6 +259,7 @@ class ARMNET_OT_record_stop(bpy.types.Operator):
     """Stop recording and close the take"""
     bl_idname = "armnet.record_stop"
     bl_label = "Stop Recording"
+    bl_options = {'REGISTER', 'UNDO'}
 
     def execute(self, context):
         path = session.stop_recording()

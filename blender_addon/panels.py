@@ -147,7 +147,6 @@ class ARMNET_PT_live(_Panel, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
-        s = context.scene.armnet
         if STATE.live is None:
             row = layout.row()
             row.enabled = STATE.device is not None
@@ -162,7 +161,6 @@ class ARMNET_PT_live(_Panel, bpy.types.Panel):
             if live.worker is not None and live.worker.solve_ms:
                 ms = sorted(live.worker.solve_ms[-200:])
                 layout.label(text=f"solve {ms[len(ms) // 2]:.2f} ms per frame (solver thread)")
-        layout.prop(s, "live_running", text="Running")
         _status(layout)
 
 

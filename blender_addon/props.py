@@ -20,7 +20,9 @@ _port_items_cache: list = []
 
 
 def _port_items(self, context):
-    items = [(EMULATOR, "Emulator", "ArmNet's built-in FASTRAK emulator on a pseudo-terminal")]
+    """The enum's items: the emulator, the ports present now, the stored port even while it is unplugged, and
+    "Other..."; each numbered by its position (the number is never stored: see ``port``)."""
+    items = [(EMULATOR, "Emulator", "ArmNet's built-in FASTRAK emulator")]
     try:
         from serial.tools import list_ports
 
@@ -28,15 +30,33 @@ def _port_items(self, context):
             items.append((p.device, p.device, p.description or p.device))
     except Exception:
         pass
+    stored = getattr(self, "port", "") or EMULATOR
+    if stored not in {i[0] for i in items} and stored != CUSTOM:
+        items.append((stored, f"{stored} (not found)", "The chosen port is not present now"))
     items.append((CUSTOM, "Other...", "Type the device path"))
-    _port_items_cache[:] = items  # Blender needs the strings kept alive
-    return _port_items_cache
+    _port_items_cache[:] = [(ident, name, desc, i) for i, (ident, name, desc) in enumerate(items)]
+    return _port_items_cache  # Blender needs the strings kept alive
+
+
+def _port_get(self) -> int:
+    items = _port_items(self, None)
+    stored = self.port or EMULATOR
+    return next((i[3] for i in items if i[0] == stored), 0)
+
+
+def _port_set(self, value: int) -> None:
+    items = _port_items(self, None)
+    self.port = next((i[0] for i in items if i[3] == value), EMULATOR)
 
 
 class ArmNetPreferences(bpy.types.AddonPreferences):
     bl_idname = __package__
 
-    serial_port: EnumProperty(name="Serial port", items=_port_items, description="The FASTRAK's serial port")
+    # The choice is kept by name (a dynamic enum stores an index, which changes as ports come and go).
+    port: StringProperty(name="Port", default=EMULATOR,
+                         description="The chosen port: EMULATOR, CUSTOM or a device path")
+    serial_port: EnumProperty(name="Serial port", items=_port_items, get=_port_get, set=_port_set,
+                              description="The FASTRAK's serial port")
     custom_port: StringProperty(name="Device", default="/dev/ttyUSB0", description="Serial device path")
     baud: EnumProperty(name="Baud rate", items=[(b, b, "") for b in BAUDS], default="115200")
     default_model: StringProperty(name="Default model", subtype='FILE_PATH', default="",
@@ -48,9 +68,9 @@ class ArmNetPreferences(bpy.types.AddonPreferences):
                                  description="Where takes are recorded (empty: the data folder's takes/)")
 
     def port_name(self) -> str:
-        if self.serial_port == CUSTOM:
+        if self.port == CUSTOM:
             return self.custom_port
-        return self.serial_port or EMULATOR
+        return self.port or EMULATOR
 
     def draw(self, context):
         layout = self.layout
@@ -61,6 +81,12 @@ class ArmNetPreferences(bpy.types.AddonPreferences):
         layout.prop(self, "default_model")
         layout.prop(self, "data_folder")
         layout.prop(self, "takes_folder")
+
+
+def _state():
+    from .session import STATE
+
+    return STATE
 
 
 def _apply_preset(self, context):
@@ -112,13 +138,15 @@ _annotations = {
     "model_path": StringProperty(name="Model", subtype='FILE_PATH', default="",
                                  description="ONNX arm model (empty: the preferences' default)"),
     # Live
-    "live_running": BoolProperty(name="Live", default=False, options={'SKIP_SAVE'}),
+    "live_running": BoolProperty(name="Live", description="Live is running (read-only)",
+                                 get=lambda self: _state().live is not None),
     # Record
     "take_user": StringProperty(name="User", default=""),
     "take_task": EnumProperty(name="Task", items=TASKS, default="rand"),
     "take_session": IntProperty(name="Session", default=1, min=1),
     "take_run": IntProperty(name="Run", default=1, min=1),
-    "recording": BoolProperty(name="Recording", default=False, options={'SKIP_SAVE'}),
+    "recording": BoolProperty(name="Recording", description="A take is being recorded (read-only)",
+                              get=lambda self: _state().recording is not None),
     "data_folder": StringProperty(name="Data folder", subtype='DIR_PATH', default="",
                                   description="This file's folder for takes, saved users and bone maps; survives "
                                               "uninstalling ArmNet (empty: the preferences' data folder; "

@@ -79,6 +79,12 @@ class Recording:
     path: Path
     rows: int = 0
     t0: float = field(default_factory=time.time)
+    first_arrival_s: float | None = None   # the take's first record: events before it are not the take's
+
+    def append(self, records) -> None:
+        if records and self.first_arrival_s is None:
+            self.first_arrival_s = float(records[0].arrival_s)
+        self.rows = self.writer.append(records)
 
 
 @dataclass
@@ -208,6 +214,8 @@ def load_user(s) -> Path:
     except (ValueError, KeyError, json.JSONDecodeError) as exc:
         raise SessionError(f"{path.name}: {exc}") from None
     calibration_to_settings(cal, s)
+    if STATE.device is not None:  # the running session uses what the panel now shows
+        STATE.device.calibration = calibration_from_settings(s)
     return path
 
 
@@ -419,7 +427,6 @@ def start_live(context) -> Live:
     camera = s.head_camera if (s.drive_camera and s.head_camera is not None) else None
     STATE.live = Live(predictor, label, solver, writer, arm, camera, anchor=ensure_anchor(dev),
                       armature_name=arm.name, camera_name=camera.name if camera is not None else "")
-    s.live_running = True
     STATE.live.worker = SolveThread(dev, STATE.live)
     STATE.live.worker.start()
     notify("INFO", f"Live on {arm.name} with {label}")
@@ -432,10 +439,6 @@ def stop_live(reason: str = "") -> None:
     STATE.live = None
     if live is not None and live.worker is not None:
         live.worker.stop()
-    try:
-        bpy.context.scene.armnet.live_running = False
-    except Exception:
-        pass
     if live is not None and reason:
         notify("ERROR" if reason.startswith("!") else "INFO", reason.lstrip("!"))
 
@@ -491,7 +494,6 @@ def start_recording(context) -> Recording:
         if STATE.live is None:
             dev.reader.drain_records()  # the take starts now (while live, the solver thread drains)
         STATE.recording = Recording(writer, path)
-    s.recording = True
     s.last_take = str(path)
     notify("INFO", f"Recording {path.name}")
     return STATE.recording
@@ -501,10 +503,6 @@ def stop_recording() -> Path | None:
     with STATE.rec_lock:
         rec = STATE.recording
         STATE.recording = None
-    try:
-        bpy.context.scene.armnet.recording = False
-    except Exception:
-        pass
     if rec is None:
         return None
     dev = STATE.device
@@ -512,13 +510,15 @@ def stop_recording() -> Path | None:
         if dev is not None and STATE.live is None:
             rest = dev.reader.drain_records()
             if rest:
-                rec.rows = rec.writer.append(rest)
+                rec.append(rest)
     except Exception:
         pass
     try:
         rec.writer.close()
     except Exception as exc:
         notify("ERROR", f"closing take {rec.path.name}: {exc}")
+    else:
+        notify("INFO", f"Take {rec.path.name} saved ({rec.rows} records)")
     return rec.path
 
 
@@ -553,7 +553,7 @@ class SolveThread(threading.Thread):
                 with STATE.rec_lock:
                     rec = STATE.recording
                     if rec is not None:
-                        rec.rows = rec.writer.append(records)
+                        rec.append(records)
                 for r in records:
                     done = frames.add(r)
                     if done is not None:
@@ -592,7 +592,7 @@ def live_tick(context=None) -> bool:
             with STATE.rec_lock:
                 rec = STATE.recording
                 if rec is not None and records:
-                    rec.rows = rec.writer.append(records)
+                    rec.append(records)
         elif live.worker is not None and live.worker.error is not None:
             raise live.worker.error
         now = time.monotonic()
@@ -616,6 +616,9 @@ def live_tick(context=None) -> bool:
                 disconnect(f"!Device {dev.port} {what} (no frame for {since:.1f} s){err}{taken}")
                 return False
         if live is None:
+            return False
+        if not rig_alive(live):
+            stop_live(f"!Live stopped: armature {live.armature_name} was deleted")
             return False
         latest = live.worker.latest if live.worker is not None else None
         if latest is None or latest[0] == live.applied_seq:
@@ -718,8 +721,24 @@ def ensure_timer() -> None:
     STATE.timer_running = True
 
 
+def rig_alive(live: Live) -> bool:
+    """False once the live armature was deleted: removed from the file (its Python object then raises
+    ReferenceError) or from every scene (Delete in the viewport)."""
+    try:
+        return live.armature.type == 'ARMATURE' and bool(live.armature.users_scene)
+    except ReferenceError:
+        return False
+
+
 def rebind_after_undo() -> None:
-    """Undo/redo replace Blender's data: find the live armature and camera again by name (or stop live)."""
+    """Undo/redo replace Blender's data: the session takes its calibration from the scene again (what the
+    panel shows), and finds the live armature and camera again by name (or stops live)."""
+    dev = STATE.device
+    if dev is not None:
+        try:
+            dev.calibration = calibration_from_settings(bpy.context.scene.armnet)
+        except Exception as exc:  # an invalid restored calibration: keep the session's, say so
+            notify("WARNING", f"calibration after undo not used: {exc}")
     live = STATE.live
     if live is None:
         return

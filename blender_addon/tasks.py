@@ -129,8 +129,8 @@ class TaskRuntime:
         e = {"t": float(t), "kind": kind, "object": obj.name, "hand": side}
         self.events.append(e)
         rec = self.state.recording
-        if rec is not None:
-            rec.writer.add_event(e)
+        if rec is not None and rec.first_arrival_s is not None and t >= rec.first_arrival_s:
+            rec.writer.add_event(e)  # a frame solved before the take's first record is not in the take
 
     def update(self, live, rp) -> None:
         """The newest frame of a RigPose: contacts decided by armnet, applied to the objects."""

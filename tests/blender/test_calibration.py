@@ -20,8 +20,8 @@ def test_save_and_load_user(scene, sess):
     s.shoulder_half_width, s.upper_arm, s.forearm = 0.2, 0.31, 0.27
     s.offset_right_hand = (0.01, 0.06, -0.02)
     assert bpy.ops.armnet.save_user() == {'FINISHED'}
-    path = Path(bpy.utils.extension_path_user(ext.MODULE, path="users")) / "Tester.json"
-    assert path.is_file()
+    path = ext.submodule("session").users_dir() / "Tester.json"  # the data folder: survives an uninstall
+    assert path.is_file() and not path.is_relative_to(bpy.utils.user_resource('EXTENSIONS'))
     assert not Path(ext.submodule("session").__file__).parent.joinpath("users").exists()
     data = json.loads(path.read_text())
     assert data["calibration"]["measurements"]["upper_arm_m"] == pytest.approx(0.31)

@@ -101,3 +101,40 @@ def test_register_unregister_twice_leaves_nothing_behind(addon, sess):
         again = _registered()
         assert again["addon"] and again["scene_prop"] and again["operators"] == list(OPERATORS)
         assert again["panels"] == list(PANELS) and len(again["handlers"]) == 3
+
+
+def test_the_matrix_tests_the_oldest_declared_blender():
+    """make test runs these tests under the manifest's blender_version_min (and the newest 5.x on Python 3.13)."""
+    import re
+    import tomllib
+
+    minimum = tomllib.loads((ext.ROOT / "blender_manifest.toml").read_text())["blender_version_min"]
+    makefile = (ext.ROOT / "Makefile").read_text()
+    specs = dict(re.findall(r"^BPY_SPEC_(\d+) := (\S+)$", makefile, flags=re.M))
+    lines = re.search(r"^BPY_VERSIONS := (.*)$", makefile, flags=re.M).group(1).split()
+    lines += re.search(r"^BPY_EDGE_VERSIONS := (.*)$", makefile, flags=re.M).group(1).split()
+    assert f"bpy=={minimum}" in [specs[v] for v in lines], (minimum, specs)
+    assert any(specs[v].startswith("bpy==5.") and v >= "51" for v in lines), specs
+
+
+def test_installed_zip_starts_live_with_the_shipped_model(scene, sess):
+    """On every Blender of the matrix (4.2.0 included: it installs the wrong Python's onnxruntime, which the
+    add-on replaces), Live starts with the shipped network from the bundled onnxruntime."""
+    import onnxruntime
+    from conftest import mixamo_rig, wait_frames
+
+    from armnet.body import THESIS_USERS
+    from armnet.model import default_model_path, read_metadata
+
+    own = list(Path(sys.prefix).glob("lib/python3*/site-packages/onnxruntime"))
+    if not own:  # a Blender-like Python (the matrix's edge lines): onnxruntime must come from the zip
+        assert Path(onnxruntime.__file__).is_relative_to(os.environ["BLENDER_USER_RESOURCES"]), onnxruntime.__file__
+    scene.armnet.armature = mixamo_rig(THESIS_USERS["B"])
+    scene.armnet.model_path = ""   # the shipped model
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    assert bpy.ops.armnet.connect() == {'FINISHED'}
+    assert wait_frames(sess, 2, live=False) >= 2
+    assert bpy.ops.armnet.live_start() == {'FINISHED'}
+    assert sess.STATE.live.model_label == read_metadata(default_model_path())["name"]
+    assert wait_frames(sess, 10) == 10
+    print("bpy", bpy.app.version_string, "onnxruntime", onnxruntime.__version__, onnxruntime.__file__)
