@@ -63,7 +63,7 @@ $(VENV)-bpy%/.installed: pyproject.toml
 	touch $@
 $(VENV)-bpy%/.edge-installed:
 	$(BPY_PY_$*) -m venv $(VENV)-bpy$*
-	$(VENV)-bpy$*/bin/pip install -q "$(BPY_SPEC_$*)" 'pytest>=8' $(BPY_EXTRA_$*)
+	$(VENV)-bpy$*/bin/pip install -q "$(BPY_SPEC_$*)" 'pytest>=8' 'pytest-timeout>=2.3' $(BPY_EXTRA_$*)
 	$(VENV)-bpy$*/bin/python -c "import bpy, numpy; print('bpy', bpy.app.version_string, 'numpy', numpy.__version__)"
 	touch $@
 

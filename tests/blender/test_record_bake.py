@@ -60,7 +60,9 @@ def recorded(scene, sess):
     t_end = emu.elapsed_s
     records_seen = sess.STATE.device.reader.stats.records
     assert bpy.ops.armnet.record_stop() == {'FINISHED'}
+    runtime_events = list(sess.STATE.task_runtime.events)  # every contact while live, in the take or before it
     return {"rig": rig, "take": take_path, "live": live, "spheres": spheres, "records_seen": records_seen,
+            "runtime_events": runtime_events,
             "compat": compat, "window": (t_start, t_end), "motion_events": sess.STATE.device.capture.motion.meta["events"]}
 
 
@@ -76,7 +78,12 @@ def test_take_records_everything_and_spheres_vanish(recorded, sess):
     events = take.events  # recorded inside the take (events.jsonl), on the records' arrival clock
     assert all(take.rows["arrival_s"][0] <= e["t"] <= take.rows["arrival_s"][-1] + 0.1 for e in events), events
     assert hidden, "no sphere vanished in 8 s of the random task"
-    assert {e["object"] for e in events if e["kind"] == "vanish"} == {o.name for o in hidden}
+    runtime = recorded["runtime_events"]
+    assert {e["object"] for e in runtime if e["kind"] == "vanish"} == {o.name for o in hidden}
+    # the take holds exactly the contacts from its first record on (a frame solved before it is not the take's)
+    first = take.rows["arrival_s"][0]
+    assert [(e["kind"], e["object"]) for e in events] == [(e["kind"], e["object"]) for e in runtime
+                                                          if e["t"] >= first]
     assert all(o.hide_render for o in hidden)
     # the emulated motion's own contacts while live ran (emulator clock, 0.3 s margins) are seen on the rig
     t0, t1 = recorded["window"]
