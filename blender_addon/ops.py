@@ -45,7 +45,7 @@ class ARMNET_OT_connect(bpy.types.Operator):
     """Open the serial port (or start the emulator) and read the tracker in the background"""
     bl_idname = "armnet.connect"
     bl_label = "Connect"
-    bl_options = {'REGISTER', 'UNDO'}
+    bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     port: StringProperty(name="Port", default="", description="Override the preferences' port")
 
@@ -71,7 +71,7 @@ class ARMNET_OT_calibrate_upright(bpy.types.Operator):
     """Sit-upright initialisation: the torso correction from the torso sensor's current orientation"""
     bl_idname = "armnet.calibrate_upright"
     bl_label = "Sit Upright"
-    bl_options = {'REGISTER', 'UNDO'}
+    bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     def execute(self, context):
         ok, _ = _guard(self, session.upright_from_device, context.scene.armnet)
@@ -167,7 +167,7 @@ class ARMNET_OT_live_start(bpy.types.Operator):
     """Animate the rig live from the tracker (Esc stops)"""
     bl_idname = "armnet.live_start"
     bl_label = "Start Live"
-    bl_options = {'REGISTER', 'UNDO'}
+    bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     _timer = None
 
@@ -245,7 +245,7 @@ class ARMNET_OT_record_start(bpy.types.Operator):
     """Record every tracker record to a take"""
     bl_idname = "armnet.record_start"
     bl_label = "Record"
-    bl_options = {'REGISTER', 'UNDO'}
+    bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     def execute(self, context):
         ok, rec = _guard(self, session.start_recording, context)
@@ -259,7 +259,7 @@ class ARMNET_OT_record_stop(bpy.types.Operator):
     """Stop recording and close the take"""
     bl_idname = "armnet.record_stop"
     bl_label = "Stop Recording"
-    bl_options = {'REGISTER', 'UNDO'}
+    bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     def execute(self, context):
         path = session.stop_recording()
