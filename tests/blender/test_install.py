@@ -138,3 +138,24 @@ def test_installed_zip_starts_live_with_the_shipped_model(scene, sess):
     assert sess.STATE.live.model_label == read_metadata(default_model_path())["name"]
     assert wait_frames(sess, 10) == 10
     print("bpy", bpy.app.version_string, "onnxruntime", onnxruntime.__version__, onnxruntime.__file__)
+
+
+def test_the_onnxruntime_binary_matches_this_python(addon):
+    """Blender 4.2.0 installs every bundled wheel whatever its Python tag, so the cp313 onnxruntime lands in the
+    wheels folder; the add-on then unpacks the cp311 one itself. Later releases install the right one."""
+    import onnxruntime
+
+    here = f"cp{sys.version_info[0]}{sys.version_info[1]}"
+    site = ext.extension_site_packages()
+    wheel = next(site.glob("onnxruntime-*.dist-info")) / "WHEEL"
+    installed = {line.split(":", 1)[1].strip().split("-")[0] for line in wheel.read_text().splitlines()
+                 if line.startswith("Tag:")}
+    unpacked = [p for p in sys.path if "python-wheels" in p]
+    if here in installed:
+        assert not unpacked, unpacked
+    else:
+        assert bpy.app.version[:2] == (4, 2), (bpy.app.version, installed)  # only 4.2.0 is known to do this
+        assert len(unpacked) == 1 and "onnxruntime-" in unpacked[0] and f"-{here}-" in unpacked[0], unpacked
+        if not list(Path(sys.prefix).glob("lib/python3*/site-packages/onnxruntime")):
+            assert Path(onnxruntime.__file__).is_relative_to(unpacked[0]), onnxruntime.__file__
+    print("onnxruntime", sorted(installed), "installed;", unpacked or "nothing", "unpacked")
