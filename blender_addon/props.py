@@ -19,9 +19,9 @@ TASKS = (("rand", "rand: sphere grid", "Touch the spheres of a grid in random or
 _port_items_cache: list = []
 
 
-def _port_items(self, context):
-    """The enum's items: the emulator, the ports present now, the stored port even while it is unplugged, and
-    "Other..."; each numbered by its position (the number is never stored: see ``port``)."""
+def _port_list(self) -> list[tuple[str, str, str, int]]:
+    """The emulator, the ports present now, the stored port even while it is unplugged, and "Other..."; each
+    numbered by its position (the number is never stored: see ``port``)."""
     items = [(EMULATOR, "Emulator", "ArmNet's built-in FASTRAK emulator")]
     try:
         from serial.tools import list_ports
@@ -34,19 +34,21 @@ def _port_items(self, context):
     if stored not in {i[0] for i in items} and stored != CUSTOM:
         items.append((stored, f"{stored} (not found)", "The chosen port is not present now"))
     items.append((CUSTOM, "Other...", "Type the device path"))
-    _port_items_cache[:] = [(ident, name, desc, i) for i, (ident, name, desc) in enumerate(items)]
+    return [(ident, name, desc, i) for i, (ident, name, desc) in enumerate(items)]
+
+
+def _port_items(self, context):
+    _port_items_cache[:] = _port_list(self)
     return _port_items_cache  # Blender needs the strings kept alive
 
 
 def _port_get(self) -> int:
-    items = _port_items(self, None)
     stored = self.port or EMULATOR
-    return next((i[3] for i in items if i[0] == stored), 0)
+    return next((i[3] for i in _port_list(self) if i[0] == stored), 0)
 
 
 def _port_set(self, value: int) -> None:
-    items = _port_items(self, None)
-    self.port = next((i[0] for i in items if i[3] == value), EMULATOR)
+    self.port = next((i[0] for i in _port_list(self) if i[3] == value), EMULATOR)
 
 
 class ArmNetPreferences(bpy.types.AddonPreferences):
