@@ -29,13 +29,15 @@ import struct
 import threading
 import time
 import warnings
-import zlib
+import zlib  # noqa: F401  (row checks are vectorised in armnet.row_crc)
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Iterable, Mapping
 
 import numpy as np
+
+from armnet.row_crc import crc32_rows
 
 SCHEMA = "armnet-take"
 SCHEMA_VERSION = 2  # 2: the stage anchor is a header field (version 1 kept it in extra["stage_anchor"])
@@ -273,19 +275,16 @@ def records_to_rows(records: Iterable, first_seq: int = 0) -> np.ndarray:
 def _stamp_crc(rows: np.ndarray) -> None:
     body = RECORD_DTYPE.itemsize - 4
     raw = rows.view(np.uint8).reshape(len(rows), RECORD_DTYPE.itemsize)
-    rows["crc32"] = [zlib.crc32(raw[i, :body].tobytes()) for i in range(len(rows))]
+    rows["crc32"] = crc32_rows(raw[:, :body])
 
 
 def _row_crc_ok(raw: np.ndarray) -> np.ndarray:
     """Per row of raw bytes (N, itemsize): sync word right and CRC32 matching."""
     body = RECORD_DTYPE.itemsize - 4
     n = len(raw)
-    ok = np.zeros(n, dtype=bool)
     stored = raw[:, body:].copy().view("<u4").reshape(n)
     sync = raw[:, :2].copy().view("<u2").reshape(n)
-    for i in range(n):
-        ok[i] = sync[i] == ROW_SYNC and zlib.crc32(raw[i, :body].tobytes()) == stored[i]
-    return ok
+    return (sync == ROW_SYNC) & (crc32_rows(raw[:, :body]) == stored)  # zlib.crc32 of every row, vectorised
 
 
 _OPEN_WRITERS: set["TakeWriter"] = set()
