@@ -86,6 +86,29 @@ def solve_arm_on(hand: Poses, shoulder, upper_arm_m, forearm_m, elbow_pred: np.n
                     reachable)
 
 
+SAME_ARM_TOL_M = 1e-9  # an arm "already sits" on a shoulder and segment lengths within this (metres)
+
+
+def arm_already_on(arm: ArmPoses, shoulder, upper_arm_m: float, forearm_m: float,
+                   tol_m: float = SAME_ARM_TOL_M) -> ArmPoses | None:
+    """IK once: ``arm`` (a solved arm of its own side) as :func:`solve_arm_on` would solve it again on
+    ``shoulder`` (3,) or (N,3) and these segment lengths with its elbow as the prediction, when it already sits
+    there (every frame's shoulder within ``tol_m``, both segments of these lengths): that second solve is then the
+    identity up to rounding, so the arm is reused (``elbow_pred`` its elbow, ``reachable`` recomputed as the
+    solve does). None when it does not sit there (another rig's proportions: solve again)."""
+    s = np.asarray(shoulder, dtype=float)
+    if np.abs(arm.shoulder - s).max(initial=0.0) > tol_m:
+        return None
+    upper = norm(arm.elbow - arm.shoulder)
+    fore = norm(arm.hand - arm.elbow)
+    if np.abs(upper - upper_arm_m).max(initial=0.0) > tol_m or np.abs(fore - forearm_m).max(initial=0.0) > tol_m:
+        return None
+    reach = norm(arm.hand - s)
+    reachable = (reach <= upper_arm_m + forearm_m) & (reach >= abs(upper_arm_m - forearm_m))
+    return ArmPoses(arm.shoulder, arm.elbow, arm.hand, arm.elbow, arm.upper_arm_rot, arm.forearm_rot, arm.hand_rot,
+                    reachable)
+
+
 def mirror_arm(arm: ArmPoses) -> ArmPoses:
     """A canonical (right) arm back to the left side, or the other way round."""
     mp, mr = mirror_points, mirror_rotations

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from armnet.arms import ArmPoses, mirror_arm, solve_arm_on, solve_arms
+from armnet.arms import ArmPoses, arm_already_on, mirror_arm, solve_arm_on, solve_arms
 from armnet.body import SIDES, Measurements, part_poses, torso_frame
 from armnet.ik import forearm_frame, mirror_points, mirror_rotations
 from armnet.poses import Poses
@@ -337,9 +337,26 @@ class RigSolver:
         return np.stack([x, y, np.cross(x, y)], axis=-1)
 
     # -------------------------------------------------------------------------------------------------- solve
+    def arms_already_on_rig(self, arms: dict[str, ArmPoses], shoulders: dict[str, np.ndarray] | None = None
+                            ) -> dict[str, ArmPoses] | None:
+        """:meth:`rig_arms` without solving again when armnet's arms already sit on the rig's shoulders
+        (``shoulders`` per side (N,3), torso frame, user metres; default the rest ones) with its segment lengths
+        (a rig of the user's proportions): :func:`armnet.arms.arm_already_on`; None when they do not."""
+        out = {}
+        for s in SIDES:
+            m = self.rig_measurements[s]
+            sh = m.shoulder if s == "right" else mirror_points(m.shoulder)
+            out[s] = arm_already_on(arms[s], sh if shoulders is None else shoulders[s], m.upper_arm_m, m.forearm_m)
+            if out[s] is None:
+                return None
+        return out
+
     def rig_arms(self, arms: dict[str, ArmPoses]) -> dict[str, ArmPoses]:
         """armnet's arms (torso frame) solved again on the rig's shoulders and lengths (user metric); both arms
         in one batch as right arms (the left mirrored there and back)."""
+        reused = self.arms_already_on_rig(arms)
+        if reused is not None:  # IK once: armnet's arms already have the rig's shoulders and lengths
+            return reused
         right, left = arms["right"], mirror_arm(arms["left"])
         n = len(right.hand)
         m = [self.rig_measurements[s] for s in SIDES]

@@ -167,3 +167,52 @@ def test_window_rows_equal_the_training_features():
     full = window_features(t, base, lags)
     for n in (1, 3, 80):
         np.testing.assert_allclose(window_rows(t, base, lags, n), full[-n:], rtol=0, atol=1e-12)
+
+
+def _rig_of(user):
+    """A plain rig of ``user``'s proportions (shoulders at +-l_s, the measured segment lengths), T-pose."""
+    from armnet.rig_names import detect
+    from armnet.rig_pose import RigGeometry, RigSolver
+
+    ls, ua, fa, z = user.shoulder_half_width_m, user.upper_arm_m, user.forearm_m, 1.45
+    bones = [("root", None, (0, 0, 0), (0, 0.3, 0)), ("torso", "root", (0, 0, 1.0), (0, 0.2, 1.0)),
+             ("chest", "torso", (0, 0, 1.3), (0, 0.2, 1.3)), ("neck", "chest", (0, 0, z), (0, 0, 1.6)),
+             ("head", "neck", (0, 0, 1.6), (0, 0, 1.8))]
+    for s, x in (("L", 1), ("R", -1)):
+        bones += [(f"upper_arm_fk.{s}", "chest", (x * ls, 0, z), (x * (ls + ua), 0, z)),
+                  (f"forearm_fk.{s}", f"upper_arm_fk.{s}", (x * (ls + ua), 0, z), (x * (ls + ua + fa), 0, z)),
+                  (f"hand_fk.{s}", f"forearm_fk.{s}", (x * (ls + ua + fa), 0, z), (x * (ls + ua + fa + .08), 0, z))]
+    names = [b[0] for b in bones]
+    parents = [names.index(b[1]) if b[1] else -1 for b in bones]
+    geom = RigGeometry.from_heads_tails(names, parents, [b[2] for b in bones], [b[3] for b in bones])
+    return RigSolver(geom, detect(geom.names).mapping, user)
+
+
+def test_ik_once_on_a_rig_of_the_users_proportions(tmp_path, monkeypatch):
+    """On a rig of the user's proportions the rig's arms are armnet's (no second IK) and the bones equal those of
+    solving the arms again on the rig; another rig's proportions are solved again."""
+    from armnet.body import THESIS_USERS
+    from armnet.model import HeuristicPredictor
+    from armnet.motion import task_motion
+    from armnet.rig_pose import RigSolver, solve_body
+    from armnet.virtual_sensors import sensor_track
+
+    user = THESIS_USERS["B"]
+    cap = sensor_track(task_motion("rand", user, seed=2), parts=tuple(STATIONS.values()))
+    sensors = {s: cap.track.stations[s][::7] for s in STATIONS}
+    solver = _rig_of(user)
+    assert solver.arms_already_on_rig(solve_body(solver, sensors, cap.calibration, HeuristicPredictor()).arms)
+    once = solve_body(solver, sensors, cap.calibration, HeuristicPredictor())
+    for side in ("right", "left"):
+        assert once.rig.arms[side].elbow is once.arms[side].elbow
+    monkeypatch.setattr(RigSolver, "arms_already_on_rig", lambda self, arms, shoulders=None: None)
+    twice = solve_body(solver, sensors, cap.calibration, HeuristicPredictor(), anchor=once.anchor)
+    d = np.minimum(np.abs(once.rig.quats - twice.rig.quats).max(-1), np.abs(once.rig.quats + twice.rig.quats).max(-1))
+    assert d.max() < 1e-7
+    np.testing.assert_allclose(once.rig.root_location, twice.rig.root_location, atol=1e-9)
+    for side in ("right", "left"):
+        np.testing.assert_allclose(once.rig.arms[side].hand, twice.rig.arms[side].hand, atol=1e-9)
+        np.testing.assert_array_equal(once.rig.arms[side].reachable, twice.rig.arms[side].reachable)
+    monkeypatch.undo()
+    other = _plain_rig()
+    assert other.arms_already_on_rig(solve_body(other, sensors, cap.calibration, HeuristicPredictor()).arms) is None
