@@ -10,6 +10,7 @@ from typing import Protocol
 
 import numpy as np
 
+from armnet import small_arm
 from armnet.body import SIDES, Measurements, elbow_from_upper_arm_sensor
 from armnet.ik import forearm_frame, ik_correct, mirror_points, mirror_rotations, place_hand, upper_arm_frame
 from armnet.poses import Poses
@@ -75,6 +76,8 @@ def solve_arm_on(hand: Poses, shoulder, upper_arm_m, forearm_m, elbow_pred: np.n
     """:func:`solve_arm` with the shoulder (3,) or (N,3) and the segment lengths (float or (N,)) given directly,
     so several arms of different proportions go through one batch."""
     s = np.asarray(shoulder, dtype=float)
+    if len(hand.pos) <= small_arm.SMALL_ROWS:
+        return _solve_arm_rows(hand, s, upper_arm_m, forearm_m, elbow_pred, ik)
     elbow = ik_correct(s, elbow_pred, hand.pos, upper_arm_m, forearm_m) if ik else np.asarray(elbow_pred, dtype=float)
     reach = norm(hand.pos - s)
     reachable = (reach <= upper_arm_m + forearm_m) & (reach >= np.abs(upper_arm_m - forearm_m))
@@ -107,6 +110,22 @@ def arm_already_on(arm: ArmPoses, shoulder, upper_arm_m: float, forearm_m: float
     reachable = (reach <= upper_arm_m + forearm_m) & (reach >= abs(upper_arm_m - forearm_m))
     return ArmPoses(arm.shoulder, arm.elbow, arm.hand, arm.elbow, arm.upper_arm_rot, arm.forearm_rot, arm.hand_rot,
                     reachable)
+
+
+def _solve_arm_rows(hand: Poses, s: np.ndarray, upper_arm_m, forearm_m, elbow_pred, ik: bool) -> ArmPoses:
+    """:func:`solve_arm_on` of a few rows in plain floats (:mod:`armnet.small_arm`, no numpy dispatch per op)."""
+    n = len(hand.pos)
+    shoulder_n = np.array(np.broadcast_to(s, (n, 3)), dtype=float)
+    ua = np.broadcast_to(np.asarray(upper_arm_m, dtype=float), (n,)).tolist()
+    fa = np.broadcast_to(np.asarray(forearm_m, dtype=float), (n,)).tolist()
+    elbow_pred = np.asarray(elbow_pred, dtype=float)
+    rows = [small_arm.solve_arm(h, r, sh, a, f, e, ik) for h, r, sh, a, f, e in
+            zip(hand.pos.tolist(), hand.rot.tolist(), shoulder_n.tolist(), ua, fa,
+                np.broadcast_to(elbow_pred, (n, 3)).tolist())]
+    return ArmPoses(shoulder_n, np.array([r[0] for r in rows]).reshape(n, 3), np.array([r[1] for r in rows]).reshape(n, 3),
+                    elbow_pred, np.array([r[2] for r in rows]).reshape(n, 3, 3),
+                    np.array([r[3] for r in rows]).reshape(n, 3, 3), hand.rot,
+                    np.array([r[4] for r in rows], dtype=bool).reshape(n))
 
 
 def mirror_arm(arm: ArmPoses) -> ArmPoses:

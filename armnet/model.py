@@ -35,11 +35,14 @@ is the "IK with a fixed elbow direction" baseline.
 from __future__ import annotations
 
 import json
+import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from armnet import features as feats
+from armnet import small_arm
 
 METADATA_KEY = "armnet"
 FORMAT = "armnet-arm-model"
@@ -75,6 +78,24 @@ def get_spec(name: str, version: int):
 def spec_output_size(name: str, version: int) -> int:
     """Number of network outputs of a named arm specification."""
     return int(get_spec(name, version).n_outputs)
+
+
+def small_rows_spec(spec):
+    """``spec`` with its decode in plain floats for a few rows (a live frame: :mod:`armnet.small_arm`) where
+    armnet has that path (``swivel`` v1); the numpy decode for batches. Same elbows to rounding."""
+    if spec.key != "swivel/v1":
+        return spec
+    batch = spec.decode
+
+    def decode(out, hand, m):
+        out, hand = np.asarray(out, dtype=float), np.asarray(hand, dtype=float)
+        if out.ndim != 2 or out.shape[1] != 2 or len(out) > small_arm.SMALL_ROWS or hand.shape != (len(out), 3):
+            return batch(out, hand, m)
+        s, ua, fa = tuple(m.shoulder.tolist()), float(m.upper_arm_m), float(m.forearm_m)
+        return np.array([small_arm.elbow_from_swivel(s, h, math.atan2(o[1], o[0]), ua, fa)
+                         for h, o in zip(hand.tolist(), out.tolist())], dtype=float).reshape(-1, 3)
+
+    return replace(spec, decode=decode)
 
 
 # ----------------------------------------------------------------------------------------------------- metadata
@@ -172,7 +193,7 @@ class OnnxPredictor:
         self.session, self.meta = load_onnx(self.path)
         layout = self.meta["features"]
         self._layout = (layout["name"], int(layout["version"]), layout["params"])
-        self.spec = get_spec(self.meta["arm_spec"]["name"], int(self.meta["arm_spec"]["version"]))
+        self.spec = small_rows_spec(get_spec(self.meta["arm_spec"]["name"], int(self.meta["arm_spec"]["version"])))
         self._in, self._out = self.meta["input"]["name"], self.meta["output"]["name"]
         self.history_s = feats.history_s(*self._layout)
         self.temporal = self.history_s > 0
