@@ -5,6 +5,8 @@ Angles are radians except where a name says ``_deg`` (the device and thesis edge
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 EPS = 1e-12
@@ -149,6 +151,9 @@ def matrix_from_quaternion(q: np.ndarray) -> np.ndarray:
 def quaternion_from_matrix(rot: np.ndarray) -> np.ndarray:
     """Rotation matrices (...,3,3) -> unit quaternions (...,4), scalar first, q0 >= 0."""
     rot = np.asarray(rot, dtype=float)
+    if rot.size <= SMALL_MATRICES * 9 and rot.ndim >= 2 and rot.shape[-2:] == (3, 3):  # a live frame's bones
+        flat = [_quaternion_from_rows(m) for m in rot.reshape(-1, 3, 3).tolist()]
+        return np.array(flat, dtype=float).reshape(rot.shape[:-2] + (4,))
     m00, m11, m22 = rot[..., 0, 0], rot[..., 1, 1], rot[..., 2, 2]
     # four candidate magnitudes; pick the largest per frame for numerical stability
     t = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
@@ -167,6 +172,34 @@ def quaternion_from_matrix(rot: np.ndarray) -> np.ndarray:
     q = np.take_along_axis(cand, k[..., None, None], -2)[..., 0, :]
     q = normalize(q)
     return np.where(q[..., :1] < 0, -q, q)
+
+
+SMALL_MATRICES = 32  # quaternion_from_matrix of up to this many matrices runs in plain floats (same result)
+
+
+def _quaternion_from_rows(m) -> list:
+    """:func:`quaternion_from_matrix` of one matrix given as rows, in plain floats: the same candidate choice
+    (the largest of the four, the first on ties), normalisation and sign."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    t = (1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22)
+    k = 0
+    for i in (1, 2, 3):  # np.argmax: the first NaN, else the first largest
+        if t[k] != t[k]:
+            break
+        if t[i] > t[k] or t[i] != t[i]:
+            k = i
+    s = math.sqrt(max(t[k], EPS)) * 2.0
+    if k == 0:
+        q = (s / 4, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)
+    elif k == 1:
+        q = ((m21 - m12) / s, s / 4, (m01 + m10) / s, (m02 + m20) / s)
+    elif k == 2:
+        q = ((m02 - m20) / s, (m01 + m10) / s, s / 4, (m12 + m21) / s)
+    else:
+        q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, s / 4)
+    n = max(math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), EPS)
+    q = [v / n for v in q]
+    return [-v for v in q] if q[0] < 0 else q
 
 
 def sixd_from_matrix(rot: np.ndarray) -> np.ndarray:

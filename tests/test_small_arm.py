@@ -66,3 +66,20 @@ def test_shipped_model_decodes_small_rows_as_the_batch():
     want = armspec.get_spec("swivel", 1).decode(out, hand, m)
     got = np.concatenate([spec.decode(out[k:k + 2], hand[k:k + 2], m) for k in range(0, 9, 2)])
     np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_quaternions_of_a_few_matrices_equal_the_batch(monkeypatch):
+    from armnet import rotations
+
+    rng = np.random.default_rng(8)
+    rot = axis_angle_matrix(rng.normal(size=(400, 3)), rng.uniform(0, np.pi, 400))
+    rot[:3] = np.eye(3)
+    rot[3:6] = [np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])]  # half turns: ties
+    rot[6] = rot[7] * 1.5  # not a rotation at all: same arithmetic
+    monkeypatch.setattr(rotations, "SMALL_MATRICES", 0)
+    want = rotations.quaternion_from_matrix(rot)
+    monkeypatch.undo()
+    got = np.concatenate([rotations.quaternion_from_matrix(rot[k:k + 5]) for k in range(0, 400, 5)])
+    np.testing.assert_allclose(got, want, atol=1e-15, rtol=0)
+    assert rotations.quaternion_from_matrix(rot[:6].reshape(2, 3, 3, 3)).shape == (2, 3, 4)
+    assert rotations.quaternion_from_matrix(rot[0]).shape == (4,)
