@@ -27,6 +27,8 @@ Layouts
 
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import numpy as np
 
 from armnet import rotations
@@ -116,6 +118,36 @@ def window_rows(t: np.ndarray, base: np.ndarray, lags_s, n: int) -> np.ndarray:
     past = sample_at(t, moving, (t[-n:][None, :] - lags[:, None]).reshape(-1)).reshape(len(lags), n, 9)
     vel = (moving[-n:][None] - past) / lags[:, None, None]  # (L, n, 9): one interpolation for every lag
     return np.concatenate([base[-n:], vel.transpose(1, 0, 2).reshape(n, -1)], axis=1)
+
+
+def frame_features_one(hand_pos, hand_rot, shoulder, upper_arm_m: float, forearm_m: float) -> list:
+    """:func:`frame_features` of one frame in plain floats (hand_pos, shoulder: 3 floats; hand_rot: rows)."""
+    reach = float(upper_arm_m) + float(forearm_m)
+    r = hand_rot
+    return [(hand_pos[0] - shoulder[0]) / reach, (hand_pos[1] - shoulder[1]) / reach,
+            (hand_pos[2] - shoulder[2]) / reach, r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1],
+            float(upper_arm_m) / reach]
+
+
+def window_row_one(t: list, base: list, lags_s) -> list:
+    """:func:`window_rows` with ``n = 1`` in plain floats: the newest frame's inputs from the frames so far
+    (``t`` times, ``base`` rows of 10, oldest first); equal to the last row of :func:`window_features`."""
+    last, now, t0, t1 = base[-1], t[-1], t[0], t[-1]
+    moving = last[:9]
+    out = list(last)
+    hi = len(t) - 2
+    for lag in lags_s:
+        tq = min(max(now - lag, t0), t1)
+        if len(t) == 1:
+            past = base[0][:9]
+        else:
+            i = min(max(bisect_right(t, tq) - 1, 0), hi)
+            dt = t[i + 1] - t[i]
+            w = (tq - t[i]) / dt if dt > 0 else 0.0
+            a, b = base[i], base[i + 1]
+            past = [a[j] * (1 - w) + b[j] * w for j in range(9)]
+        out.extend([(moving[j] - past[j]) / lag for j in range(9)])
+    return out
 
 
 def encode(name: str, version: int, params: dict | None, hand_pos: np.ndarray, hand_rot: np.ndarray,

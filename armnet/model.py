@@ -227,6 +227,8 @@ class OnnxPredictor:
         if len(past_t) and t[0] <= past_t[-1]:
             past_t, past_base = np.zeros(0), np.zeros((0, 10))
         m = measurements
+        if n == 1:  # a live frame: plain floats over the short history, the same row as the batch's
+            return self._inputs_one(stream, past_t, past_base, float(t[0]), hand_pos, hand_rot, m)
         base = feats.frame_features(hand_pos, hand_rot, m.shoulder, m.upper_arm_m, m.forearm_m)
         all_t = np.concatenate([past_t, t]) if len(past_t) else t
         all_base = np.concatenate([past_base, base]) if len(past_t) else base
@@ -235,6 +237,21 @@ class OnnxPredictor:
         keep[-2:] = True
         self._history[stream] = (all_t[keep], all_base[keep])
         return x
+
+    def _inputs_one(self, stream: str, past_t, past_base, t: float, hand_pos, hand_rot, m) -> np.ndarray:
+        """:meth:`inputs` of one frame (features.frame_features_one / window_row_one), history updated alike."""
+        base = feats.frame_features_one(np.asarray(hand_pos, float).reshape(3).tolist(),
+                                        np.asarray(hand_rot, float).reshape(3, 3).tolist(), m.shoulder.tolist(),
+                                        m.upper_arm_m, m.forearm_m)
+        all_t = past_t.tolist() + [t]
+        all_base = past_base.tolist() + [base]
+        row = feats.window_row_one(all_t, all_base, self._layout[2]["lags_s"])
+        cut = all_t[-1] - self.history_s - 2.0 / self.frame_rate_hz
+        first = len(all_t) - 2
+        keep = [i for i, ti in enumerate(all_t) if ti >= cut or i >= first]
+        self._history[stream] = (np.array([all_t[i] for i in keep], dtype=float),
+                                 np.array([all_base[i] for i in keep], dtype=float).reshape(-1, 10))
+        return np.array([row], dtype=np.float32)
 
     def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None) -> np.ndarray:
         hand_pos = np.asarray(hand_pos, float).reshape(-1, 3)

@@ -83,3 +83,32 @@ def test_quaternions_of_a_few_matrices_equal_the_batch(monkeypatch):
     np.testing.assert_allclose(got, want, atol=1e-15, rtol=0)
     assert rotations.quaternion_from_matrix(rot[:6].reshape(2, 3, 3, 3)).shape == (2, 3, 4)
     assert rotations.quaternion_from_matrix(rot[0]).shape == (4,)
+
+
+def test_live_inputs_frame_by_frame_equal_the_batch():
+    """The shipped model's inputs of one frame at a time (plain floats over its history, uneven frame times, a
+    restart when time goes back) equal the batch's rows."""
+    from armnet.body import THESIS_USERS
+    from armnet.model import load_predictor
+
+    pred = load_predictor()
+    rng = np.random.default_rng(6)
+    n = 120
+    t = np.cumsum(rng.uniform(0.001, 0.06, n))
+    pos = rng.normal(scale=0.3, size=(n, 3))
+    rot = axis_angle_matrix(rng.normal(size=(n, 3)), rng.uniform(0, 3, n))
+    m = THESIS_USERS["D"]
+    want = pred.inputs(pos, rot, m, stream="x", t=t)
+    pred.reset()
+    got = np.concatenate([pred.inputs(pos[k:k + 1], rot[k:k + 1], m, stream="x", t=t[k:k + 1]) for k in range(n)])
+    np.testing.assert_allclose(got, want, atol=1e-6, rtol=1e-6)
+    # history kept alike: the next batch after frame-by-frame equals the next batch after a batch
+    more = pred.inputs(pos[:5], rot[:5], m, stream="x", t=t[-1] + 0.03 * np.arange(1, 6))
+    pred.reset()
+    pred.inputs(pos, rot, m, stream="x", t=t)
+    np.testing.assert_allclose(more, pred.inputs(pos[:5], rot[:5], m, stream="x", t=t[-1] + 0.03 * np.arange(1, 6)),
+                               atol=1e-6)
+    # times going back start afresh, as the batch does
+    one = pred.inputs(pos[:1], rot[:1], m, stream="x", t=[0.0])
+    pred.reset()
+    np.testing.assert_allclose(one, pred.inputs(pos[:1], rot[:1], m, stream="x", t=[0.0]), atol=0)
