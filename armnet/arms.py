@@ -100,6 +100,8 @@ def arm_already_on(arm: ArmPoses, shoulder, upper_arm_m: float, forearm_m: float
     identity up to rounding, so the arm is reused (``elbow_pred`` its elbow, ``reachable`` recomputed as the
     solve does). None when it does not sit there (another rig's proportions: solve again)."""
     s = np.asarray(shoulder, dtype=float)
+    if len(arm.elbow) <= small_arm.SMALL_ROWS:  # a live frame: plain floats
+        return _already_on_rows(arm, s, float(upper_arm_m), float(forearm_m), tol_m)
     if np.abs(arm.shoulder - s).max(initial=0.0) > tol_m:
         return None
     upper = norm(arm.elbow - arm.shoulder)
@@ -110,6 +112,22 @@ def arm_already_on(arm: ArmPoses, shoulder, upper_arm_m: float, forearm_m: float
     reachable = (reach <= upper_arm_m + forearm_m) & (reach >= abs(upper_arm_m - forearm_m))
     return ArmPoses(arm.shoulder, arm.elbow, arm.hand, arm.elbow, arm.upper_arm_rot, arm.forearm_rot, arm.hand_rot,
                     reachable)
+
+
+def _already_on_rows(arm: ArmPoses, s: np.ndarray, ua: float, fa: float, tol_m: float) -> ArmPoses | None:
+    """:func:`arm_already_on` of a few rows in plain floats."""
+    n = len(arm.elbow)
+    reachable = []
+    for sh, want, e, h in zip(arm.shoulder.tolist(), np.broadcast_to(s, (n, 3)).tolist(), arm.elbow.tolist(),
+                              arm.hand.tolist()):
+        if max(abs(sh[0] - want[0]), abs(sh[1] - want[1]), abs(sh[2] - want[2])) > tol_m:
+            return None
+        if abs(small_arm.norm(small_arm.sub(e, sh)) - ua) > tol_m or abs(small_arm.norm(small_arm.sub(h, e)) - fa) > tol_m:
+            return None
+        reach = small_arm.norm(small_arm.sub(h, want))
+        reachable.append(reach <= ua + fa and reach >= abs(ua - fa))
+    return ArmPoses(arm.shoulder, arm.elbow, arm.hand, arm.elbow, arm.upper_arm_rot, arm.forearm_rot, arm.hand_rot,
+                    np.array(reachable, dtype=bool))
 
 
 def _solve_arm_rows(hand: Poses, s: np.ndarray, upper_arm_m, forearm_m, elbow_pred, ik: bool) -> ArmPoses:

@@ -133,7 +133,11 @@ def euler_deg_from_matrix(rot: np.ndarray) -> np.ndarray:
 
 def matrix_from_quaternion(q: np.ndarray) -> np.ndarray:
     """Quaternions (...,4), q0 scalar, any norm and sign -> rotation matrices (...,3,3)."""
-    q = normalize(np.asarray(q, dtype=float))
+    q = np.asarray(q, dtype=float)
+    if q.size <= SMALL_MATRICES * 4 and q.ndim >= 1 and q.shape[-1] == 4:  # a live frame's sensors
+        flat = [_matrix_from_quaternion_row(v) for v in q.reshape(-1, 4).tolist()]
+        return np.array(flat, dtype=float).reshape(q.shape[:-1] + (3, 3))
+    q = normalize(q)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     m = np.empty(q.shape[:-1] + (3, 3))
     m[..., 0, 0] = 1 - 2 * (y * y + z * z)
@@ -175,6 +179,15 @@ def quaternion_from_matrix(rot: np.ndarray) -> np.ndarray:
 
 
 SMALL_MATRICES = 32  # quaternion_from_matrix of up to this many matrices runs in plain floats (same result)
+
+
+def _matrix_from_quaternion_row(q) -> list:
+    """:func:`matrix_from_quaternion` of one quaternion in plain floats (normalised as :func:`normalize` does)."""
+    n = max(math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), EPS)
+    w, x, y, z = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
 
 
 def _quaternion_from_rows(m) -> list:

@@ -112,3 +112,16 @@ def test_live_inputs_frame_by_frame_equal_the_batch():
     one = pred.inputs(pos[:1], rot[:1], m, stream="x", t=[0.0])
     pred.reset()
     np.testing.assert_allclose(one, pred.inputs(pos[:1], rot[:1], m, stream="x", t=[0.0]), atol=0)
+
+
+def test_matrices_of_a_few_quaternions_equal_the_batch(monkeypatch):
+    from armnet import rotations
+
+    q = np.random.default_rng(9).normal(size=(300, 4)) * 3
+    q[0] = 0.0  # no rotation at all: the same zeros
+    monkeypatch.setattr(rotations, "SMALL_MATRICES", 0)
+    want = rotations.matrix_from_quaternion(q)
+    monkeypatch.undo()
+    got = np.concatenate([rotations.matrix_from_quaternion(q[k:k + 3]) for k in range(0, 300, 3)])
+    np.testing.assert_allclose(got, want, atol=1e-15, rtol=0)
+    assert rotations.matrix_from_quaternion(q[0]).shape == (3, 3)

@@ -214,5 +214,11 @@ def test_ik_once_on_a_rig_of_the_users_proportions(tmp_path, monkeypatch):
         np.testing.assert_allclose(once.rig.arms[side].hand, twice.rig.arms[side].hand, atol=1e-9)
         np.testing.assert_array_equal(once.rig.arms[side].reachable, twice.rig.arms[side].reachable)
     monkeypatch.undo()
+    for k in (0, 5, 11):  # one frame (the live path, plain floats) reuses the arms too and equals its row
+        one = solve_body(solver, {s: p[k:k + 1] for s, p in sensors.items()}, cap.calibration, HeuristicPredictor(),
+                         anchor=once.anchor)
+        assert one.rig.arms["left"].elbow is one.arms["left"].elbow
+        np.testing.assert_allclose(one.rig.quats[0], once.rig.quats[k], atol=1e-12)
+        np.testing.assert_array_equal(one.rig.arms["right"].reachable, once.rig.arms["right"].reachable[k:k + 1])
     other = _plain_rig()
     assert other.arms_already_on_rig(solve_body(other, sensors, cap.calibration, HeuristicPredictor()).arms) is None
