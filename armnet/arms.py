@@ -89,7 +89,8 @@ def solve_arm_on(hand: Poses, shoulder, upper_arm_m, forearm_m, elbow_pred: np.n
                     reachable)
 
 
-SAME_ARM_TOL_M = 1e-9  # an arm "already sits" on a shoulder and segment lengths within this (metres)
+SAME_ARM_TOL_M = 1e-6  # metres: an arm "already sits" on a shoulder and lengths within this (a rig in Blender
+# keeps its bones in float32, ~1e-7 m at human scale; reuse then differs from a re-solve by at most ~3e-6 rad)
 
 
 def arm_already_on(arm: ArmPoses, shoulder, upper_arm_m: float, forearm_m: float,
