@@ -13,6 +13,7 @@ import numpy as np
 from armnet.rotations import cross, cross_safe_axis, dot, norm, normalize, rotate_about
 
 MIRROR = np.diag([-1.0, 1.0, 1.0])  # the torso's YZ plane: x -> -x (2.5.3)
+_MIRROR_SIGNS = np.outer(np.diag(MIRROR), np.diag(MIRROR))  # M R M elementwise
 
 
 def mirror_points(p: np.ndarray) -> np.ndarray:
@@ -21,8 +22,9 @@ def mirror_points(p: np.ndarray) -> np.ndarray:
 
 
 def mirror_rotations(rot: np.ndarray) -> np.ndarray:
-    """Mirror part frames in the YZ plane: ``M R M`` keeps them right-handed with X still to the subject's left."""
-    return MIRROR @ np.asarray(rot, dtype=float) @ MIRROR
+    """Mirror part frames in the YZ plane: ``M R M`` keeps them right-handed with X still to the subject's left
+    (as sign flips: ``(M R M)_ij = m_i m_j R_ij``, no matrix products)."""
+    return np.asarray(rot, dtype=float) * _MIRROR_SIGNS
 
 
 @dataclass

@@ -125,3 +125,11 @@ def test_matrices_of_a_few_quaternions_equal_the_batch(monkeypatch):
     got = np.concatenate([rotations.matrix_from_quaternion(q[k:k + 3]) for k in range(0, 300, 3)])
     np.testing.assert_allclose(got, want, atol=1e-15, rtol=0)
     assert rotations.matrix_from_quaternion(q[0]).shape == (3, 3)
+
+
+def test_mirrored_rotations_are_m_r_m():
+    from armnet.ik import MIRROR, mirror_rotations
+
+    rot = axis_angle_matrix(np.random.default_rng(1).normal(size=(50, 3)), np.linspace(0, 3, 50))
+    np.testing.assert_array_equal(mirror_rotations(rot), MIRROR @ rot @ MIRROR)
+    np.testing.assert_array_equal(mirror_rotations(mirror_rotations(rot)), rot)
