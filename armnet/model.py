@@ -222,7 +222,7 @@ class OnnxPredictor:
         t = np.asarray(t, float).reshape(-1)
         if len(t) != n:
             raise ValueError(f"{len(t)} frame times for {n} frames")
-        if np.any(np.diff(t) < 0):
+        if n > 1 and np.any(np.diff(t) < 0):
             raise ValueError("frame times must not decrease")
         if len(past_t) and t[0] <= past_t[-1]:
             past_t, past_base = np.zeros(0), np.zeros((0, 10))
