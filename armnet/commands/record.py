@@ -90,5 +90,7 @@ def _wait_for_setup(reader: FastrakReader, timeout_s: float):
     while time.monotonic() < end:
         if reader.setup is not None:
             return reader.setup
+        if reader.fatal_error:
+            raise ValueError(reader.fatal_error)
         time.sleep(0.05)
     raise OSError(f"no FASTRAK answered on {reader.port}: {reader.stats.last_error or 'no reply'}")

@@ -8,6 +8,7 @@ stations; per station ``O`` (output list) and ``H`` (hemisphere); ``U``/``u``; `
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -42,7 +43,55 @@ def with_stylus(items: Sequence[int]) -> tuple[int, ...]:
 
 
 class FastrakError(Exception):
-    """The device did not answer as a FASTRAK should (no status record, command error, link lost)."""
+    """The device did not answer as a FASTRAK should (no status record, command error)."""
+
+
+class NoAnswer(FastrakError):
+    """The device stayed silent where a readback was due (self-test, power off, wrong baud rate)."""
+
+
+class PortLost(OSError):
+    """A read, write or flush on the open port failed (EIO: an unplugged USB adapter, the pty's other end
+    closed): the port is gone, which says nothing about the device."""
+
+
+class ConfigError(ValueError):
+    """A host-side configuration the device can never accept (e.g. an output list naming a quantity twice):
+    reported at once, never retried as a device fault."""
+
+
+def validate_config(*, items: Sequence[int] | None = DEFAULT_ITEMS, units: str = "inches", binary: bool = False,
+                    hemisphere: Sequence[float] | None = None, stations: Sequence[int] | None = None,
+                    stylus_stations: Sequence[int] = (), **_ignored) -> None:
+    """Raise ConfigError if :meth:`FastrakClient.configure` could not apply these settings to any FASTRAK."""
+    from .codec import Layout
+
+    if units not in ("inches", "cm"):
+        raise ConfigError(f"units must be 'inches' or 'cm', not {units!r}")
+    for what, seq in (("stations", stations or ()), ("stylus stations", stylus_stations)):
+        bad = [s for s in seq if isinstance(s, bool) or s not in (1, 2, 3, 4)]
+        if bad:
+            raise ConfigError(f"{what} must be among 1..4, got {list(seq)}")
+    if stations is not None and not stations:
+        raise ConfigError("stations: at least one station is needed")
+    if hemisphere is not None:
+        try:
+            h = [float(v) for v in hemisphere]
+        except (TypeError, ValueError):
+            raise ConfigError(f"hemisphere {hemisphere!r}: expected three numbers") from None
+        if len(h) != 3 or not all(abs(v) < 1e6 for v in h):
+            raise ConfigError(f"hemisphere {hemisphere!r}: expected three finite numbers")
+    if items is not None:
+        try:
+            lists = {tuple(int(i) for i in items)}
+            if stylus_stations:
+                lists.add(with_stylus(items))
+            for lst in lists:
+                if not lst:
+                    raise ValueError("an output list needs at least one item")
+                Layout(lst, bool(binary))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"output list {tuple(items)}: {exc}") from None
 
 
 @dataclass
@@ -82,9 +131,26 @@ class FastrakClient:
         data = command.encode("ascii") if isinstance(command, str) else command
         if len(data) > 1 and not data.endswith(b"\r"):
             data += b"\r"
-        self.serial.write(data)
-        self.serial.flush()
+        self._write(data)
         self._sleep(self.command_gap_s if gap_s is None else gap_s)
+
+    def _write(self, data: bytes) -> None:
+        try:
+            self.serial.write(data)
+            self.serial.flush()
+        except (serial.SerialException, *_TTY_ERRORS) as exc:
+            raise PortLost(f"writing to {self.port} failed: {exc}") from None
+
+    def port_replaced(self) -> bool:
+        """True if the configured path no longer names the device this link has open (a local path that
+        vanished, or a link now pointing at another device, e.g. a replugged adapter or a new pty)."""
+        if "://" in self.port:
+            return False
+        try:
+            now, mine = os.stat(self.port), os.fstat(self.serial.fileno())
+        except (OSError, AttributeError, ValueError, serial.SerialException):
+            return True
+        return (now.st_rdev, now.st_ino, now.st_dev) != (mine.st_rdev, mine.st_ino, mine.st_dev)
 
     def _sleep(self, seconds: float) -> None:
         if self._stop is None:
@@ -95,14 +161,23 @@ class FastrakClient:
     def read(self, max_wait_s: float | None = None) -> list[Record | Readback]:
         """Records and readbacks that are complete now (waiting up to the read timeout for the first bytes).
 
-        Each is stamped with the host time its last byte was read. Raises serial.SerialException if the link
-        is gone (unplugged, device closed)."""
+        Each is stamped with the host time its last byte was read. Raises PortLost if the port is gone
+        (unplugged, device closed)."""
         out, self._pending = self._pending, []
-        if max_wait_s is not None:
-            self.serial.timeout = max_wait_s
-        data = self.serial.read(max(1, self.serial.in_waiting))
+        try:
+            if max_wait_s is not None:
+                self.serial.timeout = max_wait_s
+            data = self.serial.read(max(1, self.serial.in_waiting))
+        except (serial.SerialException, *_TTY_ERRORS) as exc:
+            self._pending = out  # what was complete before the failure is still handed out
+            raise PortLost(f"reading from {self.port} failed: {exc}") from None
         now = time.time()
         out += self.parser.feed(data, now) if data else self.parser.flush_idle()
+        return out
+
+    def take_pending(self) -> list[Record | Readback]:
+        """Records received but not yet handed out (e.g. while waiting for a readback); clears them."""
+        out, self._pending = self._pending, []
         return out
 
     def read_records(self, timeout_s: float) -> list[Record]:
@@ -139,7 +214,7 @@ class FastrakClient:
         finally:
             self._pending = kept + self._pending
             self.parser.readback_kinds = STREAMING_READBACKS
-        raise FastrakError(f"no '{kind}' record from {self.port} within {timeout_s:.1f} s")
+        raise NoAnswer(f"no '{kind}' record from {self.port} within {timeout_s:.1f} s")
 
     def query(self, command: str, kind: str, timeout_s: float = 1.0) -> Readback:
         self.send(command, gap_s=0.0)
@@ -157,16 +232,26 @@ class FastrakClient:
     def _flush_input(self) -> None:
         try:
             self.serial.reset_input_buffer()
-        except _TTY_ERRORS as exc:  # e.g. a pty whose other end hung up: termios.error is not an OSError
-            raise serial.SerialException(f"flushing {self.port} failed: {exc}") from None
+        except (serial.SerialException, *_TTY_ERRORS) as exc:  # e.g. a pty whose other end hung up
+            raise PortLost(f"flushing {self.port} failed: {exc}") from None
 
     def break_query(self) -> None:
         """A lone CR ends any half-sent command (VRPN's first escalation step)."""
         self.send(b"\r")
 
     def reset(self, wait_s: float = RESET_WAIT_S) -> None:
-        """``^Y``: re-initialise as at power-up, then wait out the self-test without sending anything."""
-        self.send(b"\x19", gap_s=wait_s)
+        """``^Y``: re-initialise as at power-up, then wait out the self-test without sending anything. The wait
+        keeps reading (and discarding) so a port that vanishes meanwhile raises PortLost at once."""
+        self.send(b"\x19", gap_s=0.0)
+        end = time.monotonic() + wait_s
+        while time.monotonic() < end and not (self._stop is not None and self._stop.is_set()):
+            try:
+                self.serial.timeout = min(0.05, max(0.001, end - time.monotonic()))
+                self.serial.read(max(1, self.serial.in_waiting))
+            except (serial.SerialException, *_TTY_ERRORS) as exc:
+                raise PortLost(f"{self.port} vanished during the ^Y self-test wait: {exc}") from None
+            if self.port_replaced():
+                raise PortLost(f"{self.port} was replaced during the ^Y self-test wait")
         self._flush_input()
         self.parser.reset()
         self._pending.clear()
@@ -217,7 +302,10 @@ class FastrakClient:
 
     def poll(self) -> None:
         """``P``: one record per active station comes back."""
-        self.serial.write(b"P")
+        try:
+            self.serial.write(b"P")
+        except (serial.SerialException, *_TTY_ERRORS) as exc:
+            raise PortLost(f"writing to {self.port} failed: {exc}") from None
 
     def configure(self, *, items: Sequence[int] | None = DEFAULT_ITEMS, units: str = "inches",
                   binary: bool = False, hemisphere: Sequence[float] | None = None,
@@ -226,7 +314,10 @@ class FastrakClient:
         """The whole init: quiet (or ^Y and wait), status check, station discovery, per-station output list
         (``items=None`` keeps and reads back the device's lists) and hemisphere, units, ASCII/binary.
         ``stylus_stations``: active stations whose list also gets item 16, the stylus switch (see
-        :func:`with_stylus`); ignored with ``items=None``."""
+        :func:`with_stylus`); ignored with ``items=None``. Raises ConfigError before sending anything if the
+        settings cannot be applied to any FASTRAK."""
+        validate_config(items=items, units=units, binary=binary, hemisphere=hemisphere, stations=stations,
+                        stylus_stations=stylus_stations)
         if reset_wait_s is not None:
             self.reset(reset_wait_s)
         self.quiet()

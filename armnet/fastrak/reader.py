@@ -6,10 +6,12 @@ The thread owns the serial port: it connects and configures the device (:class:`
 - the latest complete frame (one record of every active station from one output cycle), and
 - every record, stamped on arrival, in a queue for recorders.
 
-A watchdog (as VRPN's 2 s serial watchdog) reports when no complete frame came for ``watchdog_s`` and
-reconnects with escalating resets: reopen + ``c``; then a lone CR first; then ``^Y`` and its self-test wait.
-The escalation level drops back to zero after the next complete frame. Records already received are never
-discarded by a reconnect.
+A watchdog (as VRPN's 2 s serial watchdog) reports when no complete frame came for ``watchdog_s``. Faults of the
+port (it will not open, a read or write fails: an unplugged adapter) are told apart from a silent device: the port
+is reopened with a short backoff and nothing is reset; a silent device is probed with ``S`` until it answers, then
+configured again (``^Y`` only after ``silent_reset_s``); a device that answers but whose frames stay incomplete
+gets escalating resets (a lone CR, then ``^Y`` and its self-test wait). Host-side configuration errors raise
+``ConfigError`` from the constructor. Records already received are never discarded by a reconnect.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ from typing import Sequence
 
 import serial
 
-from .client import DEFAULT_ITEMS, RESET_WAIT_S, DeviceSetup, FastrakClient
+from .client import (
+    DEFAULT_ITEMS, RESET_WAIT_S, ConfigError, DeviceSetup, FastrakClient, NoAnswer, PortLost, validate_config,
+)
 from .codec import Record
 from .frames import FrameAssembler
 
@@ -59,20 +63,28 @@ class FastrakReader:
     sent to the device at every (re)connect (see :meth:`FastrakClient.configure`); ``stylus_stations`` (e.g.
     ``(1,)``) also request item 16, the stylus switch, from those stations (``Record.values[16] == (0.0,)`` or
     ``(1.0,)``). ``reset_wait_s`` is the ^Y
-    self-test wait used at the third escalation level (and at the first connect if ``reset_first``)."""
+    self-test wait used at the third escalation level (and at the first connect if ``reset_first``).
+    ``probe_s``: how long each ``S`` probe of a silent device waits; ``silent_reset_s``: silence before a ^Y;
+    ``resume_s``: after a reopened port, how long to wait for the still-streaming device before configuring it."""
 
     def __init__(self, port: str, *, baud: int = 115200, mode: str = "continuous", poll_hz: float = 60.0,
                  items: Sequence[int] | None = DEFAULT_ITEMS, units: str = "inches", binary: bool = False,
                  hemisphere: Sequence[float] | None = None, stations: Sequence[int] | None = None,
                  stylus_stations: Sequence[int] = (), watchdog_s: float = 2.0, reset_wait_s: float = RESET_WAIT_S, reset_first: bool = False,
-                 retry_delay_s: float = 0.5, command_gap_s: float = 0.05, start: bool = True) -> None:
+                 retry_delay_s: float = 0.5, command_gap_s: float = 0.05, probe_s: float = 0.25,
+                 silent_reset_s: float = 15.0, resume_s: float = 0.5, start: bool = True) -> None:
         if mode not in ("continuous", "polled"):
             raise ValueError(f"mode must be 'continuous' or 'polled', not {mode!r}")
+        if not 0 < poll_hz <= 1000:
+            raise ConfigError(f"poll_hz must be in (0, 1000], got {poll_hz}")
         self.port, self.baud, self.mode, self.poll_hz = port, baud, mode, poll_hz
         self._config = dict(items=items, units=units, binary=binary, hemisphere=hemisphere, stations=stations,
                             stylus_stations=tuple(int(s) for s in stylus_stations))
         self.watchdog_s, self.reset_wait_s, self.retry_delay_s = watchdog_s, reset_wait_s, retry_delay_s
-        self.command_gap_s = command_gap_s
+        validate_config(**self._config)  # a host-side error is reported here, at once, and never retried
+        self.command_gap_s, self.probe_s, self.silent_reset_s = command_gap_s, probe_s, silent_reset_s
+        self.resume_s = resume_s
+        self.fatal_error: str | None = None  # set when the thread gave up on a host-side configuration error
         self._reset_first = reset_first
         self._records: collections.deque[Record] = collections.deque()
         self._latest: dict[int, Record] | None = None
@@ -149,57 +161,137 @@ class FastrakReader:
             self._last_error_at = time.monotonic()
 
     def _run(self) -> None:
+        """Open, configure, stream; on a fault tell the port's failure from the device's:
+
+        - the port will not open, or a read/write on it fails (PortLost: EIO, unplugged adapter): close it and
+          reopen the configured path with a short backoff; the escalation level is untouched and nothing is
+          sent to a port that is not there;
+        - the device is silent with the port open: probe it with ``S`` (cheap, harmless) until it answers, then
+          configure again; only after ``silent_reset_s`` of silence a ``^Y``;
+        - the device answers but frames do not complete (a receiver dropped out) or it rejects the setup:
+          escalate (CR, then ``^Y`` and its self-test wait);
+        - a host-side configuration error (ConfigError): reported once in :attr:`fatal_error`; the thread ends.
+        """
         level = 2 if self._reset_first else 0
         first = True
+        client: FastrakClient | None = None
+        probe = False  # the device went silent: probe with S before configuring
+        opens_failed = 0
         while not self._stop.is_set():
-            client = None
-            frames_before = self._frames
             try:
-                client = self._connect(level)
-                if not first:
-                    with self._lock:
-                        self._reconnects += 1
-                first = False
-                got_frame = self._stream(client)
-                level = 0 if got_frame else min(level + 1, 2)
+                got_frame = None
+                frames_before = self._frames
+                if client is None:
+                    client = self._open()
+                    opens_failed = 0
+                    if self._setup is not None and self.mode == "continuous" and level == 0 and not probe:
+                        got_frame = self._resume(client) or None  # a replugged cable: the device still streams
+                if got_frame is None:
+                    if probe:
+                        self._probe(client)
+                        probe = False
+                    self._configure(client, level)
+                    if not first:
+                        with self._lock:
+                            self._reconnects += 1
+                    first = False
+                    got_frame = self._stream(client)
+                if self._stop.is_set():
+                    break
+                level = 0 if got_frame and self._frames > frames_before else min(level + 1, 2)
+                probe = level < 2  # silence: a cheap re-sync first; incomplete frames twice: a reset
+            except ConfigError as exc:
+                self.fatal_error = f"{self.port}: {exc}"
+                self._error(self.fatal_error + " (not retried: fix the settings)")
+                break
+            except (PortUnavailable, PortLost) as exc:
+                stage = "connecting to" if isinstance(exc, PortUnavailable) else "link lost on"
+                self._error(f"{stage} {self.port}: {exc} (reopening)")
+                self._close(client)
+                client = None
+                probe = False
+                opens_failed += 1
+                self._stop.wait(min(self.retry_delay_s, 0.025 * 2 ** min(opens_failed, 4)))
+            except NoAnswer as exc:
+                self._error(f"no answer from {self.port}: {exc} (probing)")
+                probe = True
             except Exception as exc:  # noqa: BLE001 - the thread must outlive any failure of port or device
-                stage = "connecting to" if client is None else "link lost on"
-                if self._frames > frames_before:
-                    level = 0  # it worked until now: start gently
-                elif not isinstance(exc, PortUnavailable):
-                    level = min(level + 1, 2)  # the device answered badly or not at all: reset harder
-                self._error(f"{stage} {self.port}: {exc} (retrying with {RESET_STEPS[level]})")
+                level = min(level + 1, 2)  # the device answered badly: reset harder
+                self._error(f"{self.port}: {exc} (retrying with {RESET_STEPS[level]})")
                 self._stop.wait(self.retry_delay_s)
             finally:
                 with self._lock:
                     self._connected = False
-                if client is not None:
-                    client.close()
+        self._close(client)
 
-    def _connect(self, level: int) -> FastrakClient:
+    def _close(self, client: FastrakClient | None) -> None:
+        if client is None:
+            return
+        self._keep([r for r in client.take_pending() if isinstance(r, Record)])
+        client.close()
+
+    def _keep(self, records) -> None:
+        for rec in records:
+            if len(self._records) >= MAX_QUEUED_RECORDS:
+                self._records.popleft()
+                with self._lock:
+                    self._dropped += 1
+            self._records.append(rec)
+
+    def _open(self) -> FastrakClient:
         try:
-            client = FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s, stop=self._stop)
+            return FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s, stop=self._stop)
         except (serial.SerialException, OSError) as exc:
             raise PortUnavailable(str(exc)) from None
-        try:
-            if level >= 1:
-                client.break_query()
-            self._setup = client.configure(**self._config, reset_wait_s=self.reset_wait_s if level >= 2 else None)
-            if self.mode == "continuous":
-                client.start_continuous()
-        except BaseException:
-            client.close()
-            raise
+
+    def _probe(self, client: FastrakClient) -> None:
+        """Until the device answers ``S`` (returns) or the port goes (PortLost): quiet, probe every
+        ``probe_s``; one ``^Y`` after ``silent_reset_s`` of silence."""
+        start = time.monotonic()
+        reset_sent = False
+        client.quiet(settle_s=0.0)
+        while not self._stop.is_set():
+            if client.port_replaced():
+                raise PortLost(f"{self.port} now names another device (replugged)")
+            try:
+                client.query("S", "S", timeout_s=self.probe_s)
+                return
+            except NoAnswer as exc:
+                self._error(f"no answer from {self.port}: {exc} (probing)")
+            if not reset_sent and time.monotonic() - start >= self.silent_reset_s:
+                self._error(f"{self.port} silent for {self.silent_reset_s:.0f} s; sending ^Y")
+                client.reset(self.reset_wait_s)
+                reset_sent = True
+
+    def _resume(self, client: FastrakClient) -> bool:
+        """After reopening a lost port: if the device is still streaming with the setup it had (a pulled cable
+        leaves it running), take its records without configuring again; False if no complete frame comes
+        within ``resume_s``."""
+        setup = self._setup
+        client.parser.set_binary(setup.binary)
+        for station, items in setup.items.items():
+            client.parser.set_layout(station, items)
+        return self._stream(client, first_frame_s=self.resume_s, count_reconnect=True)
+
+    def _configure(self, client: FastrakClient, level: int) -> None:
+        if level >= 1:
+            client.break_query()
+        self._setup = client.configure(**self._config, reset_wait_s=self.reset_wait_s if level >= 2 else None)
+        if self.mode == "continuous":
+            client.start_continuous()
         with self._lock:
             self._connected = True
-        return client
 
-    def _stream(self, client: FastrakClient) -> bool:
-        """Read until stopped or the watchdog fires; True if at least one complete frame came."""
+    def _stream(self, client: FastrakClient, first_frame_s: float | None = None,
+                count_reconnect: bool = False) -> bool:
+        """Read until stopped or the watchdog fires (after ``first_frame_s`` for the first frame, if given);
+        True if at least one complete frame came. ``count_reconnect``: the first frame counts as a reconnect."""
         stations = tuple(self._setup.stations)
         frames = FrameAssembler(stations)
         got_frame = False
         last_frame_at = time.monotonic()
+        if first_frame_s is not None:
+            last_frame_at += first_frame_s - self.watchdog_s
         poll_period = 1.0 / self.poll_hz
         next_poll = time.monotonic()
         parser = client.parser
@@ -213,18 +305,18 @@ class FastrakReader:
             for rec in items:
                 if not isinstance(rec, Record):
                     continue
-                if len(self._records) >= MAX_QUEUED_RECORDS:
-                    self._records.popleft()
-                    with self._lock:
-                        self._dropped += 1
-                self._records.append(rec)
+                self._keep((rec,))
                 frame = frames.add(rec)
                 if frame is not None:
                     self._latest = frame
                     got_frame = True
                     last_frame_at = time.monotonic()
                     with self._lock:
+                        self._connected = True
                         self._frames += 1
+                        if count_reconnect:
+                            self._reconnects += 1
+                            count_reconnect = False
                         self._frame_times.append(last_frame_at)
             counts = parser.counts
             with self._lock:
@@ -232,6 +324,8 @@ class FastrakReader:
                 self._damaged += counts.damaged + counts.skipped_bytes - seen[0] - seen[1]
             seen = (counts.damaged, counts.skipped_bytes)
             if time.monotonic() - last_frame_at > self.watchdog_s:
+                if first_frame_s is not None and not got_frame:
+                    return False  # quietly: the caller configures the device now
                 missing = sorted(set(stations) - set(frames.partial)) if frames.partial else list(stations)
                 self._error(f"no complete frame from {self.port} for {self.watchdog_s:.1f} s (no records from "
                             f"station(s) {missing}); reconnecting")
