@@ -42,7 +42,10 @@ _ASCII_RE = {
     "f4": r"(?=[ \-\d]{2}\.\d{4})( *-?(?:0|[1-9]\d*)\.\d{4})",
     "e": r"([ \-]\d\.\d{5}E[+\-]\d\d) ",
 }
-#: plausibility bounds per ASCII code (device units): a binary record outside them is rejected as damaged
+#: plausibility bounds per ASCII code (device units), every format (ASCII, extended, binary): a record outside them
+#: is damaged, not data. Positions: the FASTRAK works out to 120 in / 305 cm (manual p.12), with room for an
+#: alignment offset; angles: azimuth and roll within +-180, elevation +-90 (manual p.64); direction cosines and
+#: quaternion components within +-1 (the quaternion also of unit norm).
 _BOUNDS = {2: 400.0, 3: 400.0, 4: 180.01, 5: 1.001, 6: 1.001, 7: 1.001, 11: 1.001}
 _ELEVATION_MAX = 90.01
 _QUATERNION_NORM_TOL = 0.01
@@ -231,11 +234,11 @@ class Layout:
         object.__setattr__(self, "_decoder", env["decode"])
 
     def _checks_code(self, codes: list[int]) -> list[str]:
-        """Plausibility checks: values within ``_BOUNDS`` (binary only: ASCII widths already bound them; the
-        comparisons are false for NaN), elevation within +-90 deg, quaternion of unit norm (both formats)."""
+        """Plausibility checks in every format: values within ``_BOUNDS`` (the comparisons are false for NaN),
+        elevation within +-90 deg, quaternion of unit norm."""
         out = []
         for code in codes:
-            if self.binary and code in _BOUNDS:
+            if code in _BOUNDS:
                 b = _BOUNDS[code]
                 out += [f"    for x in v{code}:", f"        if not -{b} <= x <= {b}:", "            return None"]
             if code == 4:
@@ -380,6 +383,9 @@ def parse_error(rb: Readback) -> CommandError:
     return CommandError(m.group(1), int(m.group(2)), rb.text)
 
 
+_RECORD_START = re.compile(b"[02]")  # first byte of a data record ('0') or of a readback ('2')
+
+
 # --- stream parser ------------------------------------------------------------------------------------------------
 
 @dataclass
@@ -505,6 +511,12 @@ class StreamParser:
                 if end is None:
                     break
                 rb = _decode_readback(bytes(buf[pos:end]), self._arrival(end)) if end > 0 else None
+                inner = self._holds_data_record(pos + 3, end) if rb is not None else None
+                if inner is not None:  # a cut-short readback (no CR LF of its own) followed by data
+                    self.counts.damaged += 1
+                    self.counts.skipped_bytes += inner - pos
+                    pos = inner
+                    continue
                 if rb is None:
                     pos = self._skip(pos)
                     continue
@@ -537,12 +549,22 @@ class StreamParser:
         return layout.decode(buf, pos) is not None
 
     def _skip(self, pos: int) -> int:
-        """Index of the next possible record start after ``pos``; counts the bytes passed over."""
+        """Index of the next possible record start after ``pos``; counts the bytes passed over. One search for
+        either marker, so resyncing costs time linear in the bytes passed over (not in the buffer's size)."""
         buf = self._buf
-        nxt = len(buf)
-        for marker in (b"0", b"2"):
-            i = buf.find(marker, pos + 1)
-            if 0 <= i < nxt:
-                nxt = i
+        m = _RECORD_START.search(buf, pos + 1)
+        nxt = m.start() if m is not None else len(buf)
         self.counts.skipped_bytes += nxt - pos
         return nxt
+
+    def _holds_data_record(self, start: int, end: int) -> int | None:
+        """Index of the first intact data record inside ``buf[start:end]`` (a readback candidate), or None: a
+        cut-short readback must not swallow the data record that follows it."""
+        buf = self._buf
+        p = buf.find(b"0", start, end)
+        while p >= 0:
+            layout = self._layouts.get(buf[p + 1] - 0x30) if p + 1 < len(buf) else None
+            if layout is not None and p + layout.length <= len(buf) and layout.decode(buf, p) is not None:
+                return p
+            p = buf.find(b"0", p + 1, end)
+        return None
