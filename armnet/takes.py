@@ -13,15 +13,23 @@ A take is a directory ``NAME.take/`` (schema ``armnet-take`` version 1, document
 Raw samples are stored in device units (positions in the header's ``units``, angles in degrees); features and
 metres are derived at read time, so a new arm specification can be applied to old takes.
 
-Reading policy: a partial final row, or a run of bad rows (at most ``MAX_TORN_ROWS``) reaching the end of an
-unclosed take, is a torn tail from a crash and is dropped (counted in ``Take.dropped_tail_rows``). A bad row followed by good rows is corruption: by
-default ``open_take`` raises ``TakeError`` naming the file and the row; ``on_corrupt="skip"`` drops such rows with
-a warning and counts them in ``Take.skipped_rows``.
+Integrity (schema version 2): ``header.json`` and ``end.json`` carry a ``checksum`` (SHA-256 of their canonical
+JSON without it) and every ``events.jsonl`` line a sequence number ``_seq`` and a ``_check`` digest; the header's
+fields are checked for type and range. Anything that does not match is a ``TakeError`` naming the file and field.
+
+Reading policy: only a partial final row (and, before it, rows a power cut zero-filled: at most ``MAX_TORN_ROWS``)
+at the end of an unclosed take is a torn tail from a crash and is dropped (counted in ``Take.dropped_tail_rows``,
+``dropped_tail_bytes``). Any other bad run of rows (a bit flip, bytes deleted, duplicated or inserted) is
+corruption: by default ``open_take`` raises ``TakeError`` naming the file, the row and its byte offset; the explicit
+recovery call ``open_take(path, on_corrupt="skip")`` resynchronises on the rows' sync words and checksums, keeps
+every intact row before and after the damage (in sequence order, duplicates once) with a warning, and lists the
+sequence numbers lost in ``Take.skipped_rows``. Events follow the same rule: only a partial last line is torn.
 """
 
 from __future__ import annotations
 
 import atexit
+import hashlib
 import json
 import math
 import os
@@ -37,8 +45,13 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
+from armnet.names import name_problem
+
 SCHEMA = "armnet-take"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: checksums in header.json / end.json, sequence and digest on every events.jsonl line
+RECORDS_VERSION = 1
+CHECKSUM_KEY = "checksum"
+EVENT_SEQ, EVENT_CHECK = "_seq", "_check"  # reserved keys of an events.jsonl line
 HEADER_FILE = "header.json"
 RECORDS_FILE = "records.bin"
 END_FILE = "end.json"
@@ -114,12 +127,18 @@ class TakeLabels:
     notes: str = ""
 
     def __post_init__(self) -> None:
-        bad = next((c for c in "/\\ \t\n" if c in self.user + self.task), None)
-        if not self.user or not self.task or "-" in self.task or bad is not None:
-            raise TakeError(f"take labels: user {self.user!r} and task {self.task!r} must be non-empty names without "
-                            f"spaces or slashes, and the task without '-'")
-        if isinstance(self.run, bool) or not isinstance(self.run, (int, np.integer)) or self.run < 0:
-            raise TakeError(f"take labels: run must be a whole number >= 0, got {self.run!r}")
+        for what, value in (("user", self.user), ("task", self.task)):
+            problem = name_problem(value) if isinstance(value, str) else "not text"
+            if problem is None and (" " in value or "\t" in value or (what == "task" and "-" in value)):
+                problem = "has a space" if " " in value or "\t" in value else "has a '-'"
+            if problem is not None:
+                raise TakeError(f"take labels: {what} {value!r}: {problem} (user and task are non-empty names "
+                                f"without spaces, slashes or control characters, and the task without '-')")
+        for what, value in (("run", self.run), ("session", self.session)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value < 10**9:
+                raise TakeError(f"take labels: {what} must be a whole number >= 0, got {value!r}")
+        if not isinstance(self.notes, str):
+            raise TakeError(f"take labels: notes must be text, got {self.notes!r}")
 
     @property
     def name(self) -> str:
@@ -139,27 +158,64 @@ class TakeLabels:
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "TakeLabels":
-        try:
-            return cls(str(d["user"]), str(d["task"]), int(d["run"]), int(d.get("session", 1)),
-                       str(d.get("notes", "")))
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            if isinstance(exc, TakeError):
-                raise
-            raise TakeError(f"take labels {d!r}: {exc!r}") from None
+        """Strict: ``user``/``task`` text, ``run``/``session`` whole numbers, ``notes`` text; no other keys."""
+        if not isinstance(d, Mapping):
+            raise TakeError(f"take labels {d!r}: expected an object")
+        missing = [k for k in ("user", "task", "run") if k not in d]
+        extra = sorted(set(d) - {"user", "task", "run", "session", "notes"})
+        if missing or extra:
+            raise TakeError(f"take labels {dict(d)!r}: " + (f"missing {missing}" if missing else f"unknown {extra}"))
+        return cls(d["user"], d["task"], d["run"], d.get("session", 1), d.get("notes", ""))
 
 
 # ---------------------------------------------------------------------------------------------------- writing
 
 
+def _digest(obj) -> str:
+    """SHA-256 of ``obj``'s canonical JSON (sorted keys, no spaces): what a checksum covers."""
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+    return "sha256:" + hashlib.sha256(text.encode("ascii")).hexdigest()
+
+
+def with_checksum(obj: Mapping) -> dict:
+    """``obj`` plus its ``checksum`` (as ``header.json`` and ``end.json`` are written)."""
+    body = {k: v for k, v in obj.items() if k != CHECKSUM_KEY}
+    return {**body, CHECKSUM_KEY: _digest(body)}
+
+
+def _verified(obj: dict, path: Path, required: bool) -> dict:
+    """``obj`` without its checksum, after checking it; TakeError if it does not match (or is required and absent)."""
+    stored = obj.get(CHECKSUM_KEY)
+    body = {k: v for k, v in obj.items() if k != CHECKSUM_KEY}
+    if stored is None and not required:
+        return body
+    try:
+        expected = _digest(body)
+    except ValueError:  # NaN or Infinity in the file: never written by armnet
+        expected = None
+    if stored != expected:
+        raise TakeError(f"{path}: field {CHECKSUM_KEY!r} " + ("missing" if stored is None else "does not match")
+                        + ": the file changed after it was written (disk error, edit); not reading it")
+    return body
+
+
+def _os_error(exc: OSError, path: Path) -> OSError:
+    """The same error naming ``path`` (a disk-full write error names no file by itself)."""
+    return type(exc)(exc.errno, f"{exc.strerror or exc} (writing take {path.parent})", str(path))
+
+
 def _atomic_write_json(path: Path, obj: dict) -> None:
     """Write JSON to ``path`` via a temporary file, fsync and ``os.replace`` (never a half-written file)."""
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        json.dump(obj, f, indent=2, sort_keys=False, allow_nan=False)
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(obj, f, indent=2, sort_keys=False, allow_nan=False)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise _os_error(exc, path) from None
     _fsync_dir(path.parent)
 
 
@@ -335,12 +391,15 @@ class TakeWriter:
             json.dumps(self.header, allow_nan=False)
         except (TypeError, ValueError) as exc:
             raise TakeError(f"{path}: header not JSON-able ({exc}); check extra= and calibration=") from None
+        if self.path.exists() or self.path.is_symlink():
+            raise FileExistsError(17, "a take (or another file) is already there; never overwritten", str(self.path))
         self.path.mkdir(parents=True, exist_ok=False)  # never overwrite a recorded take
-        _atomic_write_json(self.path / HEADER_FILE, self.header)
+        _atomic_write_json(self.path / HEADER_FILE, with_checksum(self.header))
         self._file = open(self.path / RECORDS_FILE, "xb", buffering=1 << 16)
-        self._file.write(RECORDS_FILE_HEADER.pack(RECORDS_MAGIC, SCHEMA_VERSION, RECORD_DTYPE.itemsize))
+        self._write_rows(RECORDS_FILE_HEADER.pack(RECORDS_MAGIC, RECORDS_VERSION, RECORD_DTYPE.itemsize))
         self._events = None  # events.jsonl, opened by the first add_event
         self._events_pending = False
+        self._event_count = 0
         self._lock = threading.Lock()
         self._error: OSError | None = None  # a failed background flush, reported by the next call
         self._rows = 0
@@ -373,22 +432,33 @@ class TakeWriter:
                 raise TakeError(f"{self.path}: append after close")
             self._raise_background_error()
             rows = make_rows(self._rows)
-            self._file.write(rows.tobytes())
+            self._write_rows(rows.tobytes())
             self._rows += len(rows)
             if time.monotonic() - self._last_flush >= self._flush_interval:
                 self._flush_locked()
             return self._rows
 
+    def _write_rows(self, data: bytes) -> None:
+        try:
+            self._file.write(data)
+        except OSError as exc:  # disk full, device gone: say which take
+            raise _os_error(exc, self.path / RECORDS_FILE) from None
+
     def add_event(self, event: Mapping) -> None:
         """Append a task event (``{"t": seconds on the records' arrival clock, "kind": str, ...}``, JSON-able) to
-        ``events.jsonl``; flushed with the rows."""
-        line = _event_line(event, self.path / EVENTS_FILE)
+        ``events.jsonl`` (with its sequence number and digest); flushed with the rows."""
+        epath = self.path / EVENTS_FILE
         with self._lock:
             if self._closed:
                 raise TakeError(f"{self.path}: event after close")
-            if self._events is None:
-                self._events = open(self.path / EVENTS_FILE, "x", encoding="utf-8")
-            self._events.write(line)
+            line = _event_line(event, epath, seq=self._event_count)
+            try:
+                if self._events is None:
+                    self._events = open(epath, "x", encoding="utf-8")
+                self._events.write(line)
+            except OSError as exc:
+                raise _os_error(exc, epath) from None
+            self._event_count += 1
             self._events_pending = True
 
     def flush(self) -> None:
@@ -397,11 +467,17 @@ class TakeWriter:
                 self._flush_locked()
 
     def _flush_locked(self) -> None:
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        try:
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        except OSError as exc:
+            raise _os_error(exc, self.path / RECORDS_FILE) from None
         if self._events is not None:
-            self._events.flush()
-            os.fsync(self._events.fileno())
+            try:
+                self._events.flush()
+                os.fsync(self._events.fileno())
+            except OSError as exc:
+                raise _os_error(exc, self.path / EVENTS_FILE) from None
         self._events_pending = False
         self._flushed_rows = self._rows
         self._last_flush = time.monotonic()
@@ -437,8 +513,9 @@ class TakeWriter:
         self._stop.set()
         if self._timer is not threading.current_thread():
             self._timer.join(timeout=2.0)
-        _atomic_write_json(self.path / END_FILE, {
-            "rows": self._rows, "closed_utc": datetime.now(timezone.utc).isoformat(timespec="milliseconds")})
+        _atomic_write_json(self.path / END_FILE, with_checksum({
+            "rows": self._rows, "events": self._event_count,
+            "closed_utc": datetime.now(timezone.utc).isoformat(timespec="milliseconds")}))
 
     def __enter__(self) -> "TakeWriter":
         return self
@@ -447,43 +524,89 @@ class TakeWriter:
         self.close()
 
 
-def _event_line(event: Mapping, path: Path) -> str:
-    """One line of ``events.jsonl``, checked: an object with a finite number ``t`` and a string ``kind``."""
+def _check_event(event, path: Path, where: str = "") -> None:
+    """An event is an object with a finite number ``t`` and a string ``kind``."""
     if not isinstance(event, Mapping):
-        raise TakeError(f"{path}: an event is a JSON object, got {type(event).__name__}")
+        raise TakeError(f"{path}{where}: an event is a JSON object, got {type(event).__name__}")
     t, kind = event.get("t"), event.get("kind")
     if isinstance(t, bool) or not isinstance(t, (int, float)) or not np.isfinite(t) or not isinstance(kind, str):
-        raise TakeError(f"{path}: an event needs a finite number 't' and a string 'kind', got {dict(event)!r}")
+        raise TakeError(f"{path}{where}: an event needs a finite number 't' and a string 'kind', got {dict(event)!r}")
+
+
+def _event_line(event: Mapping, path: Path, seq: int) -> str:
+    """One line of ``events.jsonl``: the checked event plus its sequence number and digest."""
+    _check_event(event, path)
+    reserved = {EVENT_SEQ, EVENT_CHECK} & set(event)
+    if reserved:
+        raise TakeError(f"{path}: event keys {sorted(reserved)} are reserved")
+    body = {**event, EVENT_SEQ: seq}
     try:
-        return json.dumps(dict(event), allow_nan=False) + "\n"
+        return json.dumps({**body, EVENT_CHECK: _digest(body)[7:23]}, allow_nan=False) + "\n"
     except (TypeError, ValueError) as exc:
         raise TakeError(f"{path}: event not JSON-able ({exc})") from None
 
 
-def read_events(path) -> list[dict]:
-    """The task events of a take directory (``[]`` when it has none). A torn last line (the recorder was killed
-    mid-write) is dropped; any other line that is not a valid event is an error naming the file and line."""
-    epath = Path(path) / EVENTS_FILE
+def read_events(path, *, version: int | None = None, closed_count: int | None = None) -> list[dict]:
+    """The task events of a take directory (``[]`` when it has none), without their ``_seq``/``_check`` keys.
+
+    Only a partial last line (the recorder was killed mid-write) is torn and dropped, and only in an unclosed take;
+    any other line that is not a valid event, fails its digest or breaks the sequence is an error naming the file
+    and line. ``version`` (default: from the header) says whether digests are required (schema 2);
+    ``closed_count`` (end.json's ``events``) is the number a closed take must have."""
+    path = Path(path)
+    epath = path / EVENTS_FILE
+    if version is None:
+        try:
+            version = int(_read_json(path / HEADER_FILE, "take header").get("version", 1))
+        except (TakeError, TypeError, ValueError):
+            version = SCHEMA_VERSION
     try:
         text = epath.read_text(encoding="utf-8")
     except FileNotFoundError:
-        return []
+        text = ""
     except (OSError, UnicodeDecodeError) as exc:
-        raise TakeError(f"{epath}: unreadable ({exc})") from None
+        raise TakeError(f"{epath}: unreadable ({getattr(exc, 'strerror', None) or exc})") from None
     lines = text.split("\n")
-    if lines[-1]:  # no newline after the last line: a torn write
-        lines = lines[:-1]
+    last = lines.pop()  # "" when the file ends with a newline
     events = []
     for i, line in enumerate(lines, 1):
-        if not line:
-            continue
+        events.append(_parse_event_line(line, epath, i, len(events), version))
+    if last:  # no newline after the last line: torn only if it is an incomplete JSON object
         try:
-            obj = json.loads(line)
-            _event_line(obj, epath)
-        except ValueError as exc:  # bad JSON, or a TakeError from the check
-            raise TakeError(f"{epath}: line {i} is not a task event ({exc})") from None
-        events.append(obj)
+            obj, end = json.JSONDecoder().raw_decode(last)
+        except ValueError:
+            obj, end = None, 0
+        if obj is not None:  # a whole event that lost its newline, or one followed by foreign bytes
+            if end != len(last):
+                raise TakeError(f"{epath}: line {len(lines) + 1} has bytes after the event")
+            events.append(_parse_event_line(last, epath, len(lines) + 1, len(events), version))
+        elif closed_count is not None:
+            raise TakeError(f"{epath}: line {len(lines) + 1} is cut short, but the take was closed")
+    if closed_count is not None and len(events) != closed_count:
+        raise TakeError(f"{epath}: {len(events)} events, but {END_FILE} says {closed_count}")
     return events
+
+
+def _parse_event_line(line: str, epath: Path, lineno: int, seq: int, version: int) -> dict:
+    where = f": line {lineno}"
+    try:
+        obj = json.loads(line)
+    except ValueError as exc:
+        raise TakeError(f"{epath}{where} is not a task event ({exc})") from None
+    _check_event(obj, epath, where + " is not a task event:")
+    body = {k: v for k, v in obj.items() if k != EVENT_CHECK}
+    if EVENT_CHECK in obj or version >= 2:
+        try:
+            expected = _digest(body)[7:23]
+        except ValueError:
+            expected = None
+        if obj.get(EVENT_CHECK) != expected:
+            raise TakeError(f"{epath}{where}: field {EVENT_CHECK!r} does not match (the line changed after it "
+                            f"was written)")
+        if body.get(EVENT_SEQ) != seq:
+            raise TakeError(f"{epath}{where}: field {EVENT_SEQ!r} is {body.get(EVENT_SEQ)!r}, expected {seq} "
+                            f"(a line is missing or repeated)")
+    return {k: v for k, v in body.items() if k != EVENT_SEQ}
 
 
 def _dtype_descr() -> list:
@@ -516,12 +639,14 @@ class Take:
     complete: bool
     dropped_tail_rows: int = 0
     dropped_tail_bytes: int = 0
-    skipped_rows: list[int] = field(default_factory=list)
+    skipped_rows: list[int] = field(default_factory=list)  # sequence numbers lost to corruption (on_corrupt="skip")
+    end: dict | None = None  # end.json (without its checksum) of a closed take
 
     @property
     def events(self) -> list[dict]:
         """Task events recorded with the take (``events.jsonl``), e.g. ``{"t", "kind", "object", "hand"}``."""
-        return read_events(self.path)
+        count = self.end.get("events") if self.end else None
+        return read_events(self.path, version=self.header.get("version", 1), closed_count=count)
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -656,8 +781,12 @@ def _read_json(path: Path, what: str) -> dict:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise TakeError(f"{path}: missing ({what})") from None
+    except IsADirectoryError:
+        raise TakeError(f"{path}: a directory where the take's {what} file should be") from None
     except UnicodeDecodeError:
         raise TakeError(f"{path}: not UTF-8 text, so not a take {what}") from None
+    except OSError as exc:
+        raise TakeError(f"{path}: unreadable {what} ({exc.strerror or exc})") from None
     try:
         obj = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -668,7 +797,8 @@ def _read_json(path: Path, what: str) -> dict:
 
 
 def read_header(path) -> dict:
-    """Read and check a take's ``header.json``: schema name, version and the fields readers rely on."""
+    """Read and check a take's ``header.json``: schema name, version, checksum (schema 2), and the type and range
+    of every field readers rely on; the returned header has no ``checksum`` key."""
     path = Path(path)
     if not path.is_dir():
         raise TakeError(f"{path}: not a take directory (a take is a folder NAME{TAKE_SUFFIX} with {HEADER_FILE})")
@@ -677,38 +807,154 @@ def read_header(path) -> dict:
     if header.get("schema") != SCHEMA:
         raise TakeError(f"{hpath}: schema {header.get('schema')!r}, not {SCHEMA!r}: a foreign file")
     version = header.get("version")
-    if not isinstance(version, int) or version < 1:
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
         raise TakeError(f"{hpath}: bad schema version {version!r}")
     if version > SCHEMA_VERSION:
         raise TakeError(f"{hpath}: schema version {version} is newer than this armnet reads ({SCHEMA_VERSION})")
+    header = _verified(header, hpath, required=version >= 2)
+    _check_header(header, hpath)
+    return header
+
+
+def _check_header(header: dict, hpath: Path) -> None:
+    """Types and ranges of the header's fields; TakeError naming the field."""
+    def fail(key: str, problem: str):
+        raise TakeError(f"{hpath}: field {key!r} {problem}")
+
+    def want(key: str, value, types, what: str):
+        if isinstance(value, bool) and bool not in (types if isinstance(types, tuple) else (types,)) \
+                or not isinstance(value, types):
+            fail(key, f"is {value!r}, expected {what}")
+        return value
+
     for key in ("name", "labels", "device", "stations", "records"):
         if key not in header:
             raise TakeError(f"{hpath}: missing field {key!r}")
     try:
-        TakeLabels.from_dict(header["labels"])
+        labels = TakeLabels.from_dict(header["labels"])
     except TakeError as exc:
-        raise TakeError(f"{hpath}: {exc}") from None
+        raise TakeError(f"{hpath}: field 'labels': {exc}") from None
+    if header["name"] != labels.name:
+        fail("name", f"is {header['name']!r}, but the labels say {labels.name!r}")
+    for key in ("created_utc", "source"):
+        if key in header:
+            want(key, header[key], str, "text")
+    if "extra" in header:
+        want("extra", header["extra"], dict, "an object")
     for key in ("device", "stations", "records"):
         if not isinstance(header[key], Mapping):
             raise TakeError(f"{hpath}: field {key!r} is not an object")
-    row_bytes = header["records"].get("row_bytes")
-    if row_bytes != RECORD_DTYPE.itemsize:
-        raise TakeError(f"{hpath}: rows of {row_bytes} bytes, expected {RECORD_DTYPE.itemsize}")
-    if header["device"].get("units") not in UNITS_TO_M:
-        raise TakeError(f"{hpath}: unknown units {header['device'].get('units')!r}")
-    if not isinstance(header["device"].get("output_list"), Mapping):
-        raise TakeError(f"{hpath}: device.output_list is missing")
-    return header
+    device = header["device"]
+    if device.get("units") not in UNITS_TO_M:
+        raise TakeError(f"{hpath}: field 'device.units': unknown units {device.get('units')!r}")
+    if device.get("angles", "deg") != "deg":
+        fail("device.angles", f"is {device.get('angles')!r}, expected 'deg'")
+    lists = device.get("output_list")
+    if not isinstance(lists, Mapping):
+        raise TakeError(f"{hpath}: field 'device.output_list' is missing or not an object")
+    for st, items in lists.items():
+        key = f"device.output_list.{st}"
+        if not (isinstance(st, str) and st.isdigit() and 1 <= int(st) <= 255):
+            fail(key, "is not a station number")
+        if not isinstance(items, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in items):
+            fail(key, f"is {items!r}, expected a list of item codes")
+    try:
+        _normalise_output_lists({int(k): v for k, v in lists.items()}, ())
+    except TakeError as exc:
+        fail("device.output_list", str(exc))
+    stations = header["stations"]
+    for st, part in stations.items():
+        if not (isinstance(st, str) and st.isdigit() and 1 <= int(st) <= 255):
+            fail(f"stations.{st}", "is not a station number")
+        if not isinstance(part, str) or name_problem(part) is not None:
+            fail(f"stations.{st}", f"is {part!r}, expected a body-part name")
+    records = header["records"]
+    if records.get("row_bytes") != RECORD_DTYPE.itemsize:
+        raise TakeError(f"{hpath}: field 'records.row_bytes': rows of {records.get('row_bytes')} bytes, expected "
+                        f"{RECORD_DTYPE.itemsize}")
+    if records.get("file", RECORDS_FILE) != RECORDS_FILE:
+        fail("records.file", f"is {records.get('file')!r}, expected {RECORDS_FILE!r}")
+    if records.get("offset", RECORDS_FILE_HEADER.size) != RECORDS_FILE_HEADER.size:
+        fail("records.offset", f"is {records.get('offset')!r}, expected {RECORDS_FILE_HEADER.size}")
+    if "dtype" in records and records["dtype"] != _dtype_descr():
+        fail("records.dtype", "is not the row layout this armnet writes")
+    cal = header.get("calibration")
+    if cal is not None:
+        from armnet.body import Calibration
+
+        want("calibration", cal, dict, "an object or null")
+        try:
+            calibration = Calibration.from_dict(cal)
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+            fail("calibration", f"is not a calibration ({type(exc).__name__}: {exc})")
+        conflicts = {k: v for k, v in stations.items() if int(k) in calibration.stations
+                     and calibration.stations[int(k)] != v}
+        if conflicts:
+            fail("stations", f"{conflicts} differ from the calibration's {calibration.stations}")
+
+
+def _row_problems(raw: np.ndarray) -> np.ndarray:
+    """Per aligned row: True if it is intact (sync word, CRC32, sequence number = its index)."""
+    ok = _row_crc_ok(raw)
+    if len(raw):
+        ok &= raw[:, 6:10].copy().view("<u4").reshape(len(raw)) == np.arange(len(raw), dtype=np.uint32)
+    return ok
+
+
+def _torn_rows(raw: np.ndarray, last_good: int) -> int | None:
+    """Full rows after ``last_good`` if they look like a write cut short by a crash or a power cut (the first may
+    hold data then zeros, later ones only zeros; at most MAX_TORN_ROWS); None if they do not."""
+    tail = raw[last_good + 1:]
+    if len(tail) > MAX_TORN_ROWS:
+        return None
+    if len(tail) and (tail[0, -4:].any() or tail[1:].any()):
+        return None
+    return len(tail)
+
+
+_SYNC_BYTES = struct.pack("<H", ROW_SYNC)
+
+
+def _recover_rows(data: bytes, start: int) -> tuple[np.ndarray, int]:
+    """Every intact row in ``data[start:]`` found by its sync word and CRC32 (so rows after deleted or inserted
+    bytes are found again), in increasing sequence order (a repeated row once); (rows, end of the last one)."""
+    rs = RECORD_DTYPE.itemsize
+    body = rs - 4
+    found: list[bytes] = []
+    pos, end, last_seq = start, start, -1
+    while pos + rs <= len(data):
+        if data[pos:pos + 2] == _SYNC_BYTES and zlib.crc32(data[pos:pos + body]) == \
+                int.from_bytes(data[pos + body:pos + rs], "little"):
+            seq = int.from_bytes(data[pos + 6:pos + 10], "little")
+            if seq > last_seq:
+                found.append(data[pos:pos + rs])
+                last_seq = seq
+            pos = end = pos + rs
+            continue
+        nxt = data.find(_SYNC_BYTES, pos + 1)
+        if nxt < 0:
+            break
+        pos = nxt
+    rows = np.frombuffer(b"".join(found), dtype=RECORD_DTYPE).copy() if found else np.zeros(0, RECORD_DTYPE)
+    return rows, end
 
 
 def open_take(path, on_corrupt: str = "raise") -> Take:
-    """Read a take directory. See the module docstring for the torn-tail and corruption policy."""
+    """Read a take directory. See the module docstring for the torn-tail and corruption policy:
+    ``on_corrupt="skip"`` is the explicit recovery call (rows before and after any damage, with a warning)."""
     if on_corrupt not in ("raise", "skip"):
         raise ValueError(f"on_corrupt must be 'raise' or 'skip', got {on_corrupt!r}")
     path = Path(path)
     header = read_header(path)
+    version = header["version"]
     end_path = path / END_FILE
-    end = _read_json(end_path, "end marker") if end_path.exists() else None
+    end = None
+    if end_path.exists() or end_path.is_symlink():
+        end = _verified(_read_json(end_path, "end marker"), end_path, required=version >= 2)
+        for key in ("rows", "events"):
+            v = end.get(key, 0)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise TakeError(f"{end_path}: field {key!r} is {v!r}, expected a count")
     complete = end is not None
     rpath = path / RECORDS_FILE
     try:
@@ -717,46 +963,58 @@ def open_take(path, on_corrupt: str = "raise") -> Take:
         if complete:
             raise TakeError(f"{rpath}: missing, but {END_FILE} says the take was closed") from None
         return Take(path, header, np.zeros(0, RECORD_DTYPE), complete=False)
+    except IsADirectoryError:
+        raise TakeError(f"{rpath}: a directory where the take's records file should be") from None
+    except OSError as exc:
+        raise TakeError(f"{rpath}: unreadable ({exc.strerror or exc})") from None
     fh = RECORDS_FILE_HEADER.size
     if len(data) < fh:
         if complete:
             raise TakeError(f"{rpath}: truncated file header ({len(data)} of {fh} bytes)")
         return Take(path, header, np.zeros(0, RECORD_DTYPE), complete=False, dropped_tail_bytes=len(data))
-    magic, version, row_bytes = RECORDS_FILE_HEADER.unpack_from(data)
+    magic, rversion, row_bytes = RECORDS_FILE_HEADER.unpack_from(data)
     if magic != RECORDS_MAGIC:
         raise TakeError(f"{rpath}: starts with {magic!r}, not {RECORDS_MAGIC!r}: not an armnet records file")
-    if version > SCHEMA_VERSION or row_bytes != RECORD_DTYPE.itemsize:
-        raise TakeError(f"{rpath}: records version {version} with {row_bytes}-byte rows; this armnet reads "
-                        f"version <= {SCHEMA_VERSION} with {RECORD_DTYPE.itemsize}-byte rows")
-    body = len(data) - fh
-    n, tail = divmod(body, row_bytes)
+    if rversion > RECORDS_VERSION or row_bytes != RECORD_DTYPE.itemsize:
+        raise TakeError(f"{rpath}: records version {rversion} with {row_bytes}-byte rows; this armnet reads "
+                        f"version <= {RECORDS_VERSION} with {RECORD_DTYPE.itemsize}-byte rows")
+    n, tail = divmod(len(data) - fh, row_bytes)
     raw = np.frombuffer(data, dtype=np.uint8, count=n * row_bytes, offset=fh).reshape(n, row_bytes)
-    ok = _row_crc_ok(raw)
+    ok = _row_problems(raw)
     rows = raw.copy().view(RECORD_DTYPE).reshape(n)
-    if n:
-        ok &= rows["seq"] == np.arange(n, dtype=np.uint32)
-    bad = np.flatnonzero(~ok)
-    last_good = int(np.flatnonzero(ok)[-1]) if ok.any() else -1
-    torn = bad[bad > last_good]  # bad rows running to the end of the file
-    inner = bad[bad < last_good]
-    if complete and (tail or len(torn)):
-        raise TakeError(f"{rpath}: the take was closed with {end.get('rows')} rows but the file ends in a torn "
-                        f"or corrupt row (row {last_good + 1}, {tail} stray bytes)")
-    if len(torn) > MAX_TORN_ROWS and on_corrupt == "raise":
-        raise TakeError(f"{rpath}: the last {len(torn)} rows (from row {torn[0]}) fail their checks, more than a "
-                        f"crash leaves unwritten ({MAX_TORN_ROWS}); open with on_corrupt='skip' to drop them")
+    good = np.flatnonzero(ok)
+    last_good = int(good[-1]) if len(good) else -1
+    inner = np.flatnonzero(~ok[:last_good + 1])
+    torn = _torn_rows(raw, last_good)
+    problem = None
     if len(inner):
         where = ", ".join(str(i) for i in inner[:5]) + (" …" if len(inner) > 5 else "")
-        if on_corrupt == "raise":
-            raise TakeError(f"{rpath}: corrupt row {inner[0]} (checksum, sync or sequence wrong; "
-                            f"{len(inner)} bad row(s): {where}); open with on_corrupt='skip' to drop them")
-        warnings.warn(f"{rpath}: skipped {len(inner)} corrupt row(s): {where}", stacklevel=2)
-    keep = ok.copy()
-    rows = rows[keep]
-    if complete and end.get("rows") != n:
-        raise TakeError(f"{rpath}: {n} rows, but {END_FILE} says {end.get('rows')}")
-    return Take(path, header, rows, complete, dropped_tail_rows=len(torn), dropped_tail_bytes=tail,
-                skipped_rows=[int(i) for i in inner])
+        problem = (f"corrupt row {inner[0]} (byte {fh + inner[0] * row_bytes}; checksum, sync or sequence wrong; "
+                   f"{len(inner)} bad row(s) before row {last_good}: {where})")
+    elif torn is None:
+        k = n - last_good - 1
+        problem = (f"the last {k} rows (from row {last_good + 1}, byte {fh + (last_good + 1) * row_bytes}) fail their "
+                   f"checks and are not a torn write (only a partial last row, or a zero-filled one, is)")
+    elif complete and (tail or torn):
+        problem = (f"the take was closed with {end.get('rows')} rows but the file ends in a torn or corrupt row "
+                   f"(row {last_good + 1}, {tail} stray bytes)")
+    elif complete and end.get("rows") != n:
+        problem = f"{n} rows, but {END_FILE} says {end.get('rows')}"
+    if problem is None:
+        return Take(path, header, rows[ok], complete, dropped_tail_rows=torn or 0, dropped_tail_bytes=tail, end=end)
+    if on_corrupt == "raise":
+        raise TakeError(f"{rpath}: {problem}; open_take(..., on_corrupt='skip') recovers the intact rows before "
+                        f"and after it")
+    rows, stop = _recover_rows(data, fh)
+    seqs = rows["seq"].astype(np.int64)
+    expected = max(int(seqs[-1]) + 1 if len(seqs) else 0, end.get("rows", 0) if end else 0)
+    lost = np.setdiff1d(np.arange(expected), seqs)
+    dropped_rows, dropped_bytes = divmod(len(data) - stop, row_bytes)
+    warnings.warn(f"{rpath}: {problem}; recovered {len(rows)} intact row(s), skipped {len(lost)} corrupt row(s)"
+                  + (f": {', '.join(str(i) for i in lost[:5])}" + (" …" if len(lost) > 5 else "") if len(lost) else ""),
+                  stacklevel=2)
+    return Take(path, header, rows, complete, dropped_tail_rows=dropped_rows, dropped_tail_bytes=dropped_bytes,
+                skipped_rows=[int(i) for i in lost], end=end)
 
 
 # ---------------------------------------------------------------------------------------------------- synthesis

@@ -20,6 +20,7 @@ import numpy as np
 
 from armnet.arms import sensor_elbows
 from armnet.body import Calibration, Measurements, SensorOffset, part_poses, torso_frame, upright_correction
+from armnet.names import path_in
 from armnet.poses import Poses
 from armnet.rig_pose import BodySolve, RigError, RigSolver, solve_body, stage_anchor
 
@@ -188,17 +189,25 @@ def users_dir() -> Path:
     return Path(bpy.utils.extension_path_user(__package__, path="users", create=True))
 
 
+def user_file(s) -> tuple[str, Path]:
+    """The user name (text field, stored in the .blend: data, validated) and its ``.json`` inside the users
+    folder; SessionError for a name such as ``../../x`` or an absolute path."""
+    name = s.user.strip() or "user"
+    try:
+        return name, path_in(users_dir(), name, ".json", what="user name")
+    except ValueError as exc:
+        raise SessionError(str(exc)) from None
+
+
 def save_user(s) -> Path:
     cal = calibration_from_settings(s)
-    name = s.user.strip() or "user"
-    path = users_dir() / f"{name}.json"
+    name, path = user_file(s)
     path.write_text(json.dumps({"user": name, "calibration": cal.to_dict()}, indent=1))
     return path
 
 
 def load_user(s) -> Path:
-    name = s.user.strip() or "user"
-    path = users_dir() / f"{name}.json"
+    name, path = user_file(s)
     if not path.is_file():
         raise SessionError(f"no saved calibration for user {name!r}")
     try:
@@ -467,8 +476,11 @@ def start_recording(context) -> Recording:
     s = context.scene.armnet
     cal = dev.calibration or calibration_from_settings(s)
     dev.calibration = cal
-    labels = TakeLabels(s.take_user.strip() or s.user.strip() or "U", s.take_task, int(s.take_run),
-                        int(s.take_session))
+    try:
+        labels = TakeLabels(s.take_user.strip() or s.user.strip() or "U", s.take_task, int(s.take_run),
+                            int(s.take_session))
+    except TakeError as exc:  # names typed in the panel are data: a bad one is the user's to fix
+        raise SessionError(str(exc)) from None
     folder = takes_dir(context)
     path = folder / f"{labels.name}.take"
     while path.exists():

@@ -289,9 +289,10 @@ def test_a_long_garbled_tail_is_corruption_not_a_crash(tmp_path):
     (p / "end.json").unlink()
     with open(p / "records.bin", "ab") as f:
         f.write(bytes(takes.RECORD_DTYPE.itemsize * (takes.MAX_TORN_ROWS + 1)))
-    with pytest.raises(TakeError, match=r"records\.bin: the last 2049 rows \(from row 10\) fail their checks"):
+    with pytest.raises(TakeError, match=r"records\.bin: the last 2049 rows \(from row 10, byte 1136\) fail their checks"):
         open_take(p)
-    take = open_take(p, on_corrupt="skip")
+    with pytest.warns(UserWarning, match="recovered 10 intact row"):
+        take = open_take(p, on_corrupt="skip")
     assert len(take) == 10 and take.dropped_tail_rows == takes.MAX_TORN_ROWS + 1
 
 
@@ -444,7 +445,7 @@ def test_bad_header_fields_name_the_file(tmp_path):
     header = json.loads((p / "header.json").read_text())
     for key, value, msg in (("labels", {"user": "B"}, "take labels"), ("device", [], "'device' is not an object"),
                             ("records", {"row_bytes": 64}, "rows of 64 bytes")):
-        (p / "header.json").write_text(json.dumps({**header, key: value}))
+        (p / "header.json").write_text(json.dumps(takes.with_checksum({**header, key: value})))
         with pytest.raises(TakeError, match=rf"header\.json: .*{msg}"):
             open_take(p)
 
@@ -571,10 +572,12 @@ def test_task_events_round_trip_inside_the_take(tmp_path):
 def test_task_events_torn_tail_dropped_corrupt_line_named(tmp_path):
     p = tmp_path / "B-rot-3.take"
     write_take(p, 8)
-    good = json.dumps({"t": 1.5, "kind": "vanish", "object": "s"})
-    (p / takes.EVENTS_FILE).write_text(good + "\n" + '{"t": 2.0, "ki')  # killed mid-write
-    assert open_take(p).events == [json.loads(good)]
-    (p / takes.EVENTS_FILE).write_text(good + "\n" + '{"t": "soon", "kind": "x"}\n' + good + "\n")
+    (p / "end.json").unlink()  # as after a crash: only an unclosed take can have a torn line
+    event = {"t": 1.5, "kind": "vanish", "object": "s"}
+    good = takes._event_line(event, p, seq=0)
+    (p / takes.EVENTS_FILE).write_text(good + '{"t": 2.0, "ki')  # killed mid-write
+    assert open_take(p).events == [event]
+    (p / takes.EVENTS_FILE).write_text(good + '{"t": "soon", "kind": "x"}\n' + takes._event_line(event, p, seq=1))
     with pytest.raises(TakeError, match=r"events\.jsonl: line 2 is not a task event"):
         open_take(p).events
     (p / takes.EVENTS_FILE).write_bytes(b"\xff\xfe garbage\n")

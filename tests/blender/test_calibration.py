@@ -55,3 +55,17 @@ def test_sit_upright_initialisation(scene, sess):
     torso = part_poses(poses, dev.calibration)["torso"]
     assert np.dot(torso.rot[0][:, 1], [0.0, 0.0, -1.0]) > 0.95
     assert dev.anchor is not None
+
+
+@pytest.mark.parametrize("bad", ["../../x", "/tmp/armnet-evil", "a/b", "x\u202e"])
+def test_a_user_name_cannot_write_outside_the_users_folder(scene, sess, bad, tmp_path):
+    s = scene.armnet
+    users = Path(bpy.utils.extension_path_user(ext.MODULE, path="users", create=True))
+    before = {p for p in users.parent.rglob("*.json")}
+    s.user = bad
+    with pytest.raises(RuntimeError, match="user name"):
+        bpy.ops.armnet.save_user()
+    with pytest.raises(RuntimeError, match="user name"):
+        bpy.ops.armnet.load_user()
+    assert {p for p in users.parent.rglob("*.json")} == before
+    assert not Path("/tmp/armnet-evil.json").exists()
