@@ -43,7 +43,7 @@ def track(stations=(1, 2, 3, 4)) -> SensorTrack:
 def record(faults: list[Fault], seconds: float, tmp: Path, name: str):
     """Run the emulator with ``faults`` and record a take for ``seconds``; (take, emulator, host-minus-emulator
     clock offset)."""
-    emu = Emulator(track(), faults=faults, busy_s=10.0)  # a ^Y would cost a real FASTRAK's 10 s self-test
+    emu = Emulator(track(), faults=faults, busy_s=10.0, transport="pty")  # a ^Y: a real 10 s self-test
     emu.start()
     offset = time.time() - time.monotonic()
     reader = FastrakReader(emu.path, binary=True, items=ITEMS)
@@ -67,7 +67,7 @@ def rows_lost(take, emu, windows) -> int:
     layout = Layout(ITEMS, True)
     got = {layout.encode(r.station, r.status, r.values) for r in take.to_records()}
     return sum(1 for t, _, data, ok in emu.sent_log if ok and data not in got
-               and any(a <= t - emu._t0 < b for a, b in windows))
+               and any(a <= t - emu.model._t0 < b for a, b in windows))
 
 
 def first_row_after(arrivals_emu_s: np.ndarray, t: float) -> float:
@@ -79,7 +79,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         take, emu, offset = record([Fault("cable", at, arg) for at, arg in PULLS], 9.0, tmp, "replug")
-        arrivals = np.sort(take.rows["arrival_s"] - offset - emu._t0)
+        arrivals = np.sort(take.rows["arrival_s"] - offset - emu.model._t0)
         worst = 0.0
         windows, streaming_since = [], 0.5  # the first half second: the reader connecting
         for i, (at, arg) in enumerate(PULLS):
@@ -96,7 +96,7 @@ def main() -> None:
         lost = rows_lost(take, emu, windows)
 
         take, emu, offset = record([Fault("busy", *SILENCE)], 10.0, tmp, "silence")
-        arrivals = np.sort(take.rows["arrival_s"] - offset - emu._t0)
+        arrivals = np.sort(take.rows["arrival_s"] - offset - emu.model._t0)
         back = SILENCE[0] + SILENCE[1]
         print(f"recover_after_silence_s={first_row_after(arrivals, back) - back:.3f}")
         lost += rows_lost(take, emu, [(0.5, SILENCE[0] - 0.05)])

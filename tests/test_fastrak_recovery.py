@@ -12,61 +12,77 @@ import pytest
 from armnet.cli import main as cli_main
 from armnet.fastrak.client import ConfigError
 from armnet.fastrak.faults import parse_faults
+from armnet.fastrak.frames import complete_frames
 from armnet.fastrak.reader import FastrakReader
-from conftest_fastrak import running_emulator, small_track
-from test_fastrak_driver import ITEMS, assert_kept_before_fault, assert_only_sent_records
+from conftest_fastrak import TRANSPORTS, device_elapsed, reencode, running_emulator, small_track, wait_for
 
+ITEMS = (2, 11, 1)
 FAST = dict(command_gap_s=0.005, watchdog_s=0.5, retry_delay_s=0.05)
-LONG_SELF_TEST_S = 30.0
+LONG_SELF_TEST_S = 30.0  # device seconds: a ^Y would cost this long
+STATIONS = (1, 2)
 
 
-def frames_after(reader, emu, at_s: float, within_s: float, records: list) -> bool:
-    """Drain into ``records`` until 10 complete frames came after emulator time ``at_s`` (or ``within_s``)."""
-    while emu.elapsed_s < at_s:
-        time.sleep(0.02)
-        records += reader.drain_records()
-    start = reader.stats.frames
-    end = time.monotonic() + within_s
-    while time.monotonic() < end:
-        time.sleep(0.02)
-        records += reader.drain_records()
-        if reader.stats.frames >= start + 10:
-            return True
-    return False
+def record_until(reader, emu, after_s: float) -> list:
+    """Drain until 10 complete frames came after device time ``after_s``."""
+    records: list = []
+
+    def done() -> bool:
+        records.extend(reader.drain_records())
+        later = [r for r in records if device_elapsed(emu, r.arrival_s) > after_s]
+        return len(complete_frames(later, STATIONS)) >= 10
+
+    wait_for(done, what=f"10 frames after device time {after_s} s")
+    return records + reader.drain_records()
 
 
-def test_five_cable_pulls_reopen_the_port_without_a_reset():
-    spec = "cable@0.9:0.3,cable@1.6:0.5,cable@2.5:0.2,cable@3.1:0.6,cable@4.2:0.4"
-    with running_emulator(small_track((1, 2)), faults=parse_faults(spec), busy_s=LONG_SELF_TEST_S) as emu:
+def first_after(records, emu, t: float) -> float:
+    return min(device_elapsed(emu, r.arrival_s) for r in records if device_elapsed(emu, r.arrival_s) > t)
+
+
+def assert_sent_and_kept(records, emu, binary: bool, fault_s: float) -> None:
+    """Every record is one the emulator sent intact (in order), and all it sent before the fault are there."""
+    sent = [(t, data) for t, _, data, intact in emu.sent_log if intact]
+    got = [reencode(r, ITEMS, binary) for r in records]
+    k = 0
+    for data in got:
+        while k < len(sent) and sent[k][1] != data:
+            k += 1
+        assert k < len(sent), "the reader produced a record the emulator never sent"
+        k += 1
+    before = [d for t, d in sent if t - emu.model._t0 < fault_s - 0.05]
+    assert before and set(before) <= set(got), "records sent before the fault were lost"
+
+
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_five_cable_pulls_reopen_the_port_without_a_reset(transport):
+    faults = parse_faults("cable@0.9:0.3,cable@1.6:0.5,cable@2.5:0.2,cable@3.1:0.6,cable@4.2:0.4")
+    back = 4.6
+    with running_emulator(small_track(STATIONS), transport=transport, faults=faults,
+                          busy_s=LONG_SELF_TEST_S) as emu:
         reader = FastrakReader(emu.path, items=ITEMS, binary=True, reset_wait_s=LONG_SELF_TEST_S, **FAST)
-        records: list = []
         try:
-            recovered = frames_after(reader, emu, 4.6, 10.0, records)
+            records = record_until(reader, emu, back)
             stats = reader.stats
         finally:
             reader.close()
-            records += reader.drain_records()
-    assert recovered, stats  # a ^Y would have silenced the device for 30 s
+    assert first_after(records, emu, back) - back < 10.0, stats  # a ^Y would have silenced the device for 30 s
     assert emu.stats.reconnects == 5 and stats.reconnects >= 1
-    assert_only_sent_records(records, emu, ITEMS, True)
-    assert_kept_before_fault(records, emu, ITEMS, True, 0.9)
+    assert_sent_and_kept(records, emu, True, 0.9)
 
 
-def test_a_silent_device_is_probed_and_configured_again_without_a_reset():
-    with running_emulator(small_track((1, 2)), faults=parse_faults("busy@0.9:1.5"),
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_a_silent_device_is_probed_and_configured_again_without_a_reset(transport):
+    with running_emulator(small_track(STATIONS), transport=transport, faults=parse_faults("busy@0.9:1.5"),
                           busy_s=LONG_SELF_TEST_S) as emu:
         reader = FastrakReader(emu.path, items=ITEMS, binary=False, reset_wait_s=LONG_SELF_TEST_S, **FAST)
-        records: list = []
         try:
-            recovered = frames_after(reader, emu, 2.4, 10.0, records)
+            records = record_until(reader, emu, 2.4)
             stats = reader.stats
         finally:
             reader.close()
-            records += reader.drain_records()
-    assert recovered, stats
+    assert first_after(records, emu, 2.4) - 2.4 < 10.0, stats
     assert stats.reconnects >= 1 and "probing" in stats.last_error
-    assert_only_sent_records(records, emu, ITEMS, False)
-    assert_kept_before_fault(records, emu, ITEMS, False, 0.9)
+    assert_sent_and_kept(records, emu, False, 0.9)
 
 
 @pytest.mark.parametrize("config, match", [

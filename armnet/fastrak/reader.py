@@ -8,18 +8,18 @@ The thread owns the serial port: it connects and configures the device (:class:`
 
 A watchdog (as VRPN's 2 s serial watchdog) reports when no complete frame came for ``watchdog_s``. Faults of the
 port (it will not open, a read or write fails: an unplugged adapter) are told apart from a silent device: the port
-is reopened with a short backoff and nothing is reset; a silent device is probed with ``S`` until it answers, then
-configured again (``^Y`` only after ``silent_reset_s``); a device that answers but whose frames stay incomplete
-gets escalating resets (a lone CR, then ``^Y`` and its self-test wait). Host-side configuration errors raise
-``ConfigError`` from the constructor. Records already received are never discarded by a reconnect.
+is reopened with a short backoff and nothing is reset (a device still streaming is taken as it is); a silent device
+is probed with ``S`` until it answers, then configured again (``^Y`` only after ``silent_reset_s``); a device that
+answers but whose frames stay incomplete gets escalating resets (a lone CR, then ``^Y`` and its self-test wait).
+Host-side configuration errors raise ``ConfigError`` from the constructor. Records already received are never
+discarded by a reconnect.
 """
 
 from __future__ import annotations
 
 import collections
 import threading
-import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Sequence
 
 import serial
@@ -27,11 +27,24 @@ import serial
 from .client import (
     DEFAULT_ITEMS, RESET_WAIT_S, ConfigError, DeviceSetup, FastrakClient, NoAnswer, PortLost, validate_config,
 )
+from .clock import WALL, Clock
 from .codec import Record
 from .frames import FrameAssembler
 
 RESET_STEPS = ("c and a flush", "a lone CR, c and a flush", "^Y and its self-test wait")  # by escalation level
 MAX_QUEUED_RECORDS = 1_000_000  # about 2.3 h at 120 records/s; older records are dropped (and counted) beyond
+
+
+@dataclass(frozen=True)
+class ReaderConfig:
+    """What the reader sends to the device at every (re)connect (see :meth:`FastrakClient.configure`)."""
+
+    items: tuple[int, ...] | None = DEFAULT_ITEMS
+    units: str = "inches"
+    binary: bool = False
+    hemisphere: tuple[float, ...] | None = None
+    stations: tuple[int, ...] | None = None
+    stylus_stations: tuple[int, ...] = ()
 
 
 class PortUnavailable(OSError):
@@ -64,6 +77,8 @@ class FastrakReader:
     ``(1,)``) also request item 16, the stylus switch, from those stations (``Record.values[16] == (0.0,)`` or
     ``(1.0,)``). ``reset_wait_s`` is the ^Y
     self-test wait used at the third escalation level (and at the first connect if ``reset_first``).
+    ``clock``: what the thread waits on and stamps with (default: the port's own, e.g. an in-process
+    ``fastrak://`` device's clock, from the first connect; the wall clock before that).
     ``probe_s``: how long each ``S`` probe of a silent device waits; ``silent_reset_s``: silence before a ^Y;
     ``resume_s``: after a reopened port, how long to wait for the still-streaming device before configuring it."""
 
@@ -71,17 +86,26 @@ class FastrakReader:
                  items: Sequence[int] | None = DEFAULT_ITEMS, units: str = "inches", binary: bool = False,
                  hemisphere: Sequence[float] | None = None, stations: Sequence[int] | None = None,
                  stylus_stations: Sequence[int] = (), watchdog_s: float = 2.0, reset_wait_s: float = RESET_WAIT_S, reset_first: bool = False,
-                 retry_delay_s: float = 0.5, command_gap_s: float = 0.05, probe_s: float = 0.25,
-                 silent_reset_s: float = 15.0, resume_s: float = 0.5, start: bool = True) -> None:
+                 retry_delay_s: float = 0.5, command_gap_s: float = 0.05, start: bool = True,
+                 clock: Clock | None = None, probe_s: float = 0.25, silent_reset_s: float = 15.0,
+                 resume_s: float = 0.5) -> None:
         if mode not in ("continuous", "polled"):
             raise ValueError(f"mode must be 'continuous' or 'polled', not {mode!r}")
         if not 0 < poll_hz <= 1000:
             raise ConfigError(f"poll_hz must be in (0, 1000], got {poll_hz}")
+        try:
+            validate_config(items=items, units=units, binary=binary, hemisphere=hemisphere, stations=stations,
+                            stylus_stations=stylus_stations)  # a host-side error is reported here, never retried
+        except TypeError as exc:
+            raise ConfigError(str(exc)) from None
         self.port, self.baud, self.mode, self.poll_hz = port, baud, mode, poll_hz
-        self._config = dict(items=items, units=units, binary=binary, hemisphere=hemisphere, stations=stations,
-                            stylus_stations=tuple(int(s) for s in stylus_stations))
+        self.config = ReaderConfig(
+            items=None if items is None else tuple(int(i) for i in items), units=units, binary=binary,
+            hemisphere=None if hemisphere is None else tuple(float(v) for v in hemisphere),
+            stations=None if stations is None else tuple(int(s) for s in stations),
+            stylus_stations=tuple(int(s) for s in stylus_stations))
+        self._clock: Clock | None = clock
         self.watchdog_s, self.reset_wait_s, self.retry_delay_s = watchdog_s, reset_wait_s, retry_delay_s
-        validate_config(**self._config)  # a host-side error is reported here, at once, and never retried
         self.command_gap_s, self.probe_s, self.silent_reset_s = command_gap_s, probe_s, silent_reset_s
         self.resume_s = resume_s
         self.fatal_error: str | None = None  # set when the thread gave up on a host-side configuration error
@@ -125,7 +149,7 @@ class FastrakReader:
 
     @property
     def units(self) -> str:
-        return self._config["units"]
+        return self.config.units
 
     @property
     def setup(self) -> DeviceSetup | None:
@@ -133,7 +157,7 @@ class FastrakReader:
 
     @property
     def stats(self) -> ReaderStats:
-        now = time.monotonic()
+        now = self.clock.monotonic()
         with self._lock:
             recent = [t for t in self._frame_times if now - t <= 2.0]
             rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
@@ -154,18 +178,22 @@ class FastrakReader:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    @property
+    def clock(self) -> Clock:
+        return self._clock if self._clock is not None else WALL
+
     # --- reader thread ----------------------------------------------------------------------------------------
     def _error(self, message: str) -> None:
         with self._lock:
             self._last_error = message
-            self._last_error_at = time.monotonic()
+            self._last_error_at = self.clock.monotonic()
 
     def _run(self) -> None:
         """Open, configure, stream; on a fault tell the port's failure from the device's:
 
         - the port will not open, or a read/write on it fails (PortLost: EIO, unplugged adapter): close it and
           reopen the configured path with a short backoff; the escalation level is untouched and nothing is
-          sent to a port that is not there;
+          sent to a port that is not there; a device still streaming with our setup is taken as it is;
         - the device is silent with the port open: probe it with ``S`` (cheap, harmless) until it answers, then
           configure again; only after ``silent_reset_s`` of silence a ``^Y``;
         - the device answers but frames do not complete (a receiver dropped out) or it rejects the setup:
@@ -211,14 +239,14 @@ class FastrakReader:
                 client = None
                 probe = False
                 opens_failed += 1
-                self._stop.wait(min(self.retry_delay_s, 0.025 * 2 ** min(opens_failed, 4)))
+                self.clock.sleep(min(self.retry_delay_s, 0.025 * 2 ** min(opens_failed, 4)), self._stop)
             except NoAnswer as exc:
                 self._error(f"no answer from {self.port}: {exc} (probing)")
                 probe = True
             except Exception as exc:  # noqa: BLE001 - the thread must outlive any failure of port or device
                 level = min(level + 1, 2)  # the device answered badly: reset harder
                 self._error(f"{self.port}: {exc} (retrying with {RESET_STEPS[level]})")
-                self._stop.wait(self.retry_delay_s)
+                self.clock.sleep(self.retry_delay_s, self._stop)
             finally:
                 with self._lock:
                     self._connected = False
@@ -240,14 +268,21 @@ class FastrakReader:
 
     def _open(self) -> FastrakClient:
         try:
-            return FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s, stop=self._stop)
+            client = FastrakClient(self.port, self.baud, command_gap_s=self.command_gap_s, stop=self._stop,
+                                   clock=self._clock)
         except (serial.SerialException, OSError) as exc:
             raise PortUnavailable(str(exc)) from None
+        if self._clock is None:
+            self._clock = client.clock  # from now on even retry waits run on the device's time
+            with self._lock:
+                if self._last_error:
+                    self._last_error_at = self._clock.monotonic()
+        return client
 
     def _probe(self, client: FastrakClient) -> None:
         """Until the device answers ``S`` (returns) or the port goes (PortLost): quiet, probe every
         ``probe_s``; one ``^Y`` after ``silent_reset_s`` of silence."""
-        start = time.monotonic()
+        start = self.clock.monotonic()
         reset_sent = False
         client.quiet(settle_s=0.0)
         while not self._stop.is_set():
@@ -258,7 +293,7 @@ class FastrakReader:
                 return
             except NoAnswer as exc:
                 self._error(f"no answer from {self.port}: {exc} (probing)")
-            if not reset_sent and time.monotonic() - start >= self.silent_reset_s:
+            if not reset_sent and self.clock.monotonic() - start >= self.silent_reset_s:
                 self._error(f"{self.port} silent for {self.silent_reset_s:.0f} s; sending ^Y")
                 client.reset(self.reset_wait_s)
                 reset_sent = True
@@ -276,7 +311,7 @@ class FastrakReader:
     def _configure(self, client: FastrakClient, level: int) -> None:
         if level >= 1:
             client.break_query()
-        self._setup = client.configure(**self._config, reset_wait_s=self.reset_wait_s if level >= 2 else None)
+        self._setup = client.configure(**asdict(self.config), reset_wait_s=self.reset_wait_s if level >= 2 else None)
         if self.mode == "continuous":
             client.start_continuous()
         with self._lock:
@@ -289,15 +324,15 @@ class FastrakReader:
         stations = tuple(self._setup.stations)
         frames = FrameAssembler(stations)
         got_frame = False
-        last_frame_at = time.monotonic()
+        last_frame_at = self.clock.monotonic()
         if first_frame_s is not None:
             last_frame_at += first_frame_s - self.watchdog_s
         poll_period = 1.0 / self.poll_hz
-        next_poll = time.monotonic()
+        next_poll = self.clock.monotonic()
         parser = client.parser
         seen = (parser.counts.damaged, parser.counts.skipped_bytes)
         while not self._stop.is_set():
-            now = time.monotonic()
+            now = self.clock.monotonic()
             if self.mode == "polled" and now >= next_poll:
                 client.poll()
                 next_poll = max(next_poll + poll_period, now)
@@ -310,7 +345,7 @@ class FastrakReader:
                 if frame is not None:
                     self._latest = frame
                     got_frame = True
-                    last_frame_at = time.monotonic()
+                    last_frame_at = self.clock.monotonic()
                     with self._lock:
                         self._connected = True
                         self._frames += 1
@@ -323,7 +358,7 @@ class FastrakReader:
                 self._record_count += sum(isinstance(r, Record) for r in items)
                 self._damaged += counts.damaged + counts.skipped_bytes - seen[0] - seen[1]
             seen = (counts.damaged, counts.skipped_bytes)
-            if time.monotonic() - last_frame_at > self.watchdog_s:
+            if self.clock.monotonic() - last_frame_at > self.watchdog_s:
                 if first_frame_s is not None and not got_frame:
                     return False  # quietly: the caller configures the device now
                 missing = sorted(set(stations) - set(frames.partial)) if frames.partial else list(stations)
