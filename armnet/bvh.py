@@ -25,6 +25,14 @@ from armnet.rotations import rot_x, rot_y, rot_z
 _ROTATIONS = {"Xrotation": rot_x, "Yrotation": rot_y, "Zrotation": rot_z}
 _POSITIONS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
 
+# Limits of what a motion-capture BVH file can hold; beyond them a file is refused with the reason.
+MAX_FILE_BYTES = 1 << 30     # 1 GiB of text
+MAX_DEPTH = 256              # joint nesting (a human skeleton is about 10 deep; a hand rig about 15)
+MAX_JOINTS = 4096
+FRAME_TIME_RANGE_S = (1e-4, 10.0)  # 10 kHz .. 0.1 Hz
+MAX_POSITION = 1e5           # |OFFSET| and position channels, file units (100 m in mm, 1 km in cm)
+MAX_ANGLE_DEG = 1e5          # rotation channels (unwrapped angles may exceed 360, not by this much)
+
 
 class BvhError(ValueError):
     """A malformed BVH file; the message names the file, the line and the problem."""
@@ -163,10 +171,15 @@ def read_bvh(path: str | Path) -> BvhMotion:
     """Parse a BVH file strictly; raises :class:`BvhError` naming the file, line and problem."""
     path = str(path)
     try:
+        size = Path(path).stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise BvhError(path, None, f"{size} bytes, more than a BVH file may have ({MAX_FILE_BYTES})")
         with open(path, encoding="utf-8-sig", errors="strict") as f:
             text = f.read()
     except UnicodeDecodeError as exc:
         raise BvhError(path, None, f"not a text file ({exc.reason})") from None
+    except IsADirectoryError:
+        raise BvhError(path, None, "a directory, not a BVH file") from None
     return parse_bvh(text, path)
 
 
@@ -175,7 +188,7 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhMotion:
     lines = text.splitlines()
     hierarchy = _Hierarchy(lines, path)
     hierarchy.parse()
-    values, frame_time = _parse_motion(lines, hierarchy.next_line, path, sum(len(c) for c in hierarchy.channels))
+    values, frame_time = _parse_motion(lines, hierarchy.next_line, path, [c for cs in hierarchy.channels for c in cs])
     return BvhMotion(
         path=path,
         names=hierarchy.names,
@@ -189,7 +202,8 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhMotion:
 
 
 class _Hierarchy:
-    """Recursive-descent parser over the tokens of the HIERARCHY section, keeping line numbers."""
+    """Parser over the tokens of the HIERARCHY section, keeping line numbers; iterative (an explicit stack of
+    open joints), with the nesting depth and the joint count limited (``MAX_DEPTH``, ``MAX_JOINTS``)."""
 
     def __init__(self, lines: list[str], path: str) -> None:
         self.path = path
@@ -208,6 +222,7 @@ class _Hierarchy:
         self.offsets: list[list[float]] = []
         self.channels: list[tuple[str, ...]] = []
         self.is_end: list[bool] = []
+        self._known: set[str] = set()
 
     def _take(self, what: str) -> tuple[str, int]:
         if self.pos >= len(self.tokens):
@@ -231,6 +246,8 @@ class _Hierarchy:
             raise BvhError(self.path, line, f"expected a number for {what}, found {tok!r}") from None
         if not np.isfinite(v):
             raise BvhError(self.path, line, f"non-finite {what} {tok!r}")
+        if abs(v) > MAX_POSITION:
+            raise BvhError(self.path, line, f"{what} {tok!r} is beyond +-{MAX_POSITION:g} file units")
         return v
 
     def parse(self) -> None:
@@ -244,10 +261,29 @@ class _Hierarchy:
             raise BvhError(self.path, line, f"unexpected {tok!r} after the root joint (one ROOT per file)")
 
     def _joint(self, parent: int, line: int) -> None:
+        """The joint whose name comes next and everything nested in it, without recursion."""
+        stack = [self._open_joint(parent)]
+        while stack:
+            j = stack[-1]
+            name = self.names[j]
+            tok, tl = self._take(f"'JOINT', 'End' or '}}' in {name}")
+            if tok == "}":
+                stack.pop()
+            elif tok == "JOINT":
+                if len(stack) >= MAX_DEPTH:
+                    raise BvhError(self.path, tl, f"joints nested more than {MAX_DEPTH} deep")
+                stack.append(self._open_joint(j))
+            elif tok == "End":
+                self._end_site(j, tl)
+            else:
+                raise BvhError(self.path, tl, f"unexpected {tok!r} in joint {name}")
+
+    def _open_joint(self, parent: int) -> int:
+        """Name, ``{``, OFFSET and CHANNELS of a joint; returns its index."""
         name, name_line = self._take("a joint name")
         if name in ("{", "}"):
             raise BvhError(self.path, name_line, "joint without a name")
-        if name in self.names:
+        if name in self._known:
             raise BvhError(self.path, name_line, f"duplicate joint name {name!r}")
         j = self._add(name, parent, False)
         self._expect("{")
@@ -266,21 +302,12 @@ class _Hierarchy:
                 raise BvhError(self.path, cl, f"channel {ch!r} repeated in {name}")
             chans.append(ch)
         self.channels[j] = tuple(chans)
-        while True:
-            tok, tl = self._take(f"'JOINT', 'End' or '}}' in {name}")
-            if tok == "}":
-                return
-            if tok == "JOINT":
-                self._joint(j, tl)
-            elif tok == "End":
-                self._end_site(j, tl)
-            else:
-                raise BvhError(self.path, tl, f"unexpected {tok!r} in joint {name}")
+        return j
 
     def _end_site(self, parent: int, line: int) -> None:
         self._expect("Site")
         name = f"{self.names[parent]}_end"
-        while name in self.names:
+        while name in self._known:
             name += "_"
         j = self._add(name, parent, True)
         self._expect("{")
@@ -289,6 +316,9 @@ class _Hierarchy:
         self._expect("}")
 
     def _add(self, name: str, parent: int, is_end: bool) -> int:
+        if len(self.names) >= MAX_JOINTS:
+            raise BvhError(self.path, self.tokens[self.pos - 1][1], f"more than {MAX_JOINTS} joints")
+        self._known.add(name)
         self.names.append(name)
         self.parents.append(parent)
         self.offsets.append([0.0, 0.0, 0.0])
@@ -306,7 +336,8 @@ def _header_value(lines: list[str], i: int, key: str, path: str) -> str:
     return line[len(key):].strip()
 
 
-def _parse_motion(lines: list[str], start: int, path: str, n_channels: int) -> tuple[np.ndarray, float]:
+def _parse_motion(lines: list[str], start: int, path: str, channel_names: list[str]) -> tuple[np.ndarray, float]:
+    n_channels = len(channel_names)
     frames_txt = _header_value(lines, start + 1, "Frames:", path)
     try:
         n_frames = int(frames_txt)
@@ -319,8 +350,10 @@ def _parse_motion(lines: list[str], start: int, path: str, n_channels: int) -> t
         frame_time = float(ft_txt)
     except ValueError:
         raise BvhError(path, start + 3, f"frame time {ft_txt!r} is not a number") from None
-    if not (np.isfinite(frame_time) and frame_time > 0):
-        raise BvhError(path, start + 3, f"frame time {ft_txt!r} must be positive")
+    lo, hi = FRAME_TIME_RANGE_S
+    if not (np.isfinite(frame_time) and lo <= frame_time <= hi):
+        raise BvhError(path, start + 3, f"frame time {ft_txt!r} s must be positive and within "
+                                        f"{lo:g}..{hi:g} s ({1 / hi:g}..{1 / lo:g} frames per second)")
     first = start + 3
     rows = lines[first:]
     while rows and not rows[-1].strip():
@@ -346,4 +379,10 @@ def _parse_motion(lines: list[str], start: int, path: str, n_channels: int) -> t
     if bad.any():
         k = int(np.argwhere(bad)[0][0])
         raise BvhError(path, first + k + 1, f"frame {k} has a non-finite value")
+    limits = np.array([MAX_POSITION if ch in _POSITIONS else MAX_ANGLE_DEG for ch in channel_names])
+    bad = np.abs(values) > limits
+    if bad.any():
+        k, c = (int(i) for i in np.argwhere(bad)[0])
+        raise BvhError(path, first + k + 1, f"frame {k}: {channel_names[c]} {values[k, c]:g} is beyond "
+                                            f"+-{limits[c]:g} ({'file units' if channel_names[c] in _POSITIONS else 'degrees'})")
     return values, frame_time
