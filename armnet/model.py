@@ -12,8 +12,15 @@ key ``"armnet"``, holding JSON (``METADATA_KEY``; schema ``FORMAT``/``FORMAT_VER
      "frame_rate_hz": 30,                                      # assumed when no frame times are given
      "training": {...}, "errors": {...}}                       # data summary and measured errors (informative)
 
-:func:`load_onnx` refuses (``ModelFileError``, a ``ValueError``) a file that is not ONNX, has no ``armnet``
-metadata, declares an unknown specification or layout, or whose graph does not have the declared shapes.
+:func:`load_onnx` refuses (``ModelFileError``, a ``ValueError``, naming the file) a file that is not ONNX, has no
+``armnet`` metadata, declares an unknown specification or layout, a ``frame_rate_hz`` outside 1..1000 or lags outside
+(0, 10] s, whose graph does not have the declared shapes, or whose graph uses a control-flow operator (``Loop``,
+``Scan``, ``If``: their run time is not bounded by the input size, so a model could hang the live loop). A
+network of plain operators runs in time proportional to its size.
+
+Outputs are checked: a frame whose network output (or decoded elbow) is not finite gets the
+:class:`HeuristicPredictor`'s elbow instead, counted in ``OnnxPredictor.fallback_frames``, with one warning per
+predictor (not one per frame).
 
 Predictors implement :class:`armnet.arms.Predictor`, called by :func:`armnet.arms.solve_arms` for right arms in
 the torso frame (left arms mirrored by the caller)::
@@ -35,6 +42,7 @@ is the "IK with a fixed elbow direction" baseline.
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +54,10 @@ FORMAT = "armnet-arm-model"
 FORMAT_VERSION = 1
 DEFAULT_MODEL = "default_model.onnx"
 HEURISTIC = "heuristic"
+FRAME_RATE_RANGE_HZ = (1.0, 1000.0)
+MAX_LAG_S = 10.0
+CONTROL_FLOW_OPS = frozenset(("Loop", "Scan", "If"))  # run time not bounded by the graph's size: refused
+MAX_MODEL_BYTES = 512 << 20
 
 
 class ModelFileError(ValueError):
@@ -106,7 +118,32 @@ def validate_metadata(meta: dict) -> dict:
     meta = dict(meta)
     meta["features"] = dict(layout, params=params)
     meta.setdefault("frame_rate_hz", 30.0)
+    rate = meta["frame_rate_hz"]
+    lo, hi = FRAME_RATE_RANGE_HZ
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not lo <= rate <= hi:
+        raise ModelFileError(f"metadata frame_rate_hz {rate!r} is not a number within {lo:g}..{hi:g} Hz")
+    lags = params.get("lags_s", [])
+    if any(not np.isfinite(lag) or not 0 < lag <= MAX_LAG_S for lag in lags):
+        raise ModelFileError(f"metadata features.params.lags_s {lags!r}: each lag must be within (0, {MAX_LAG_S:g}] s")
     return meta
+
+
+def check_operators(path: Path) -> None:
+    """Refuse a graph with a control-flow operator (``CONTROL_FLOW_OPS``) anywhere, subgraphs included."""
+    from armnet.onnx_ops import OnnxWireError, operators
+
+    size = path.stat().st_size
+    if size > MAX_MODEL_BYTES:
+        raise ModelFileError(f"{path}: {size} bytes, more than an arm model may have ({MAX_MODEL_BYTES})")
+    try:
+        ops = operators(path.read_bytes())
+    except OnnxWireError as exc:
+        _open_session(path)  # onnxruntime's own message for a file that is not ONNX at all
+        raise ModelFileError(f"{path}: not a well-formed ONNX file ({exc})") from None
+    found = sorted(CONTROL_FLOW_OPS & set(ops))
+    if found:
+        raise ModelFileError(f"{path}: the graph uses control-flow operator(s) {found}; armnet refuses them (their "
+                             f"run time is not bounded by the input, so a model could hang the live loop)")
 
 
 def _open_session(path: Path):
@@ -146,6 +183,7 @@ def load_onnx(path):
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(f"{path}: no such model file")
+    check_operators(path)  # before onnxruntime builds (or optimises) anything from the graph
     session = _open_session(path)
     raw = session.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
     if raw is None:
@@ -178,6 +216,8 @@ class OnnxPredictor:
         self.temporal = self.history_s > 0
         self.frame_rate_hz = float(self.meta["frame_rate_hz"])
         self.name = str(self.meta.get("name", self.path.stem))
+        self.fallback_frames = 0  # frames whose output was not finite and got the heuristic's elbow
+        self._fallback = HeuristicPredictor()
         self.reset()
 
     def reset(self) -> None:
@@ -215,8 +255,18 @@ class OnnxPredictor:
         hand_rot = np.asarray(hand_rot, float).reshape(-1, 3, 3)
         if len(hand_pos) == 0:
             return np.zeros((0, 3))
-        y = self.run(self.inputs(hand_pos, hand_rot, measurements, stream=stream, t=t))
-        return np.asarray(self.spec.decode(y.astype(float), hand_pos, measurements), float)
+        y = self.run(self.inputs(hand_pos, hand_rot, measurements, stream=stream, t=t)).astype(float)
+        bad = ~np.isfinite(y).all(axis=1)
+        with np.errstate(all="ignore"):
+            elbow = np.array(self.spec.decode(np.where(bad[:, None], 0.0, y), hand_pos, measurements), float)
+        bad |= ~np.isfinite(elbow).all(axis=1)
+        if bad.any():
+            elbow[bad] = self._fallback.predict_elbow(hand_pos[bad], hand_rot[bad], measurements)
+            if not self.fallback_frames:
+                warnings.warn(f"{self.path}: the network gave non-finite outputs; those frames use the heuristic "
+                              f"elbow (warned once; see fallback_frames)", RuntimeWarning, stacklevel=2)
+            self.fallback_frames += int(bad.sum())
+        return elbow
 
 
 class FixedDirectionPredictor:

@@ -4,12 +4,18 @@ The CSV has the header ``frame,left_x,left_y,left_z,right_x,right_y,right_z`` an
 frame (0-based BVH frame numbers; a rig's skipped frames, e.g. the CMU Daz T-pose and blend frames 0-7, are
 absent), elbows in metres in the BVH's own world axes. The command also prints the elbow error against the BVH's
 own elbows (mean, median, 95th percentile; the thesis's positional error, 4.1.3).
+
+Exit codes: 0 done; 2 bad input (BVH, rig, model file refused: the message names the file); 3 the model ran but
+gave non-finite outputs for some frames (those frames hold the heuristic's elbows; the CSV is written and the count
+is printed), so its results are not the model's.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -67,10 +73,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     motion = load_bvh_body_motion(args.bvh, args.rig, args.skip_frames)
     predictor = load_default_predictor(args.model)
-    elbows = predict_elbows(motion, predictor)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # reported once below, with the count
+        elbows = predict_elbows(motion, predictor)
+    if not all(np.isfinite(e).all() for e in elbows.values()):
+        raise ValueError(f"{args.bvh}: the pipeline gave non-finite elbows; nothing written")
     write_csv(args.out, motion.meta["frames"], elbows)
     name = getattr(predictor, "name", type(predictor).__name__)
     err = error_summary(np.concatenate([elbow_distances(motion.elbow[s], elbows[s]) for s in ("left", "right")]))
     print(f"{args.out}: {len(motion)} frames, predictor {name}; elbow error against the BVH's own elbows: "
           f"mean {err['mean_cm']:.2f} cm, median {err['median_cm']:.2f} cm, p95 {err['p95_cm']:.2f} cm")
+    bad = int(getattr(predictor, "fallback_frames", 0))
+    if bad:
+        print(f"armnet predict: error: the model {name} gave non-finite outputs for {bad} arm-frame(s) of "
+              f"{2 * len(motion)}; those use the heuristic elbow", file=sys.stderr)
+        return 3
     return 0
