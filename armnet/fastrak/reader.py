@@ -25,7 +25,14 @@ from typing import Sequence
 import serial
 
 from .client import (
-    DEFAULT_ITEMS, RESET_WAIT_S, ConfigError, DeviceSetup, FastrakClient, NoAnswer, PortLost, validate_config,
+    DEFAULT_ITEMS,
+    RESET_WAIT_S,
+    ConfigError,
+    DeviceSetup,
+    FastrakClient,
+    NoAnswer,
+    PortLost,
+    validate_config,
 )
 from .clock import WALL, Clock
 from .codec import Record
