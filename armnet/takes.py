@@ -915,6 +915,15 @@ def _torn_rows(raw: np.ndarray, last_good: int) -> int | None:
 _SYNC_BYTES = struct.pack("<H", ROW_SYNC)
 
 
+def _torn_start(part: bytes, seq: int) -> bool:
+    """Can ``part`` be the first bytes of row ``seq`` as the writer wrote it (sync word and sequence number so
+    far), or zeros a power cut left?"""
+    if not part.strip(b"\0"):
+        return True
+    seq_bytes = struct.pack("<I", seq & 0xFFFFFFFF)  # bytes 6..9 of a row (after sync, station, status, ...)
+    return part[:2] == _SYNC_BYTES[:len(part)] and part[6:10] == seq_bytes[:max(0, len(part) - 6)]
+
+
 def _recover_rows(data: bytes, start: int) -> tuple[np.ndarray, int]:
     """Every intact row in ``data[start:]`` found by its sync word and CRC32 (so rows after deleted or inserted
     bytes are found again), in increasing sequence order (a repeated row once); (rows, end of the last one)."""
@@ -995,6 +1004,9 @@ def open_take(path, on_corrupt: str = "raise") -> Take:
         k = n - last_good - 1
         problem = (f"the last {k} rows (from row {last_good + 1}, byte {fh + (last_good + 1) * row_bytes}) fail their "
                    f"checks and are not a torn write (only a partial last row, or a zero-filled one, is)")
+    elif tail and not _torn_start(data[len(data) - tail:], n):
+        problem = (f"the partial last row (byte {len(data) - tail}, {tail} bytes) is not the start of row {n}: "
+                   f"not a torn write")
     elif complete and (tail or torn):
         problem = (f"the take was closed with {end.get('rows')} rows but the file ends in a torn or corrupt row "
                    f"(row {last_good + 1}, {tail} stray bytes)")

@@ -203,6 +203,9 @@ def test_only_a_partial_last_row_is_torn(tmp_path):
     (p / "records.bin").write_bytes(full[:-50])
     take = open_take(p)
     assert len(take) == 39 and take.dropped_tail_bytes == ROW - 50
+    (p / "records.bin").write_bytes(full[:-ROW] + full[-2 * ROW:-2 * ROW + 50])  # a partial row, but of row 38
+    with pytest.raises(TakeError, match=r"the partial last row \(byte 4384, 50 bytes\) is not the start of row 39"):
+        open_take(p)
     (p / "records.bin").write_bytes(full[:-ROW] + full[-ROW:][::-1])  # a whole last row garbled: not a crash
     with pytest.raises(TakeError, match=r"the last 1 rows \(from row 39.*not a torn write"):
         open_take(p)
