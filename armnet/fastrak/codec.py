@@ -508,8 +508,14 @@ class StreamParser:
                     pos = self._skip(pos)
                     continue
                 end = _readback_end(buf, pos)
-                if end is None:
-                    break
+                if end is None:  # waiting for its CR LF, unless a data record already came after a cut-short one
+                    inner = self._holds_data_record(pos + 3, n)
+                    if inner is None:
+                        break
+                    self.counts.damaged += 1
+                    self.counts.skipped_bytes += inner - pos
+                    pos = inner
+                    continue
                 rb = _decode_readback(bytes(buf[pos:end]), self._arrival(end)) if end > 0 else None
                 inner = self._holds_data_record(pos + 3, end) if rb is not None else None
                 if inner is not None:  # a cut-short readback (no CR LF of its own) followed by data
