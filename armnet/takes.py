@@ -13,7 +13,7 @@ A take is a directory ``NAME.take/`` (schema ``armnet-take`` version 1, document
 Raw samples are stored in device units (positions in the header's ``units``, angles in degrees); features and
 metres are derived at read time, so a new arm specification can be applied to old takes.
 
-Integrity (schema version 2): ``header.json`` and ``end.json`` carry a ``checksum`` (SHA-256 of their canonical
+Integrity (schema version 3): ``header.json`` and ``end.json`` carry a ``checksum`` (SHA-256 of their canonical
 JSON without it) and every ``events.jsonl`` line a sequence number ``_seq`` and a ``_check`` digest; the header's
 fields are checked for type and range. Anything that does not match is a ``TakeError`` naming the file and field.
 
@@ -48,7 +48,9 @@ import numpy as np
 from armnet.names import name_problem
 
 SCHEMA = "armnet-take"
-SCHEMA_VERSION = 2  # 2: checksums in header.json / end.json, sequence and digest on every events.jsonl line
+SCHEMA_VERSION = 3  # 2: the stage anchor is a header field (version 1 kept it in extra["stage_anchor"]);
+#                     3: checksums in header.json / end.json, sequence and digest on every events.jsonl line
+CHECKSUMS_SINCE = 3
 RECORDS_VERSION = 1
 CHECKSUM_KEY = "checksum"
 EVENT_SEQ, EVENT_CHECK = "_seq", "_check"  # reserved keys of an events.jsonl line
@@ -261,6 +263,14 @@ def _calibration_dict(calibration) -> dict | None:
     return calibration.to_dict()
 
 
+def _anchor_dict(anchor) -> dict | None:
+    """A stage anchor (``armnet.poses.Poses`` of one frame, or {"pos", "rot"}) as header JSON."""
+    if anchor is None or isinstance(anchor, Mapping):
+        return None if anchor is None else {"pos": list(anchor["pos"]), "rot": [list(r) for r in anchor["rot"]]}
+    return {"pos": np.asarray(anchor.pos, float).reshape(3).tolist(),
+            "rot": np.asarray(anchor.rot, float).reshape(3, 3).tolist()}
+
+
 def records_to_rows(records: Iterable, first_seq: int = 0) -> np.ndarray:
     """Codec ``Record`` objects (``station``, ``status``, ``values`` {item: floats}, ``arrival_s``, optional
     ``device_s``) as checksummed rows of ``RECORD_DTYPE``."""
@@ -359,7 +369,8 @@ class TakeWriter:
 
     def __init__(self, path, *, labels: TakeLabels | Mapping, stations: Mapping[int, str], units: str = "cm",
                  output_list: Mapping[int, list[int]] | list[int] = (2, 4, 1), calibration=None, source: str = "",
-                 extra: Mapping | None = None, flush_interval_s: float = 0.5):
+                 extra: Mapping | None = None, flush_interval_s: float = 0.5, stage_anchor=None,
+                 cycle_s: float | None = None):
         units = take_units(units)
         if not 0 < flush_interval_s <= 1.0:
             raise TakeError(f"flush_interval_s must be in (0, 1] s, got {flush_interval_s}")
@@ -380,9 +391,11 @@ class TakeWriter:
             "labels": labels.to_dict(),
             "created_utc": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
             "source": source,
-            "device": {"units": units, "angles": "deg", "output_list": _normalise_output_lists(output_list, stations)},
+            "device": {"units": units, "angles": "deg", "output_list": _normalise_output_lists(output_list, stations),
+                       **({} if cycle_s is None else {"cycle_s": float(cycle_s)})},
             "stations": {str(k): v for k, v in sorted(stations.items())},
             "calibration": _calibration_dict(calibration),
+            "stage_anchor": _anchor_dict(stage_anchor),
             "records": {"file": RECORDS_FILE, "offset": RECORDS_FILE_HEADER.size,
                         "row_bytes": RECORD_DTYPE.itemsize, "dtype": _dtype_descr()},
             "extra": dict(extra or {}),
@@ -551,7 +564,7 @@ def read_events(path, *, version: int | None = None, closed_count: int | None = 
 
     Only a partial last line (the recorder was killed mid-write) is torn and dropped, and only in an unclosed take;
     any other line that is not a valid event, fails its digest or breaks the sequence is an error naming the file
-    and line. ``version`` (default: from the header) says whether digests are required (schema 2);
+    and line. ``version`` (default: from the header) says whether digests are required (schema 3);
     ``closed_count`` (end.json's ``events``) is the number a closed take must have."""
     path = Path(path)
     epath = path / EVENTS_FILE
@@ -595,7 +608,7 @@ def _parse_event_line(line: str, epath: Path, lineno: int, seq: int, version: in
         raise TakeError(f"{epath}{where} is not a task event ({exc})") from None
     _check_event(obj, epath, where + " is not a task event:")
     body = {k: v for k, v in obj.items() if k != EVENT_CHECK}
-    if EVENT_CHECK in obj or version >= 2:
+    if EVENT_CHECK in obj or version >= CHECKSUMS_SINCE:
         try:
             expected = _digest(body)[7:23]
         except ValueError:
@@ -699,6 +712,59 @@ class Take:
         except ValueError as exc:
             raise TakeError(f"{self.path / HEADER_FILE}: {exc}") from None
 
+    def stage_anchor(self):
+        """The stage frame the take was recorded in (``armnet.poses.Poses``, one frame) or None: the header field
+        (schema 2), or ``extra["stage_anchor"]`` of a version-1 take."""
+        from armnet.poses import Poses
+
+        a = self.header.get("stage_anchor")
+        if a is None and self.header.get("version", 1) < 2:
+            a = (self.header.get("extra") or {}).get("stage_anchor")
+        if not a:
+            return None
+        try:
+            return Poses(np.asarray(a["pos"], float).reshape(1, 3), np.asarray(a["rot"], float).reshape(1, 3, 3))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise TakeError(f"{self.path / HEADER_FILE}: bad stage_anchor ({exc})") from None
+
+    def active_stations(self) -> list[int]:
+        """The device's active stations: those with an output list in the header, else those in the rows."""
+        lists = sorted(int(k) for k in self.header["device"]["output_list"])
+        present = set(np.unique(self.rows["station"]).tolist())
+        return lists if present <= set(lists) else sorted(present)
+
+    def device_times(self):
+        """Each row's sample index and device time, derived from the arrival times (``armnet.device_clock``);
+        computed once per opened take."""
+        cached = getattr(self, "_device_times", None)
+        if cached is None:
+            from armnet.device_clock import CYCLE_S, device_times
+
+            try:
+                cycle = float(self.header["device"].get("cycle_s", CYCLE_S))  # a synthetic take declares its own
+                cached = device_times(self.rows["station"], self.rows["arrival_s"], self.active_stations(),
+                                      cycle_s=cycle)
+            except ValueError as exc:
+                raise TakeError(f"{self.path / RECORDS_FILE}: {exc}") from None
+            self._device_times = cached
+        return cached
+
+    def frames(self, stations: Iterable[int] | None = None):
+        """The take's complete frames of ``stations`` (default: the calibration's, else all) on the device clock:
+        ``armnet.spine.Frames`` (sensor poses in metres, device times, the rows they came from)."""
+        from armnet.spine import frames_from_rows
+
+        if stations is None:
+            cal = self.header.get("calibration") or {}
+            stations = [int(k) for k in cal.get("stations", {})] or self.active_stations()
+        stations = [s for s in sorted(set(int(s) for s in stations)) if np.any(self.rows["station"] == s)]
+        if not stations:
+            raise TakeError(f"{self.path}: no records of the wanted stations")
+        try:
+            return frames_from_rows(self.rows, self.units, stations, clock=self.device_times())
+        except ValueError as exc:
+            raise TakeError(f"{self.path / RECORDS_FILE}: {exc}") from None
+
     def station_poses(self, station: int):
         """One station's samples: arrival times (N,) seconds and sensor Poses in the transmitter frame, metres
         (rotation from the quaternion if every row has one, else Euler angles; via
@@ -797,7 +863,7 @@ def _read_json(path: Path, what: str) -> dict:
 
 
 def read_header(path) -> dict:
-    """Read and check a take's ``header.json``: schema name, version, checksum (schema 2), and the type and range
+    """Read and check a take's ``header.json``: schema name, version, checksum (schema 3), and the type and range
     of every field readers rely on; the returned header has no ``checksum`` key."""
     path = Path(path)
     if not path.is_dir():
@@ -811,7 +877,7 @@ def read_header(path) -> dict:
         raise TakeError(f"{hpath}: bad schema version {version!r}")
     if version > SCHEMA_VERSION:
         raise TakeError(f"{hpath}: schema version {version} is newer than this armnet reads ({SCHEMA_VERSION})")
-    header = _verified(header, hpath, required=version >= 2)
+    header = _verified(header, hpath, required=version >= CHECKSUMS_SINCE)
     _check_header(header, hpath)
     return header
 
@@ -878,6 +944,20 @@ def _check_header(header: dict, hpath: Path) -> None:
         fail("records.offset", f"is {records.get('offset')!r}, expected {RECORDS_FILE_HEADER.size}")
     if "dtype" in records and records["dtype"] != _dtype_descr():
         fail("records.dtype", "is not the row layout this armnet writes")
+    if "cycle_s" in device:
+        cycle = device["cycle_s"]
+        if isinstance(cycle, bool) or not isinstance(cycle, (int, float)) or not 1e-5 <= cycle <= 10.0:
+            fail("device.cycle_s", f"is {cycle!r}, expected seconds within 1e-05..10")
+    anchor = header.get("stage_anchor")
+    if anchor is not None:
+        try:
+            pos = np.asarray(anchor["pos"], float)
+            rot = np.asarray(anchor["rot"], float)
+            ok = pos.shape == (3,) and rot.shape == (3, 3) and np.isfinite(pos).all() and np.isfinite(rot).all()
+        except (KeyError, TypeError, ValueError, IndexError):
+            ok = False
+        if not ok:
+            fail("stage_anchor", f"is {anchor!r}, expected null or {{'pos': 3 numbers, 'rot': 3x3 numbers}}")
     cal = header.get("calibration")
     if cal is not None:
         from armnet.body import Calibration
@@ -959,7 +1039,7 @@ def open_take(path, on_corrupt: str = "raise") -> Take:
     end_path = path / END_FILE
     end = None
     if end_path.exists() or end_path.is_symlink():
-        end = _verified(_read_json(end_path, "end marker"), end_path, required=version >= 2)
+        end = _verified(_read_json(end_path, "end marker"), end_path, required=version >= CHECKSUMS_SINCE)
         for key in ("rows", "events"):
             v = end.get(key, 0)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -1058,8 +1138,9 @@ def write_take_from_track(path, track, calibration, labels: TakeLabels | Mapping
         raise TakeError(f"write_take_from_track: codes {bad} are not pose items a take stores (2, 4, 11)")
     output = {s: [*codes, *([16] if s in track.buttons else []), 1] for s in track.stations}
     values = track_to_record_values(track, DEVICE_UNITS[units], codes)
+    dt = float(np.median(np.diff(track.t))) if len(track.t) > 1 else 1.0 / 120.0
     with TakeWriter(path, labels=labels, stations=stations, units=units, output_list=output,
-                    calibration=calibration, source=source, extra=extra) as w:
+                    calibration=calibration, source=source, extra=extra, cycle_s=dt / len(track.stations)) as w:
         w._append(lambda seq: _rows_from_values(values, track, codes, seq))
     return Path(path)
 

@@ -95,7 +95,10 @@ def test_record_five_seconds_of_four_stations(tmp_path, transport):
     per_station = collections.Counter(r.station for r in recs)
     assert sorted(per_station) == [1, 2, 3, 4] and take.stations == {1: "torso", 2: "head", 3: "right_hand",
                                                                       4: "left_hand"}
-    assert all(149 <= n <= 151 for n in per_station.values()), per_station  # 30 Hz x 5 s, within one record
+    # 30 Hz x 5 s, within one record; the pty's device runs on the wall clock, where a stall at the window's
+    # edge can move a record or two across it
+    slack = 1 if transport == "url" else 3
+    assert all(abs(n - 150) <= slack for n in per_station.values()), per_station
     assert max(per_station.values()) - min(per_station.values()) <= 1
     span = recs[-1].arrival_s - recs[0].arrival_s
     assert 4.9 < span < 5.0
@@ -111,3 +114,22 @@ def test_a_fastrak_url_without_a_pty_is_a_fastrak():
         port.write(b"S")
         status = read_exactly(port, 55)
     assert status.startswith(b"21S") and status.endswith(b"\r\n") and b"1.1.7" in status
+
+
+def test_the_fastrak_package_is_a_leaf():
+    """armnet.fastrak imports nothing from the takes, the motions, mocap, the virtual sensors or the commands
+    (the fastrak:// URL's motion loader is named by a string, imported only when a URL asks for a motion)."""
+    import ast
+    from pathlib import Path
+
+    import armnet.fastrak
+
+    root = Path(armnet.fastrak.__file__).parent
+    banned = ("armnet.takes", "armnet.motion", "armnet.mocap", "armnet.virtual_sensors", "armnet.commands")
+    found = []
+    for path in root.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
+            found += [f"{path.name}: {n}" for n in names if n.startswith(banned)]
+    assert not found

@@ -57,7 +57,7 @@ def test_header_and_events_carry_checksums(tmp_path):
     p = tmp_path / "B-rot-1.take"
     write_take(p)
     raw = json.loads((p / "header.json").read_text())
-    assert raw["version"] == 2 and raw["checksum"].startswith("sha256:")
+    assert raw["version"] == 3 and raw["checksum"].startswith("sha256:")
     assert all("_check" in json.loads(line) for line in (p / "events.jsonl").read_text().splitlines())
     header, _, events = snapshot(p)
     assert "checksum" not in header and events == EVENTS

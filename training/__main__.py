@@ -40,7 +40,8 @@ def cmd_train(args) -> int:
 def cmd_train_default(args) -> int:
     from training.default_model import train_default
 
-    report = train_default(_mocap(args), Path(args.out) if args.out else None, Path(args.report_dir))
+    extra = args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")
+    report = train_default([_mocap(args), extra], Path(args.out) if args.out else None, Path(args.report_dir))
     print(json.dumps({"errors_held_out": report["errors_held_out"], "training": report["training"]}, indent=1))
     return 0
 
@@ -52,6 +53,29 @@ def cmd_evaluate(args) -> int:
     predictor = load_predictor(args.model)
     arms = pipeline.load_mocap_arms(_mocap(args), performers=tuple(args.performers) if args.performers else None)
     print(json.dumps(evaluate.summary(evaluate.run(predictor, arms)), indent=1))
+    return 0
+
+
+def cmd_swivel_table(args) -> int:
+    from training import swivel_fit
+
+    print(swivel_fit.main(_mocap(args), args.out, args.mocap_extra))
+    return 0
+
+
+def cmd_ablation(args) -> int:
+    from training import ablation
+
+    ablation.run([_mocap(args), args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")], Path(args.out),
+                 epochs=args.epochs, max_frames=args.max_frames)
+    return 0
+
+
+def cmd_error_analysis(args) -> int:
+    from training import error_analysis
+
+    print(error_analysis.run([_mocap(args), args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")],
+                             Path(args.out), args.model))
     return 0
 
 
@@ -80,6 +104,7 @@ def main(argv=None) -> int:
 
     d = sub.add_parser("train-default", help="reproduce the shipped default model (armnet/data/default_model.onnx)")
     d.add_argument("--mocap")
+    d.add_argument("--mocap-extra", help="a second mocap folder (default: ARMNET_MOCAP_EXTRA_DIR)")
     d.add_argument("--out", help="default: the package's armnet/data/default_model.onnx")
     d.add_argument("--report-dir", default="out/training/default")
     d.set_defaults(run=cmd_train_default)
@@ -89,6 +114,29 @@ def main(argv=None) -> int:
     e.add_argument("--mocap")
     e.add_argument("--performers", nargs="*")
     e.set_defaults(run=cmd_evaluate)
+
+    w = sub.add_parser("swivel-table", help="fit the built-in subject's elbow swivel table from mocap "
+                                            "(armnet/data/swivel_table.json)")
+    w.add_argument("--mocap")
+    w.add_argument("--mocap-extra", help="a second mocap folder (optional)")
+    w.add_argument("--out", help="default: the package's armnet/data/swivel_table.json")
+    w.set_defaults(run=cmd_swivel_table)
+
+    a = sub.add_parser("ablation", help="the ablation table of docs/training.md (LOPO/LOSO folds per variant)")
+    a.add_argument("--mocap")
+    a.add_argument("--mocap-extra", help="default: ARMNET_MOCAP_EXTRA_DIR")
+    a.add_argument("--epochs", type=int, default=6)
+    a.add_argument("--max-frames", type=int, default=20000)
+    a.add_argument("--out", default="out/ablation")
+    a.set_defaults(run=cmd_ablation)
+
+    r = sub.add_parser("error-analysis", help="plots of elbow error by flexion, hand height, bend, speed, source "
+                                              "(docs/error_analysis)")
+    r.add_argument("--mocap")
+    r.add_argument("--mocap-extra", help="default: ARMNET_MOCAP_EXTRA_DIR")
+    r.add_argument("--model", help="default: the shipped model")
+    r.add_argument("--out", default="docs/error_analysis")
+    r.set_defaults(run=cmd_error_analysis)
 
     x = sub.add_parser("experiments", help="the thesis's experiments 1-3 on a take collection")
     x.add_argument("--source", default="procedural", choices=["procedural", "mocap"])

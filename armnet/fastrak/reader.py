@@ -118,6 +118,8 @@ class FastrakReader:
         self.fatal_error: str | None = None  # set when the thread gave up on a host-side configuration error
         self._reset_first = reset_first
         self._records: collections.deque[Record] = collections.deque()
+        #: set whenever records were queued: a consumer waits on it instead of polling (clear, then drain)
+        self.records_ready = threading.Event()
         self._latest: dict[int, Record] | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()  # guards only the small counters below, never held across I/O
@@ -262,7 +264,10 @@ class FastrakReader:
     def _close(self, client: FastrakClient | None) -> None:
         if client is None:
             return
-        self._keep([r for r in client.take_pending() if isinstance(r, Record)])
+        pending = [r for r in client.take_pending() if isinstance(r, Record)]
+        if pending:
+            self._keep(pending)
+            self.records_ready.set()
         client.close()
 
     def _keep(self, records) -> None:
@@ -328,6 +333,7 @@ class FastrakReader:
                 count_reconnect: bool = False) -> bool:
         """Read until stopped or the watchdog fires (after ``first_frame_s`` for the first frame, if given);
         True if at least one complete frame came. ``count_reconnect``: the first frame counts as a reconnect."""
+        assert self._setup is not None  # set by _configure (or kept from it for _resume)
         stations = tuple(self._setup.stations)
         frames = FrameAssembler(stations)
         got_frame = False
@@ -360,6 +366,8 @@ class FastrakReader:
                             self._reconnects += 1
                             count_reconnect = False
                         self._frame_times.append(last_frame_at)
+            if items:
+                self.records_ready.set()  # once per read: the consumer takes the whole read at once
             counts = parser.counts
             with self._lock:
                 self._record_count += sum(isinstance(r, Record) for r in items)
