@@ -261,6 +261,11 @@ class OnnxPredictor:
         if len(hand_pos) == 0:
             return np.zeros((0, 3))
         y = self.run(self.inputs(hand_pos, hand_rot, measurements, stream=stream, t=t)).astype(float)
+        return self.decode(y, hand_pos, hand_rot, measurements)
+
+    def decode(self, y: np.ndarray, hand_pos: np.ndarray, hand_rot: np.ndarray, measurements) -> np.ndarray:
+        """Elbows (N,3) from network outputs (N,K); a frame whose output or elbow is not finite gets the
+        heuristic's elbow (counted in ``fallback_frames``; one warning per predictor)."""
         bad = ~np.isfinite(y).all(axis=1)
         with np.errstate(all="ignore"):
             elbow = np.array(self.spec.decode(np.where(bad[:, None], 0.0, y), hand_pos, measurements), float)
@@ -285,7 +290,11 @@ def predict_elbows(predictor, hands, measurements, t=None) -> list[np.ndarray]:
     x = np.concatenate([predictor.inputs(p, r, measurements, stream=s, t=t)
                         for (s, _, _), p, r in zip(hands, pos, rot)])
     y = run(x).astype(float)
-    elbows = np.asarray(predictor.spec.decode(y, np.concatenate(pos), measurements), float)
+    decode = getattr(predictor, "decode", None)
+    if decode is not None:  # checked: non-finite outputs fall back to the heuristic per frame
+        elbows = decode(y, np.concatenate(pos), np.concatenate(rot), measurements)
+    else:
+        elbows = np.asarray(predictor.spec.decode(y, np.concatenate(pos), measurements), float)
     return np.split(elbows, np.cumsum([len(p) for p in pos])[:-1])
 
 

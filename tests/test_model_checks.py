@@ -65,6 +65,9 @@ def test_non_finite_outputs_fall_back_to_the_heuristic_per_frame_with_one_warnin
         np.testing.assert_allclose(e[[1, 3]], heuristic[[1, 3]])  # the NaN frames
         assert not np.allclose(e[[0, 2]], heuristic[[0, 2]])       # the others are the model's
     assert pred.fallback_frames == 10
+    both = armodel.predict_elbows(pred, [("right", hand, rot), ("left", hand, rot)], m)  # one call, both arms
+    assert all(np.isfinite(e).all() for e in both) and pred.fallback_frames == 14
+    np.testing.assert_allclose(both[1][[1, 3]], heuristic[[1, 3]])
 
 
 def test_predict_with_a_nan_model_exits_non_zero_with_finite_elbows(tmp_path, capsys):

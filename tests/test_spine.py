@@ -70,13 +70,14 @@ def test_version_1_take_opens_with_its_anchor_and_device_times(tmp_path):
     h = json.loads(hp.read_text())
     h["version"] = 1
     del h["stage_anchor"]
+    del h["checksum"]  # version 1 had none
     hp.write_text(json.dumps(h))
     old = open_take(take.path)
     np.testing.assert_allclose(old.stage_anchor().pos[0], [0.1, 0.2, 0.3])
     np.testing.assert_array_equal(old.device_times().index, np.arange(40))
     # version 2: a header field
     new = _take(tmp_path, recs, name="B-rot-2", stage_anchor=Poses(np.zeros((1, 3)), np.eye(3)[None]))
-    assert new.header["version"] == 2 and new.header["stage_anchor"]["pos"] == [0.0, 0.0, 0.0]
+    assert new.header["version"] >= 2 and new.header["stage_anchor"]["pos"] == [0.0, 0.0, 0.0]
     assert _take(tmp_path, recs, name="B-rot-3").stage_anchor() is None
 
 
