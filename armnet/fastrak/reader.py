@@ -216,7 +216,7 @@ class FastrakReader:
         opens_failed = 0
         while not self._stop.is_set():
             try:
-                got_frame = None
+                got_frame: bool | None = None
                 frames_before = self._frames
                 if client is None:
                     client = self._open()
@@ -315,6 +315,7 @@ class FastrakReader:
         leaves it running), take its records without configuring again; False if no complete frame comes
         within ``resume_s``."""
         setup = self._setup
+        assert setup is not None  # only called once a setup is known
         client.parser.set_binary(setup.binary)
         for station, items in setup.items.items():
             client.parser.set_layout(station, items)
