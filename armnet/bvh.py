@@ -383,6 +383,7 @@ def _parse_motion(lines: list[str], start: int, path: str, channel_names: list[s
     bad = np.abs(values) > limits
     if bad.any():
         k, c = (int(i) for i in np.argwhere(bad)[0])
+        unit = "file units" if channel_names[c] in _POSITIONS else "degrees"
         raise BvhError(path, first + k + 1, f"frame {k}: {channel_names[c]} {values[k, c]:g} is beyond "
-                                            f"+-{limits[c]:g} ({'file units' if channel_names[c] in _POSITIONS else 'degrees'})")
+                                            f"+-{limits[c]:g} ({unit})")
     return values, frame_time

@@ -1102,9 +1102,9 @@ def open_take(path, on_corrupt: str = "raise") -> Take:
     expected = max(int(seqs[-1]) + 1 if len(seqs) else 0, end.get("rows", 0) if end else 0)
     lost = np.setdiff1d(np.arange(expected), seqs)
     dropped_rows, dropped_bytes = divmod(len(data) - stop, row_bytes)
+    where = ", ".join(str(i) for i in lost[:5]) + (" …" if len(lost) > 5 else "")
     warnings.warn(f"{rpath}: {problem}; recovered {len(rows)} intact row(s), skipped {len(lost)} corrupt row(s)"
-                  + (f": {', '.join(str(i) for i in lost[:5])}" + (" …" if len(lost) > 5 else "") if len(lost) else ""),
-                  stacklevel=2)
+                  + (f": {where}" if len(lost) else ""), stacklevel=2)
     return Take(path, header, rows, complete, dropped_tail_rows=dropped_rows, dropped_tail_bytes=dropped_bytes,
                 skipped_rows=[int(i) for i in lost], end=end)
 

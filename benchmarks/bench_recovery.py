@@ -88,7 +88,8 @@ def main() -> None:
             first = first_row_after(arrivals, back)
             nxt = PULLS[i + 1][0] if i + 1 < len(PULLS) else float("inf")
             counted = first < nxt
-            print(f"replug_{i + 1}_recovery_s={first - back:.3f}" + ("" if counted else " (cut short by the next pull)"))
+            note = "" if counted else " (cut short by the next pull)"
+            print(f"replug_{i + 1}_recovery_s={first - back:.3f}{note}")
             if counted or i + 1 == len(PULLS):
                 worst = max(worst, first - back)
             streaming_since = first if counted else float("inf")

@@ -116,7 +116,8 @@ def if_graph():
 @pytest.mark.parametrize("make, op", [(loop_graph, "Loop"), (if_graph, "If")])
 def test_graphs_with_control_flow_are_refused(tmp_path, make, op, capsys):
     path = save(make(), tmp_path / f"{op}.onnx")
-    with pytest.raises(armodel.ModelFileError, match=rf"{op}\.onnx: the graph uses control-flow operator\(s\) \['{op}'\]"):
+    refused = rf"{op}\.onnx: the graph uses control-flow operator\(s\) \['{op}'\]"
+    with pytest.raises(armodel.ModelFileError, match=refused):
         armodel.load_predictor(path)
     code = cli_main(["predict", "--bvh", str(FIXTURES / "daz_like.bvh"), "--out", str(tmp_path / "o.csv"),
                      "--model", str(path)])

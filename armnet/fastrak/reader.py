@@ -248,7 +248,8 @@ class FastrakReader:
                 client = None
                 probe = False
                 opens_failed += 1
-                self.clock.sleep(min(self.retry_delay_s, 0.025 * 2 ** min(opens_failed, 4)), self._stop)
+                backoff_s = min(self.retry_delay_s, 0.025 * 2 ** min(opens_failed, 2))  # 25, 50, then 100 ms
+                self.clock.sleep(backoff_s, self._stop)
             except NoAnswer as exc:
                 self._error(f"no answer from {self.port}: {exc} (probing)")
                 probe = True
