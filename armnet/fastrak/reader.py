@@ -213,6 +213,7 @@ class FastrakReader:
         first = True
         client: FastrakClient | None = None
         probe = False  # the device went silent: probe with S before configuring
+        answered = False  # it answered the last probe: silence during the setup after it is misbehaviour
         opens_failed = 0
         while not self._stop.is_set():
             try:
@@ -226,8 +227,9 @@ class FastrakReader:
                 if got_frame is None:
                     if probe:
                         self._probe(client)
-                        probe = False
+                        probe, answered = False, True
                     self._configure(client, level)
+                    answered = False
                     if not first:
                         with self._lock:
                             self._reconnects += 1
@@ -251,10 +253,13 @@ class FastrakReader:
                 backoff_s = min(self.retry_delay_s, 0.025 * 2 ** min(opens_failed, 2))  # 25, 50, then 100 ms
                 self.clock.sleep(backoff_s, self._stop)
             except NoAnswer as exc:
+                if answered:  # it answered S, then not the setup: reset harder on the next try
+                    level = min(level + 1, 2)
                 self._error(f"no answer from {self.port}: {exc} (probing)")
-                probe = True
+                probe, answered = True, False
             except Exception as exc:  # noqa: BLE001 - the thread must outlive any failure of port or device
                 level = min(level + 1, 2)  # the device answered badly: reset harder
+                probe = answered = False
                 self._error(f"{self.port}: {exc} (retrying with {RESET_STEPS[level]})")
                 self.clock.sleep(self.retry_delay_s, self._stop)
             finally:
