@@ -10,7 +10,7 @@ import time
 import pytest
 
 from armnet.cli import main as cli_main
-from armnet.fastrak.client import ConfigError
+from armnet.fastrak.client import ConfigError, FastrakClient, PortLost
 from armnet.fastrak.faults import parse_faults
 from armnet.fastrak.frames import complete_frames
 from armnet.fastrak.reader import FastrakReader
@@ -111,3 +111,17 @@ def test_record_with_a_bad_output_list_fails_at_once(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "same quantity twice" in err and "Traceback" not in err
     assert took < 5.0 and not out.exists()
+
+
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_a_port_that_vanishes_during_the_reset_wait_is_noticed_at_once(transport):
+    with running_emulator(small_track((1,)), transport=transport, faults=parse_faults("cable@0.5:5")) as emu:
+        client = FastrakClient(emu.path, command_gap_s=0.005)
+        try:
+            start = client.clock.monotonic()
+            with pytest.raises(PortLost):
+                client.reset(wait_s=LONG_SELF_TEST_S)
+            waited = client.clock.monotonic() - start
+        finally:
+            client.close()
+    assert waited < 5.0  # not the 30 s self-test wait
