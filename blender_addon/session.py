@@ -9,6 +9,7 @@ One session at a time, held in :data:`STATE`. Every failure becomes a :class:`Se
 from __future__ import annotations
 
 import json
+import sys
 import threading
 import time
 import traceback
@@ -32,6 +33,7 @@ DEFAULT_STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
 TAKE_UNITS = {"inches": "in", "cm": "cm"}
 CONNECT_TIMEOUT_S = 8.0     # emulator: no first frame within this is "device not answering"
 CONNECT_TIMEOUT_DEVICE_S = 30.0  # a real FASTRAK may need the reader's ^Y reset (about 10 s self-test) first
+GIL_SWITCH_S = 0.0005      # the interpreter's thread switch interval while the solver thread runs
 LOST_TIMEOUT_S = 3.0        # no new frame for this long during a session: the device is lost, the session ends
 
 
@@ -80,6 +82,12 @@ class Recording:
     path: Path
     rows: int = 0
     t0: float = field(default_factory=time.time)
+    first_arrival_s: float | None = None   # the take's first record: events before it are not the take's
+
+    def append(self, records) -> None:
+        if records and self.first_arrival_s is None:
+            self.first_arrival_s = float(records[0].arrival_s)
+        self.rows = self.writer.append(records)
 
 
 @dataclass
@@ -186,7 +194,9 @@ def upright_from_device(s) -> np.ndarray:
 
 
 def users_dir() -> Path:
-    return Path(bpy.utils.extension_path_user(__package__, path="users", create=True))
+    from . import user_data
+
+    return user_data.folder("users")
 
 
 def user_file(s) -> tuple[str, Path]:
@@ -215,6 +225,8 @@ def load_user(s) -> Path:
     except (ValueError, KeyError, json.JSONDecodeError) as exc:
         raise SessionError(f"{path.name}: {exc}") from None
     calibration_to_settings(cal, s)
+    if STATE.device is not None:  # the running session uses what the panel now shows
+        STATE.device.calibration = calibration_from_settings(s)
     return path
 
 
@@ -428,7 +440,6 @@ def start_live(context) -> Live:
     camera = s.head_camera if (s.drive_camera and s.head_camera is not None) else None
     STATE.live = Live(predictor, label, solver, writer, arm, camera, anchor=ensure_anchor(dev),
                       armature_name=arm.name, camera_name=camera.name if camera is not None else "")
-    s.live_running = True
     STATE.live.worker = SolveThread(dev, STATE.live)
     STATE.live.worker.start()
     notify("INFO", f"Live on {arm.name} with {label}")
@@ -441,10 +452,6 @@ def stop_live(reason: str = "") -> None:
     STATE.live = None
     if live is not None and live.worker is not None:
         live.worker.stop()
-    try:
-        bpy.context.scene.armnet.live_running = False
-    except Exception:
-        pass
     if live is not None and reason:
         notify("ERROR" if reason.startswith("!") else "INFO", reason.lstrip("!"))
 
@@ -460,11 +467,9 @@ def swap_model(path: str) -> str:
 
 # -------------------------------------------------------------------------------------------------- recording
 def takes_dir(context=None) -> Path:
-    p = prefs(context)
-    folder = bpy.path.abspath(p.takes_folder) if p and p.takes_folder else ""
-    path = Path(folder) if folder else Path(bpy.utils.extension_path_user(__package__, path="takes", create=True))
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    from . import user_data
+
+    return user_data.folder("takes", context)
 
 
 def start_recording(context) -> Recording:
@@ -504,7 +509,6 @@ def start_recording(context) -> Recording:
         if STATE.live is None:
             dev.reader.drain_records()  # the take starts now (while live, the solver thread drains)
         STATE.recording = Recording(writer, path)
-    s.recording = True
     s.last_take = str(path)
     notify("INFO", f"Recording {path.name}")
     return STATE.recording
@@ -514,10 +518,6 @@ def stop_recording() -> Path | None:
     with STATE.rec_lock:
         rec = STATE.recording
         STATE.recording = None
-    try:
-        bpy.context.scene.armnet.recording = False
-    except Exception:
-        pass
     if rec is None:
         return None
     dev = STATE.device
@@ -525,13 +525,15 @@ def stop_recording() -> Path | None:
         if dev is not None and STATE.live is None:
             rest = dev.reader.drain_records()
             if rest:
-                rec.rows = rec.writer.append(rest)
+                rec.append(rest)
     except Exception:
         pass
     try:
         rec.writer.close()
     except Exception as exc:
         notify("ERROR", f"closing take {rec.path.name}: {exc}")
+    else:
+        notify("INFO", f"Take {rec.path.name} saved ({rec.rows} records)")
     return rec.path
 
 
@@ -560,6 +562,9 @@ class SolveThread(threading.Thread):
         from armnet.fastrak.frames import FrameAssembler
 
         frames = FrameAssembler(self.stations)
+        switch = sys.getswitchinterval()
+        # the solver holds the GIL for most of a frame: hand it to Blender's main thread within 0.5 ms, not 5 ms
+        sys.setswitchinterval(min(switch, GIL_SWITCH_S))
         try:
             ready = getattr(self.dev.reader, "records_ready", None)
             while not self.stop_event.is_set():
@@ -574,7 +579,7 @@ class SolveThread(threading.Thread):
                 with STATE.rec_lock:
                     rec = STATE.recording
                     if rec is not None:
-                        rec.rows = rec.writer.append(records)
+                        rec.append(records)
                 index, device_s = self.clock.add([r.station for r in records], [r.arrival_s for r in records])
                 for r, k, t in zip(records, index.tolist(), device_s.tolist()):
                     done = frames.add(r)
@@ -582,6 +587,8 @@ class SolveThread(threading.Thread):
                         self._solve(done, t, k)
         except BaseException as exc:  # reported by live_tick on the main thread
             self.error = exc
+        finally:
+            sys.setswitchinterval(switch)
 
     def _solve(self, frame, t: float, index: int) -> None:
         t0 = time.perf_counter()
@@ -617,7 +624,7 @@ def live_tick(context=None) -> bool:
             with STATE.rec_lock:
                 rec = STATE.recording
                 if rec is not None and records:
-                    rec.rows = rec.writer.append(records)
+                    rec.append(records)
         elif live.worker is not None and live.worker.error is not None:
             raise live.worker.error
         now = time.monotonic()
@@ -641,6 +648,9 @@ def live_tick(context=None) -> bool:
                 disconnect(f"!Device {dev.port} {what} (no frame for {since:.1f} s){err}{taken}")
                 return False
         if live is None:
+            return False
+        if not rig_alive(live):
+            stop_live(f"!Live stopped: armature {live.armature_name} was deleted")
             return False
         latest = live.worker.latest if live.worker is not None else None
         if latest is None or latest[0] == live.applied_seq:
@@ -748,8 +758,24 @@ def ensure_timer() -> None:
     STATE.timer_running = True
 
 
+def rig_alive(live: Live) -> bool:
+    """False once the live armature was deleted: removed from the file (its Python object then raises
+    ReferenceError) or from every scene (Delete in the viewport)."""
+    try:
+        return live.armature.type == 'ARMATURE' and bool(live.armature.users_scene)
+    except ReferenceError:
+        return False
+
+
 def rebind_after_undo() -> None:
-    """Undo/redo replace Blender's data: find the live armature and camera again by name (or stop live)."""
+    """Undo/redo replace Blender's data: the session takes its calibration from the scene again (what the
+    panel shows), and finds the live armature and camera again by name (or stops live)."""
+    dev = STATE.device
+    if dev is not None:
+        try:
+            dev.calibration = calibration_from_settings(bpy.context.scene.armnet)
+        except Exception as exc:  # an invalid restored calibration: keep the session's, say so
+            notify("WARNING", f"calibration after undo not used: {exc}")
     live = STATE.live
     if live is None:
         return
