@@ -4,6 +4,7 @@ and the sit-upright initialisation from the live torso sensor."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import bpy
@@ -58,14 +59,14 @@ def test_sit_upright_initialisation(scene, sess):
 
 
 @pytest.mark.parametrize("bad", ["../../x", "/tmp/armnet-evil", "a/b", "x\u202e"])
-def test_a_user_name_cannot_write_outside_the_users_folder(scene, sess, bad, tmp_path):
+def test_a_user_name_cannot_write_outside_the_users_folder(scene, sess, bad):
     s = scene.armnet
-    users = Path(bpy.utils.extension_path_user(ext.MODULE, path="users", create=True))
-    before = {p for p in users.parent.rglob("*.json")}
+    users = ext.submodule("session").users_dir()
+    target = Path(os.path.normpath(users / f"{bad}.json"))  # where a naive join would write
+    before = set(users.parent.rglob("*.json"))
     s.user = bad
     with pytest.raises(RuntimeError, match="user name"):
         bpy.ops.armnet.save_user()
     with pytest.raises(RuntimeError, match="user name"):
         bpy.ops.armnet.load_user()
-    assert {p for p in users.parent.rglob("*.json")} == before
-    assert not Path("/tmp/armnet-evil.json").exists()
+    assert set(users.parent.rglob("*.json")) == before and not target.exists()
