@@ -4,6 +4,7 @@ and the sit-upright initialisation from the live torso sensor."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import bpy
@@ -55,3 +56,17 @@ def test_sit_upright_initialisation(scene, sess):
     torso = part_poses(poses, dev.calibration)["torso"]
     assert np.dot(torso.rot[0][:, 1], [0.0, 0.0, -1.0]) > 0.95
     assert dev.anchor is not None
+
+
+@pytest.mark.parametrize("bad", ["../../x", "/tmp/armnet-evil", "a/b", "x\u202e"])
+def test_a_user_name_cannot_write_outside_the_users_folder(scene, sess, bad):
+    s = scene.armnet
+    users = ext.submodule("session").users_dir()
+    target = Path(os.path.normpath(users / f"{bad}.json"))  # where a naive join would write
+    before = set(users.parent.rglob("*.json"))
+    s.user = bad
+    with pytest.raises(RuntimeError, match="user name"):
+        bpy.ops.armnet.save_user()
+    with pytest.raises(RuntimeError, match="user name"):
+        bpy.ops.armnet.load_user()
+    assert set(users.parent.rglob("*.json")) == before and not target.exists()
