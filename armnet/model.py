@@ -304,6 +304,10 @@ class OnnxPredictor:
     def decode(self, y: np.ndarray, hand_pos: np.ndarray, hand_rot: np.ndarray, measurements) -> np.ndarray:
         """Elbows (N,3) from network outputs (N,K); a frame whose output or elbow is not finite gets the
         heuristic's elbow (counted in ``fallback_frames``; one warning per predictor)."""
+        if len(y) <= small_arm.SMALL_ROWS and self.spec.key == "swivel/v1" and math.isfinite(sum(y.ravel().tolist())):
+            elbow = np.asarray(self.spec.decode(y, hand_pos, measurements), float)  # a live frame: plain floats
+            if math.isfinite(sum(elbow.ravel().tolist())):
+                return elbow
         bad = ~np.isfinite(y).all(axis=1)
         with np.errstate(all="ignore"):
             elbow = np.array(self.spec.decode(np.where(bad[:, None], 0.0, y), hand_pos, measurements), float)
