@@ -1,56 +1,16 @@
-"""Accuracy tooling: the shipped swivel table and the built-in subject that uses it, sensor augmentation,
-leave-one-performer/source-out folds."""
+"""Accuracy tooling (training): sensor augmentation, leave-one-performer/source-out folds."""
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from armnet import armspec
-from armnet import motion as M
-from armnet.body import THESIS_USERS
-from armnet.swivel_table import SwivelTable, default_table, read_table
-from training import crossval, data
-from training.synthetic import synthetic_arms
+pytest.importorskip("torch")
 
-
-def test_shipped_swivel_table_loads_and_is_smooth():
-    t = default_table()
-    assert t.meta["performers"] and t.meta["seconds"] > 600
-    g = np.stack(np.meshgrid(*[np.linspace(a[0] - 0.2, a[-1] + 0.2, 25) for a in t.axes], indexing="ij"), -1)
-    mean, spread = t.lookup(g)
-    assert np.isfinite(mean).all() and (spread > 0).all() and (spread < np.pi).all()
-    step = np.abs(np.angle(np.exp(1j * np.diff(mean, axis=0))))
-    assert np.degrees(step).max() < 30.0  # neighbouring positions 0.1 arm lengths apart: no jumps
-    roll, _ = t.lookup_roll(g)
-    assert np.isfinite(roll).all() and np.isfinite(t.lookup_tilt(g)).all()
-
-
-def test_bad_swivel_table_named_in_the_error(tmp_path):
-    d = default_table().to_dict()
-    d["vec"] = d["vec"][:-1]
-    bad = tmp_path / "bad_table.json"
-    bad.write_text(json.dumps(d))
-    with pytest.raises(ValueError, match="bad_table.json"):
-        read_table(bad)
-    with pytest.raises(ValueError, match="not an armnet-swivel-table"):
-        SwivelTable.from_dict({"format": "other"}, "x.json")
-
-
-def test_builtin_subject_swivels_like_the_table():
-    """The procedural elbow follows people's mean swivel at each hand position (plus the user's offset, noise and
-    the trunk push), both arms."""
-    user = THESIS_USERS["C"]
-    m = M.task_motion("rand", user, seed=2, duration_s=15.0, rate_hz=30.0)
-    for arm in data.arms_from_motion(m):
-        mm = arm.measurements
-        sw = armspec.swivel_from_elbow(arm.shoulder, arm.elbow, arm.hand_pos)
-        table, spread = default_table().lookup((arm.hand_pos - arm.shoulder) / (mm.upper_arm_m + mm.forearm_m))
-        dev = np.degrees(np.abs(np.angle(np.exp(1j * (sw - table)))))
-        assert np.median(dev) < 15.0, arm.labels["side"]
+from training import crossval, data  # noqa: E402
+from training.synthetic import synthetic_arms  # noqa: E402
 
 
 def test_remount_moves_the_whole_arm_with_the_torso_sensor():
