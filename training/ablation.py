@@ -3,7 +3,7 @@
 Each variant is the default recipe (``training.default_model.train_recipe``) with one choice changed, trained on the
 same folds (``training.crossval``: whole performers or whole sources held out) at the same reduced size (one seed,
 ``epochs``, ``max_frames`` training patterns: an augmented variant with one copy per arm trains on half as many
-real frames plus their copies, so every variant costs the same), and measured on the held-out arms through its exported ONNX file. Writes
+real frames plus their copies, so every variant costs the same, unless it says otherwise), and measured on the held-out arms through its exported ONNX file. Writes
 ``<out>/ablation.json`` and ``<out>/ablation.md`` (the table) and prints the table.
 """
 
@@ -23,6 +23,8 @@ VARIANTS: dict[str, dict] = {
     "+ sensor augmentation (mounting, room error, 30-120 Hz, drops, proportions)": {"augment": {"sensors": 1}},
     "+ proportions only": {"augment": {"sensors": 1, "sensors_parts": ["proportions"]}},
     "+ sensor augmentation, 1 s causal context": {"augment": {"sensors": 1}, "lags_s": LONG_LAGS_S},
+    "+ mounting and room error only": {"augment": {"sensors": 1, "sensors_parts": ["mount", "room"]}},
+    "+ sensor augmentation on all the real frames (twice the patterns)": {"augment": {"sensors": 1}, "full_frames": True},
 }
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:bandai", "loso:cmu_daz")
 
@@ -47,10 +49,12 @@ def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6,
             continue
         t0 = time.time()
         print(f"variant: {name}", file=log)
-        copies = int(recipe.get("augment", {}).get("sensors", 0))
+        recipe = dict(recipe)
+        copies = 0 if recipe.pop("full_frames", False) else int(recipe.get("augment", {}).get("sensors", 0))
         results = crossval.run_folds(arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=epochs, **recipe),
                                      max_train_frames=max_frames // (1 + copies), out_dir=out / "models", log=log)
-        report["variants"][name] = {"recipe": {k: (list(v) if isinstance(v, tuple) else v) for k, v in recipe.items()},
+        report["variants"][name] = {"recipe": {k: (list(v) if isinstance(v, tuple) else v)
+                                               for k, v in (variants or VARIANTS)[name].items()},
                                     "summary": crossval.summarise(results), "seconds": round(time.time() - t0)}
         path.write_text(json.dumps(report, indent=1))
     table = markdown(report)
