@@ -5,8 +5,9 @@ What it does (bounded: about 5-15 minutes on two cores):
 1. Loads every BVH under ARMNET_MOCAP_DIR and ARMNET_MOCAP_EXTRA_DIR (files that do not load are skipped with the
    reason printed). A source is the first folder (bandai, cmu_daz, cmu_asf).
 2. The shipped model on the performers it was not trained on (its metadata lists its training performers):
-   ``elbow_err_cm_shipped_unseen[_<source>]``, beside the heuristic fallback and the best fixed elbow direction on
-   the same frames.
+   ``elbow_err_cm_shipped_unseen[_<source>]``, and the same motion on the thesis users' body proportions
+   (``..._unseen_thesis_proportions``), beside the heuristic fallback and the best fixed elbow direction on the
+   same frames.
 3. Leave-one-performer-out (``training.crossval.LOPO_FOLDS``: 5 folds of whole performer groups) and
    leave-one-source-out (one fold per source): the shipped model's recipe (``training.default_model``) retrained
    per fold at benchmark size (one seed instead of three, at most ``--epochs`` epochs, at most ``--max-frames``
@@ -69,11 +70,29 @@ def shipped_unseen(arms, model=None) -> None:
     print(f"shipped_unseen_frames_both_arms={sum(len(a) for a in unseen)}")
     predictors = {"shipped": shipped, "heuristic": HeuristicPredictor(),
                   "fixed_dir": FixedDirectionPredictor(best_fixed_direction(trained_on), "best-fixed-direction")}
+    rescaled = thesis_proportions(unseen)
     for name, pred in predictors.items():
         res = evaluate.run(pred, unseen)
         _print_summary(f"{name}_unseen", res)
         for src in sorted({a.labels["source"] for a in unseen}):
             _print_summary(f"{name}_unseen_{src}", [r for r in res if r.arm.labels["source"] == src])
+        _print_summary(f"{name}_unseen_thesis_proportions", evaluate.run(pred, rescaled))
+
+
+def thesis_proportions(arms, seed: int = 0):
+    """Every other arm with the joint angles kept and the segment lengths and shoulder width of a random thesis
+    user (table A.1): the same unseen motion on the body proportions FASTRAK users have (the mocap has two)."""
+    from armnet.body import THESIS_USERS
+    from training import data
+
+    rng = np.random.default_rng(seed)
+    users = list(THESIS_USERS.values())
+    out = []
+    for a in arms[::2]:
+        u = users[rng.integers(len(users))]
+        out.append(data.rescale_arm(a, u.upper_arm_m, u.forearm_m,
+                                    u.shoulder_half_width_m / a.measurements.shoulder_half_width_m))
+    return out
 
 
 def builtin_subject(model=None, seconds: float = 20.0) -> None:
