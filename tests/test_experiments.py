@@ -153,7 +153,9 @@ def test_procedural_take_gives_the_true_elbow_back(tmp_path):
     t_motion = motion.t - motion.t[0]
     idx = np.clip(np.searchsorted(t_motion, arm.t), 0, len(t_motion) - 1)
     err = np.linalg.norm(arm.elbow - true[idx], axis=1)
-    assert np.median(err) < 0.05
+    # nearly constant (p5-p95 4.4-6.0 cm here): the session's upper-arm sensor re-attachment, whose effect depends on
+    # the pose the built-in subject holds (its elbows now come from people's swivel table)
+    assert np.median(err) < 0.06 and np.percentile(err, 95) - np.percentile(err, 5) < 0.03
 
 
 def test_tiny_end_to_end_run_writes_appendix_c_tables_and_plots(tmp_path):
