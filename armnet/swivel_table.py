@@ -45,7 +45,7 @@ class SwivelTable:
             i = np.clip(np.searchsorted(ax, u, side="right") - 1, 0, len(ax) - 2)
             idx.append(i)
             frac.append((u - ax[i]) / (ax[i + 1] - ax[i]))
-        out = 0.0
+        out: np.ndarray | float = 0.0
         for dx in (0, 1):
             for dy in (0, 1):
                 for dz in (0, 1):
@@ -53,7 +53,7 @@ class SwivelTable:
                          * (frac[2] if dz else 1 - frac[2]))
                     v = values[idx[0] + dx, idx[1] + dy, idx[2] + dz]
                     out = out + (w[..., None] * v if v.ndim > w.ndim else w * v)
-        return out
+        return np.asarray(out)
 
     def lookup(self, hand_rel_shoulder_over_reach: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean swivel (radians, ``swivel`` specification) and its spread (radians) for right-arm hand positions
@@ -88,10 +88,11 @@ class SwivelTable:
         shape = tuple(len(a) for a in axes)
         if len(axes) != 3 or any(len(a) < 2 or np.any(np.diff(a) <= 0) for a in axes):
             raise ValueError(f"{source}: axes must be three increasing lists of at least two values")
-        for a, want in zip(arrays, (shape + (2,), shape, shape + (2,), shape, shape + (3,), shape)):
+        for a, want in zip(arrays, (shape + (2,), shape, shape + (2,), shape, shape + (3,), shape), strict=True):
             if a.shape != want or not np.isfinite(a).all():
                 raise ValueError(f"{source}: an array of shape {a.shape} (want {want}, finite) does not match the axes")
-        return SwivelTable(axes, *arrays, dict(d.get("meta", {})))
+        vec, spread, roll_vec, roll_spread, tilt, roll_slope = arrays
+        return SwivelTable(axes, vec, spread, roll_vec, roll_spread, tilt, roll_slope, dict(d.get("meta", {})))
 
 
 def default_table_path() -> Path:

@@ -143,7 +143,7 @@ def main(argv=None) -> int:
 def _held_out_error() -> float:
     """The shipped model's mean elbow error with IK (cm) on the performers held out from its training, pooled over
     the groups in its metadata (frame-weighted)."""
-    from armnet.model import read_metadata, default_model_path
+    from armnet.model import default_model_path, read_metadata
 
     groups = read_metadata(default_model_path()).get("errors", {}).values()
     n = sum(g["with_ik"]["n"] for g in groups)
