@@ -147,7 +147,6 @@ class ARMNET_PT_live(_Panel, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
-        s = context.scene.armnet
         if STATE.live is None:
             row = layout.row()
             row.enabled = STATE.device is not None
@@ -162,7 +161,6 @@ class ARMNET_PT_live(_Panel, bpy.types.Panel):
             if live.worker is not None and live.worker.solve_ms:
                 ms = sorted(live.worker.solve_ms[-200:])
                 layout.label(text=f"solve {ms[len(ms) // 2]:.2f} ms per frame (solver thread)")
-        layout.prop(s, "live_running", text="Running")
         _status(layout)
 
 
@@ -190,6 +188,26 @@ class ARMNET_PT_record(_Panel, bpy.types.Panel):
             layout.label(text=f"{STATE.recording.path.name}: {STATE.recording.rows} records")
         if s.last_take:
             layout.prop(s, "last_take")
+        _data_folder(layout, context)
+
+
+def _data_folder(layout, context) -> None:
+    """Where takes and users go (user_data), changeable; files left in the old location offered for moving."""
+    from . import user_data
+
+    s = context.scene.armnet
+    box = layout.box()
+    box.prop(s, "data_folder")
+    try:
+        box.label(text=f"Takes: {user_data.folder('takes', context, create=False)}", icon='FILE_FOLDER')
+        old = user_data.legacy_files(context)
+    except Exception as exc:  # a bad path must not break the panel
+        box.label(text=f"Data folder: {exc}", icon='ERROR')
+        return
+    if old:
+        what = ", ".join(f"{len(v)} {k.replace('_', ' ')}" for k, v in old.items())
+        box.label(text=f"{what} in the extension folder (deleted on uninstall)", icon='ERROR')
+        box.operator("armnet.move_old_data", icon='FORWARD')
 
 
 class ARMNET_PT_bake(_Panel, bpy.types.Panel):
@@ -202,6 +220,7 @@ class ARMNET_PT_bake(_Panel, bpy.types.Panel):
         s = context.scene.armnet
         layout.prop(s, "bake_take")
         layout.prop(s, "bake_action")
+        layout.prop(s, "bake_sample_keys")
         layout.operator("armnet.bake", icon='ACTION')
 
 

@@ -9,6 +9,7 @@ One session at a time, held in :data:`STATE`. Every failure becomes a :class:`Se
 from __future__ import annotations
 
 import json
+import sys
 import threading
 import time
 import traceback
@@ -31,6 +32,7 @@ DEFAULT_STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
 TAKE_UNITS = {"inches": "in", "cm": "cm"}
 CONNECT_TIMEOUT_S = 8.0     # emulator: no first frame within this is "device not answering"
 CONNECT_TIMEOUT_DEVICE_S = 30.0  # a real FASTRAK may need the reader's ^Y reset (about 10 s self-test) first
+GIL_SWITCH_S = 0.0005      # the interpreter's thread switch interval while the solver thread runs
 LOST_TIMEOUT_S = 3.0        # no new frame for this long during a session: the device is lost, the session ends
 
 
@@ -79,6 +81,12 @@ class Recording:
     path: Path
     rows: int = 0
     t0: float = field(default_factory=time.time)
+    first_arrival_s: float | None = None   # the take's first record: events before it are not the take's
+
+    def append(self, records) -> None:
+        if records and self.first_arrival_s is None:
+            self.first_arrival_s = float(records[0].arrival_s)
+        self.rows = self.writer.append(records)
 
 
 @dataclass
@@ -185,7 +193,9 @@ def upright_from_device(s) -> np.ndarray:
 
 
 def users_dir() -> Path:
-    return Path(bpy.utils.extension_path_user(__package__, path="users", create=True))
+    from . import user_data
+
+    return user_data.folder("users")
 
 
 def save_user(s) -> Path:
@@ -206,6 +216,8 @@ def load_user(s) -> Path:
     except (ValueError, KeyError, json.JSONDecodeError) as exc:
         raise SessionError(f"{path.name}: {exc}") from None
     calibration_to_settings(cal, s)
+    if STATE.device is not None:  # the running session uses what the panel now shows
+        STATE.device.calibration = calibration_from_settings(s)
     return path
 
 
@@ -419,7 +431,6 @@ def start_live(context) -> Live:
     camera = s.head_camera if (s.drive_camera and s.head_camera is not None) else None
     STATE.live = Live(predictor, label, solver, writer, arm, camera, anchor=ensure_anchor(dev),
                       armature_name=arm.name, camera_name=camera.name if camera is not None else "")
-    s.live_running = True
     STATE.live.worker = SolveThread(dev, STATE.live)
     STATE.live.worker.start()
     notify("INFO", f"Live on {arm.name} with {label}")
@@ -432,10 +443,6 @@ def stop_live(reason: str = "") -> None:
     STATE.live = None
     if live is not None and live.worker is not None:
         live.worker.stop()
-    try:
-        bpy.context.scene.armnet.live_running = False
-    except Exception:
-        pass
     if live is not None and reason:
         notify("ERROR" if reason.startswith("!") else "INFO", reason.lstrip("!"))
 
@@ -451,11 +458,9 @@ def swap_model(path: str) -> str:
 
 # -------------------------------------------------------------------------------------------------- recording
 def takes_dir(context=None) -> Path:
-    p = prefs(context)
-    folder = bpy.path.abspath(p.takes_folder) if p and p.takes_folder else ""
-    path = Path(folder) if folder else Path(bpy.utils.extension_path_user(__package__, path="takes", create=True))
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    from . import user_data
+
+    return user_data.folder("takes", context)
 
 
 def start_recording(context) -> Recording:
@@ -484,16 +489,14 @@ def start_recording(context) -> Recording:
     try:
         writer = TakeWriter(path, labels=labels, stations=stations, units=TAKE_UNITS.get(dev.units, "in"),
                             output_list=output, calibration=cal, source=f"blender:{dev.port}",
-                            extra={"blender": bpy.app.version_string, "task_scene": s.take_task,
-                                   "stage_anchor": None if anchor is None else
-                                   {"pos": anchor.pos[0].tolist(), "rot": anchor.rot[0].tolist()}})
+                            extra={"blender": bpy.app.version_string, "task_scene": s.take_task},
+                            stage_anchor=anchor)
     except (TakeError, OSError) as exc:
         raise SessionError(f"cannot start take {path.name}: {exc}") from None
     with STATE.rec_lock:
         if STATE.live is None:
             dev.reader.drain_records()  # the take starts now (while live, the solver thread drains)
         STATE.recording = Recording(writer, path)
-    s.recording = True
     s.last_take = str(path)
     notify("INFO", f"Recording {path.name}")
     return STATE.recording
@@ -503,10 +506,6 @@ def stop_recording() -> Path | None:
     with STATE.rec_lock:
         rec = STATE.recording
         STATE.recording = None
-    try:
-        bpy.context.scene.armnet.recording = False
-    except Exception:
-        pass
     if rec is None:
         return None
     dev = STATE.device
@@ -514,13 +513,15 @@ def stop_recording() -> Path | None:
         if dev is not None and STATE.live is None:
             rest = dev.reader.drain_records()
             if rest:
-                rec.rows = rec.writer.append(rest)
+                rec.append(rest)
     except Exception:
         pass
     try:
         rec.writer.close()
     except Exception as exc:
         notify("ERROR", f"closing take {rec.path.name}: {exc}")
+    else:
+        notify("INFO", f"Take {rec.path.name} saved ({rec.rows} records)")
     return rec.path
 
 
@@ -535,45 +536,62 @@ class SolveThread(threading.Thread):
         super().__init__(name="armnet-solve", daemon=True)
         self.dev, self.live = dev, live
         self.stop_event = threading.Event()
-        self.latest = None          # (seq, frame, result, t)
+        self.latest = None          # (seq, frame, result, device time s, device sample index)
         self.seq = 0
         self.error: BaseException | None = None
         self.solve_ms: list = []
         setup = dev.reader.setup
         self.stations = tuple(sorted(setup.stations)) if setup else tuple(sorted(dev.calibration.stations))
+        from armnet.device_clock import LiveClock
+
+        self.clock = LiveClock(self.stations)  # each record's sample index and device time, causally
 
     def run(self) -> None:
         from armnet.fastrak.frames import FrameAssembler
 
         frames = FrameAssembler(self.stations)
+        switch = sys.getswitchinterval()
+        # the solver holds the GIL for most of a frame: hand it to Blender's main thread within 0.5 ms, not 5 ms
+        sys.setswitchinterval(min(switch, GIL_SWITCH_S))
         try:
+            ready = getattr(self.dev.reader, "records_ready", None)
             while not self.stop_event.is_set():
+                if ready is not None:  # event-driven: woken by the reader as records arrive
+                    ready.wait(0.05)
+                    ready.clear()
                 records = self.dev.reader.drain_records()
                 if not records:
-                    self.stop_event.wait(0.002)
+                    if ready is None:
+                        self.stop_event.wait(0.002)
                     continue
                 with STATE.rec_lock:
                     rec = STATE.recording
                     if rec is not None:
-                        rec.rows = rec.writer.append(records)
-                for r in records:
+                        rec.append(records)
+                index, device_s = self.clock.add([r.station for r in records], [r.arrival_s for r in records])
+                for r, k, t in zip(records, index.tolist(), device_s.tolist()):
                     done = frames.add(r)
                     if done is not None:
-                        self._solve(done)
+                        self._solve(done, t, k)
         except BaseException as exc:  # reported by live_tick on the main thread
             self.error = exc
+        finally:
+            sys.setswitchinterval(switch)
 
-    def _solve(self, frame) -> None:
+    def _solve(self, frame, t: float, index: int) -> None:
         t0 = time.perf_counter()
-        body = solve_frame(self.dev, self.live, frame)
+        body = solve_frame(self.dev, self.live, frame, t)
         self.seq += 1
-        self.latest = (self.seq, frame, body, float(frame[max(frame)].arrival_s))
+        self.latest = (self.seq, frame, body, t, index)
         self.solve_ms.append((time.perf_counter() - t0) * 1e3)
         if len(self.solve_ms) > 2000:
             del self.solve_ms[:1000]
 
     def stop(self) -> None:
         self.stop_event.set()
+        ready = getattr(self.dev.reader, "records_ready", None)
+        if ready is not None:
+            ready.set()
         if self.is_alive() and threading.current_thread() is not self:
             self.join(2.0)
 
@@ -594,7 +612,7 @@ def live_tick(context=None) -> bool:
             with STATE.rec_lock:
                 rec = STATE.recording
                 if rec is not None and records:
-                    rec.rows = rec.writer.append(records)
+                    rec.append(records)
         elif live.worker is not None and live.worker.error is not None:
             raise live.worker.error
         now = time.monotonic()
@@ -619,11 +637,14 @@ def live_tick(context=None) -> bool:
                 return False
         if live is None:
             return False
+        if not rig_alive(live):
+            stop_live(f"!Live stopped: armature {live.armature_name} was deleted")
+            return False
         latest = live.worker.latest if live.worker is not None else None
         if latest is None or latest[0] == live.applied_seq:
             return False
         live.applied_seq = latest[0]
-        _write_result(live, latest[1], latest[2], latest[3])
+        _write_result(live, latest[1], latest[2], latest[3], latest[4])
         live.frames_applied += 1
         live.tick_ms.append((time.perf_counter() - t0) * 1e3)
         if len(live.tick_ms) > 2000:
@@ -648,12 +669,15 @@ def frame_poses(frame, units: str) -> dict[int, Poses]:
     return records_to_poses([frame[k] for k in sorted(frame)], units)
 
 
-def solve_frame(dev: Device, live: Live, frame) -> BodySolve:
+def solve_frame(dev: Device, live: Live, frame, t: float | None = None) -> BodySolve:
     """One complete frame through armnet's path (:func:`armnet.rig_pose.solve_body`, N=1); the first frame
-    without a stage anchor sets it. The frame's time is its last record's arrival."""
+    without a stage anchor sets it. ``t``: the frame's device time (the solver thread's device clock; default its
+    last record's arrival)."""
+    if t is None:
+        t = frame[max(frame)].arrival_s
     try:
         body = solve_body(live.solver, frame_poses(frame, dev.units), dev.calibration, live.predictor,
-                          anchor=live.anchor or dev.anchor, t=np.array([frame[max(frame)].arrival_s]))
+                          anchor=live.anchor or dev.anchor, t=np.array([t], float))
     except ValueError as exc:
         raise SessionError(str(exc)) from None
     if live.anchor is None:
@@ -666,11 +690,13 @@ def _apply_frame(context, dev: Device, live: Live, frame) -> None:
     _write_result(live, frame, solve_frame(dev, live, frame), frame[max(frame)].arrival_s)
 
 
-def _write_result(live: Live, frame, body: BodySolve, t: float) -> None:
-    """A solved frame onto the rig (main thread): bone writes, head camera, task-scene contacts."""
+def _write_result(live: Live, frame, body: BodySolve, t: float, index: int | None = None) -> None:
+    """A solved frame onto the rig (main thread): bone writes, head camera, task-scene contacts. ``t``: the
+    frame's device time (s), ``index`` its device sample index."""
     rp = body.rig
     live.writer.write(rp.quats[0], rp.root_location[0])
-    live.last = {"t": float(t), "frame": frame, "solve": body, "quats": rp.quats[0],
+    live.last = {"t": float(t), "index": index, "arrival_s": float(frame[max(frame)].arrival_s),
+                 "frame": frame, "solve": body, "quats": rp.quats[0],
                  "root_location": rp.root_location[0], "bones": live.writer.names}
     if live.camera is not None:
         _place_camera(live, rp)
@@ -685,7 +711,7 @@ def frame_detail(live: Live, predictor=None) -> dict:
     if predictor is None:
         predictor, _ = load_model(bpy.context.scene.armnet.model_path)
     probe = Live(predictor, "", live.solver, live.writer, live.armature, None, anchor=live.anchor)
-    return solve_frame(dev, probe, live.last["frame"])
+    return solve_frame(dev, probe, live.last["frame"], live.last["t"])
 
 
 def _place_camera(live: Live, rp) -> None:
@@ -720,8 +746,24 @@ def ensure_timer() -> None:
     STATE.timer_running = True
 
 
+def rig_alive(live: Live) -> bool:
+    """False once the live armature was deleted: removed from the file (its Python object then raises
+    ReferenceError) or from every scene (Delete in the viewport)."""
+    try:
+        return live.armature.type == 'ARMATURE' and bool(live.armature.users_scene)
+    except ReferenceError:
+        return False
+
+
 def rebind_after_undo() -> None:
-    """Undo/redo replace Blender's data: find the live armature and camera again by name (or stop live)."""
+    """Undo/redo replace Blender's data: the session takes its calibration from the scene again (what the
+    panel shows), and finds the live armature and camera again by name (or stops live)."""
+    dev = STATE.device
+    if dev is not None:
+        try:
+            dev.calibration = calibration_from_settings(bpy.context.scene.armnet)
+        except Exception as exc:  # an invalid restored calibration: keep the session's, say so
+            notify("WARNING", f"calibration after undo not used: {exc}")
     live = STATE.live
     if live is None:
         return
