@@ -1,6 +1,6 @@
 """Elbow error with IK on people and capture sources a model never saw: LOPO and LOSO folds, per source, both arms.
 
-What it does (bounded: about 5-15 minutes on two cores):
+What it does (bounded: about 5 minutes on two idle cores, 15-30 when they are shared):
 
 1. Loads every BVH under ARMNET_MOCAP_DIR and ARMNET_MOCAP_EXTRA_DIR (files that do not load are skipped with the
    reason printed). A source is the first folder (bandai, cmu_daz, cmu_asf).
@@ -10,8 +10,8 @@ What it does (bounded: about 5-15 minutes on two cores):
    same frames.
 3. Leave-one-performer-out (``training.crossval.LOPO_FOLDS``: 5 folds of whole performer groups) and
    leave-one-source-out (one fold per source): the shipped model's recipe (``training.default_model``) retrained
-   per fold at benchmark size (one seed instead of three, at most ``--epochs`` epochs, at most ``--max-frames``
-   training frames), measured on the held-out arms through the exported ONNX file. Prints
+   per fold at benchmark size (one seed, at most ``--epochs`` epochs, at most ``--max-frames`` real training
+   frames plus the recipe's augmented copies), measured on the held-out arms through the exported ONNX file. Prints
    ``elbow_err_cm_lopo``, ``elbow_err_p95_cm_lopo``, ``elbow_err_cm_loso`` (+ p95), per source and per fold, and
    the heuristic's figures on the same frames (``..._heuristic``). Each held-out frame counts once.
 
@@ -121,7 +121,7 @@ def main(argv=None) -> int:
     ap.add_argument("--model", default=None, help="model file to measure as 'shipped' (default: the shipped one)")
     ap.add_argument("--quick", action="store_true", help="only the shipped model on unseen performers (no training)")
     ap.add_argument("--epochs", type=int, default=6, help="most epochs per fold network")
-    ap.add_argument("--max-frames", type=int, default=20000, help="most training frames (both arms) per fold")
+    ap.add_argument("--max-frames", type=int, default=20000, help="most real training frames (both arms) per fold")
     ap.add_argument("--protocols", nargs="*", default=["lopo", "loso"])
     ap.add_argument("--out", default="out/bench_accuracy")
     args = ap.parse_args(argv)
@@ -145,7 +145,7 @@ def main(argv=None) -> int:
     if not args.quick:
         fold_list = crossval.folds(arms, tuple(args.protocols))
         print(f"folds={','.join(f'{f.protocol}:{f.name}' for f in fold_list)}")
-        print(f"fold_recipe=default recipe, 1 seed, <= {args.epochs} epochs, <= {args.max_frames} training frames")
+        print(f"fold_recipe=default recipe, 1 seed, <= {args.epochs} epochs, <= {args.max_frames} real training frames + augmented copies")
         results = crossval.run_folds(arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=args.epochs),
                                      {"heuristic": HeuristicPredictor()}, max_train_frames=args.max_frames,
                                      out_dir=args.out)

@@ -19,7 +19,7 @@ from training import crossval
 LONG_LAGS_S = (1 / 30, 2 / 30, 4 / 30, 8 / 30, 16 / 30, 1.0)
 
 VARIANTS: dict[str, dict] = {
-    "shipped recipe (window + per-frame members, no augmentation)": {"augment": {}},
+    "v1 recipe (window + per-frame members, no augmentation)": {"augment": {}},
     "+ sensor augmentation (mounting, room error, 30-120 Hz, drops, proportions)": {"augment": {"sensors": 1}},
     "+ proportions only": {"augment": {"sensors": 1, "sensors_parts": ["proportions"]}},
     "+ sensor augmentation, 1 s causal context": {"augment": {"sensors": 1}, "lags_s": LONG_LAGS_S},
