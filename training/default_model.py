@@ -25,9 +25,9 @@ KIND = "window"
 FRAME_MEMBERS = True               # add per-frame (hand6d) members: they generalise better across sources
 HELD_OUT = ("bandai2B", "cmu14")   # one Bandai actor (styles masculine, normal) and one CMU subject
 AUGMENT: dict = {"sensors": 1}    # one augmented copy per arm: remounted sensors, room error, 30-120 Hz, proportions
-SEEDS = (0,)                       # one window and one per-frame member, averaged inside one ONNX graph
-MAX_EPOCHS = 10                    # bounded: about 20 minutes on two busy cores
-MAX_FRAMES = 30000                 # training frames (both arms) before augmentation, every take keeping its share
+SEEDS = (0, 1)                     # two window and two per-frame members, averaged inside one ONNX graph
+MAX_EPOCHS = 12                    # bounded: about 3 minutes on two idle cores
+MAX_FRAMES = None                  # all training frames (an int caps them, every take keeping its share)
 LAGS_S = None                      # None: armnet.features.DEFAULT_LAGS_S
 NAME = "armnet-default-window-v2"
 
