@@ -15,23 +15,15 @@ Runs in a bpy venv; started from another Python it re-runs itself with ``.venv-b
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 import time
-from importlib.util import find_spec
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
 
-if find_spec("bpy") is None:
-    py = ROOT / ".venv-bpy45" / "bin" / "python"
-    if not py.exists():
-        print("bench_blender: no bpy venv (run `make bpy-envs`)", file=sys.stderr)
-        sys.exit(1)
-    sys.exit(subprocess.call([str(py), "-P", __file__, *sys.argv[1:]]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from in_bpy import ensure_bpy  # noqa: E402
 
-sys.path.insert(0, str(ROOT / "tools"))
-sys.path.insert(0, str(ROOT / "tests" / "blender"))
+ensure_bpy(__file__)
 import blender_ext_session as ext  # noqa: E402  (before bpy)
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
