@@ -17,6 +17,12 @@ def _mocap(args) -> str:
 
 
 def cmd_train(args) -> int:
+    if args.takes:
+        from training.train_takes import run_train_takes
+
+        return run_train_takes(args)
+    if args.from_model is not None:
+        raise SystemExit("training: --from-model personalises on takes: give --takes DIR")
     from training import evaluate, pipeline
     from training.train import plot_curves
     from armnet.model import OnnxPredictor
@@ -66,9 +72,24 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m training", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
-    t = sub.add_parser("train", help="train one model kind on a mocap folder and export it")
+    t = sub.add_parser("train", help="train one model kind on takes or a mocap folder and export it; "
+                       "--from-model personalises an existing model on takes")
     t.add_argument("--kind", default="window", choices=["thesis", "frame", "window"])
     t.add_argument("--mocap")
+    t.add_argument("--takes", help="a folder of takes with upper-arm sensors (armnet record, the add-on, "
+                   "armnet convert-bvh); trains on them instead of --mocap")
+    t.add_argument("--select", action="append", default=[],
+                   help="thesis set name(s) of the takes, e.g. B-rot-1,2 or all-both-1,2 (repeatable; default: all)")
+    t.add_argument("--session", type=int, help="only takes of this session")
+    t.add_argument("--from-model", nargs="?", const="default", default=None,
+                   help="fine-tune this model file on the takes (personalise; no value: the shipped model)")
+    t.add_argument("--val-share", type=float, default=None,
+                   help="share of one-second blocks held out for early stopping (0.1 training, 0.2 personalising)")
+    t.add_argument("--lr", type=float, help="learning rate (default: the kind's; 1e-3 when personalising)")
+    t.add_argument("--anchor", type=float, default=0.0,
+                   help="personalising: L2-SP weight pulling the weights back to the original ones (0: off)")
+    t.add_argument("--progress-json", action="store_true",
+                   help="print one JSON line per epoch on stdout (for the Blender add-on's Train step)")
     t.add_argument("--exclude", nargs="*", default=[], help="performer groups held out (and measured on)")
     t.add_argument("--hidden", nargs="*", type=int)
     t.add_argument("--epochs", type=int)

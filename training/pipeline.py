@@ -96,7 +96,7 @@ def make_net(kind: Kind) -> torch.nn.Module:
 
 def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = None, seed: int = 0,
                val_share: float = 0.1, augment: dict | None = None, desc: str = "train",
-               progress: bool = True) -> tuple[torch.nn.Module, History, dict]:
+               progress: bool = True, on_epoch=None) -> tuple[torch.nn.Module, History, dict]:
     """Train one model of ``kind``: 90/10 split of ``train_arms`` into training/validation by one-second blocks
     (or ``val_arms`` as validation), optional augmentation of the training part, randomised order.
 
@@ -125,7 +125,7 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
     set_seed(seed)  # the initial weights too
     net = make_net(kind)
     cfg = replace(kind.config, seed=seed, progress=progress)
-    hist = fit(net, train_p, val_p, cfg, weighted=spec.name == "swivel", desc=desc)
+    hist = fit(net, train_p, val_p, cfg, weighted=spec.name == "swivel", desc=desc, on_epoch=on_epoch)
     summary = {"train_patterns": len(train_p), "val_patterns": len(val_p), "augment": aug, "seed": seed,
                "shape": net.shape, "best_epoch": hist.best_epoch, "epochs": len(hist.val),
                "best_val_loss": hist.best_val, "seconds": round(hist.seconds, 1), "optimizer": cfg.optimizer,

@@ -72,8 +72,9 @@ def evaluate_loss(model: torch.nn.Module, p: Patterns, weighted: bool, batch: in
 
 
 def fit(model: torch.nn.Module, train: Patterns, val: Patterns, cfg: TrainConfig, weighted: bool = True,
-        desc: str = "train") -> History:
-    """Train ``model`` in place; returns the per-epoch history and leaves the best-validation weights loaded."""
+        desc: str = "train", on_epoch=None) -> History:
+    """Train ``model`` in place; returns the per-epoch history and leaves the best-validation weights loaded.
+    ``on_epoch(epoch, history)`` is called after every epoch (progress reporting)."""
     import time
 
     set_seed(cfg.seed)
@@ -112,6 +113,8 @@ def fit(model: torch.nn.Module, train: Patterns, val: Patterns, cfg: TrainConfig
             hist.best_val, hist.best_epoch = hist.val[-1], epoch
             best_state = copy.deepcopy(model.state_dict())
         bar.set_postfix(train=f"{hist.train[-1]:.2e}", val=f"{hist.val[-1]:.2e}", best=hist.best_epoch)
+        if on_epoch is not None:
+            on_epoch(epoch, hist)
         if epoch - hist.best_epoch >= cfg.patience:
             break
     model.load_state_dict(best_state)

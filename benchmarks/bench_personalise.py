@@ -1,0 +1,128 @@
+"""Personalisation on a performer the shipped model never saw: fine-tune on 0.5, 1, 2 and 5 minutes of that
+performer's takes, measure on the same performer's other clips.
+
+Data: the first held-out Bandai performer group named in the shipped model's metadata (``bandai2B``) of the mocap
+folder (``ARMNET_MOCAP_DIR`` or ``--mocap``). Its clips 1-6 of every content and style become takes through
+``armnet convert-bvh``'s own function (virtual sensors with FASTRAK imperfections, torso, head, both hands, both
+upper arms); the budgets take whole takes in a seeded order, the last one cut to the budget. Clips 7-8 are the
+test: every frame through the live path of ``armnet predict`` (virtual sensors -> network -> IK) against the BVH's
+own elbows, for the generic (shipped) and each personalised model on the same frames.
+
+Prints ``generic_elbow_cm_<b>``, ``personalised_elbow_cm_<b>``, ``personalise_seconds_<b>`` (the whole
+personalisation: reading the takes, fine-tuning, export, the forgetting guard) and
+``forgetting_guard_increase_cm_<b>`` (elbow error change on the shipped model's own validation data).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+BUDGETS_MIN = (0.5, 1, 2, 5)
+TEST_TAKES = (7, 8)
+
+
+def budget_name(b: float) -> str:
+    return f"{b:g}".replace(".", "p") + "min"
+
+
+def test_error_cm(predictor, motions) -> float:
+    from armnet.commands.predict import predict_elbows
+    from armnet.metrics import elbow_distances
+
+    d = []
+    for m in motions:
+        el = predict_elbows(m, predictor)
+        d += [elbow_distances(m.elbow[s], el[s]) for s in ("left", "right")]
+    return float(np.concatenate(d).mean() * 100)
+
+
+def cut_take(src: Path, dst: Path, seconds: float) -> None:
+    """A copy of the take ``src`` with only its first ``seconds`` of records."""
+    from armnet.takes import TakeWriter, open_take
+
+    take = open_take(src)
+    rows = take.rows[take.rows["arrival_s"] - take.rows["arrival_s"][0] <= seconds]
+    with TakeWriter(dst, labels=take.labels, stations=take.stations, units=take.units,
+                    output_list={s: take.output_list(s) for s in take.stations}, source="bench cut",
+                    calibration=take.calibration()) as w:
+        w.append([r for r in take.to_records()[:len(rows)]])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
+    ap.add_argument("--budgets", type=float, nargs="*", default=list(BUDGETS_MIN))
+    ap.add_argument("--imperfect", action="store_true", help="takes with FASTRAK imperfections (default: perfect)")
+    ap.add_argument("--lr", type=float, default=None)
+    ap.add_argument("--anchor", type=float, default=None)
+    ap.add_argument("--epochs", type=int, default=None)
+    args = ap.parse_args()
+    if not args.mocap:
+        print("bench_personalise: skipped (set ARMNET_MOCAP_DIR)", file=sys.stderr)
+        return
+    from armnet import model as armodel
+    from armnet.commands.convert_bvh import convert
+    from armnet.mocap import load_bvh_body_motion, mocap_files
+    from armnet.takes import open_take
+    from training.personalise import PersonaliseConfig, personalise
+    from training.takes_data import load_take_data
+
+    meta = armodel.read_metadata(armodel.default_model_path())
+    group = next(g for g in meta["training"]["held_out"] if g.startswith("bandai"))
+    files = [f for f in mocap_files(args.mocap) if f.labels.performer == group]
+    pool = [f for f in files if f.labels.take not in TEST_TAKES]
+    test = [f for f in files if f.labels.take in TEST_TAKES]
+    motions = [load_bvh_body_motion(f.path) for f in test]
+    generic = test_error_cm(armodel.OnnxPredictor(armodel.default_model_path()), motions)
+    print(f"personalise_group={group}")
+    print(f"test_clips={len(test)}")
+    print(f"test_frames={sum(len(m.t) for m in motions)}")
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        takes = [convert(f.path, tmp / "pool", seed=i, imperfect=args.imperfect) for i, f in enumerate(pool)]
+        order = np.random.default_rng(0).permutation(len(takes))
+        durations = {}
+        for p in takes:
+            a = open_take(p).rows["arrival_s"]
+            durations[p] = float(a[-1] - a[0])
+        print(f"pool_minutes={sum(durations.values()) / 60:.2f}")
+        for b in args.budgets:
+            folder = tmp / f"b{b:g}"
+            left = b * 60.0
+            for k in order:
+                if left <= 0:
+                    break
+                p = takes[k]
+                if durations[p] <= left:
+                    shutil.copytree(p, folder / p.name)
+                else:
+                    cut_take(p, folder / p.name, left)
+                left -= durations[p]
+            out = tmp / f"personal_{b:g}.onnx"
+            t0 = time.perf_counter()
+            td = load_take_data(folder, progress=False)
+            cfg = PersonaliseConfig(**{k: v for k, v in (("lr", args.lr), ("anchor", args.anchor),
+                                                          ("max_epochs", args.epochs)) if v is not None})
+            report = personalise(None, td.arms, out, cfg=cfg, data_summary=td.summary(), mocap=args.mocap,
+                                 progress=False)
+            seconds = time.perf_counter() - t0
+            name = budget_name(b)
+            print(f"takes_seconds_{name}={td.summary()['seconds'] / 2:.1f}")
+            print(f"generic_elbow_cm_{name}={generic:.3f}")
+            print(f"personalised_elbow_cm_{name}={test_error_cm(armodel.OnnxPredictor(out), motions):.3f}")
+            print(f"personalise_seconds_{name}={seconds:.1f}")
+            print(f"personalise_epochs_{name}={report['training']['fine_tune']['epochs']}")
+            print(f"forgetting_guard_increase_cm_{name}={report['errors']['forgetting_guard']['increase_cm']:.3f}",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main()
