@@ -9,6 +9,6 @@ import importlib.util
 
 collect_ignore = []
 if importlib.util.find_spec("torch") is None:
-    collect_ignore += ["test_training.py", "test_model.py", "test_experiments.py"]
+    collect_ignore += ["test_training.py", "test_model.py", "test_experiments.py", "test_train_takes.py"]
 if importlib.util.find_spec("bpy") is None:
     collect_ignore += ["blender"]

@@ -1,0 +1,113 @@
+"""python -m training train --takes / --from-model: real takes (virtual sensors on procedural thesis motion, a
+training session's four stations with the upper-arm sensor), real torch training, ONNX read back by onnxruntime."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from armnet import model as armodel
+from armnet.body import THESIS_USERS
+from armnet.motion import task_motion
+from armnet.takes import TakeError, TakeLabels, write_take_from_track
+from armnet.virtual_sensors import Imperfections, sensor_track
+from training.__main__ import main as training_main
+from training.takes_data import load_take_data, split_arms
+
+SESSION_PARTS = ("torso", "head", "right_hand", "right_upper_arm")  # a thesis training session's four receivers
+
+
+def _write(folder, user, task, run, parts=SESSION_PARTS, seconds=12.0, session=1):
+    motion = task_motion(task, THESIS_USERS[user], seed=run, duration_s=seconds, rate_hz=60.0)
+    cap = sensor_track(motion, imperfections=Imperfections(rate_hz=30.0), seed=run, parts=parts,
+                       stations={i + 1: p for i, p in enumerate(parts)})
+    lab = TakeLabels(user, task, run, session)
+    return write_take_from_track(folder / f"{lab.name}.take", cap.track, cap.calibration, lab)
+
+
+@pytest.fixture(scope="module")
+def takes(tmp_path_factory):
+    d = tmp_path_factory.mktemp("takes")
+    for run in (1, 2, 3):
+        _write(d, "B", "rot", run)
+    _write(d, "B", "rand", 1)
+    _write(d, "C", "rot", 1)
+    return d
+
+
+def test_select_uses_thesis_set_names_and_reports_what_it_read(takes):
+    td = load_take_data(takes, ["B-rot-1,2"], progress=False)
+    assert sorted(td.takes) == ["B-rot-1", "B-rot-2"]
+    assert td.users == ["B"] and td.tasks == ["rot"] and td.sessions == [1]
+    assert td.frames == sum(len(a) for a in td.arms) and td.frames > 500
+    assert td.cleaning.kept == td.frames
+    # the ground truth is the upper-arm sensor's elbow: at the user's upper-arm length from the shoulder
+    a = td.arms[0]
+    assert np.allclose(np.linalg.norm(a.elbow - a.shoulder, axis=1), a.measurements.upper_arm_m, atol=1e-6)
+    both = load_take_data(takes, ["all-rot-1"], progress=False)
+    assert sorted(both.takes) == ["B-rot-1", "C-rot-1"]
+    with pytest.raises(TakeError, match="no takes in set"):
+        load_take_data(takes, ["D-rot-1"], progress=False)
+
+
+def test_a_take_without_upper_arm_sensor_is_refused_by_name(tmp_path):
+    _write(tmp_path, "B", "rot", 1, parts=("torso", "head", "right_hand", "left_hand"))
+    with pytest.raises(TakeError, match=r"B-rot-1\.take.*upper-arm"):
+        load_take_data(tmp_path, progress=False)
+
+
+def test_split_arms_holds_out_whole_blocks_without_overlap(takes):
+    td = load_take_data(takes, ["B-rot-1,2,3"], progress=False)
+    rest, held = split_arms(td.arms, 0.2, np.random.default_rng(0))
+    key = lambda arms: {(a.labels["take"], a.labels["side"], round(float(t), 6)) for a in arms for t in a.t}  # noqa
+    assert held and rest and not key(rest) & key(held)
+    n_held = sum(len(a) for a in held)
+    assert 0.05 < n_held / td.frames < 0.4
+
+
+def test_train_from_takes_writes_model_with_its_data_in_the_metadata(takes, tmp_path, capsys):
+    out = tmp_path / "m.onnx"
+    assert training_main(["train", "--takes", str(takes), "--select", "B-rot-1,2", "--kind", "frame",
+                          "--hidden", "32", "32", "--epochs", "3", "--out", str(out), "--progress-json"]) == 0
+    lines = [json.loads(x) for x in capsys.readouterr().out.splitlines() if x.startswith("{")]
+    assert lines[0]["event"] == "data" and [x["epoch"] for x in lines if x["event"] == "epoch"] == [1, 2, 3]
+    assert lines[-1]["event"] == "done" and lines[-1]["model"] == str(out)
+    pred = armodel.OnnxPredictor(out)
+    tr = pred.meta["training"]
+    assert tr["users"] == ["B"] and tr["tasks"] == ["rot"] and tr["sessions"] == [1]
+    assert sorted(tr["data"]["takes"]) == ["B-rot-1", "B-rot-2"] and tr["frames"] > 500
+    assert tr["cleaning"]["kept"] == tr["frames"] and tr["data"]["sets"] == ["B-rot-1,2"]
+    assert out.with_suffix(".curves.png").stat().st_size > 1000
+    td = load_take_data(takes, ["B-rot-3"], progress=False)
+    el = pred.predict_elbow(td.arms[0].hand_pos, td.arms[0].hand_rot, td.arms[0].measurements, t=td.arms[0].t)
+    assert np.isfinite(el).all() and el.shape == td.arms[0].elbow.shape
+
+
+def test_personalise_shipped_model_improves_held_out_and_reports_forgetting(takes, tmp_path, monkeypatch):
+    from training.personalise import load_torch
+
+    monkeypatch.delenv("ARMNET_MOCAP_DIR", raising=False)
+    net, meta = load_torch(armodel.default_model_path())  # the shipped ensemble, rebuilt and checked vs onnxruntime
+    assert len(net.members) == meta["training"]["members"] * 2
+    out = tmp_path / "p.onnx"
+    assert training_main(["train", "--takes", str(takes), "--select", "B-both-1,2,3", "--from-model",
+                          "--epochs", "4", "--out", str(out)]) == 0
+    m = armodel.OnnxPredictor(out).meta
+    ft, err = m["training"]["fine_tune"], m["errors"]
+    assert ft["epochs"] <= 4 and m["training"]["personalised_from"]["name"] == "armnet-default-window-v1"
+    held = err["held_out_takes"]
+    assert held["after"]["with_ik"]["mean_cm"] <= held["before"]["with_ik"]["mean_cm"]
+    guard = err["forgetting_guard"]
+    assert "procedural" in guard["data"] and guard["before"]["n"] == guard["after"]["n"] > 1000
+    assert m["training"]["data"]["users"] == ["B"] and m["name"].endswith("-personal-B")
+
+
+def test_from_model_needs_takes_and_a_fine_tunable_file(tmp_path, takes):
+    with pytest.raises(SystemExit, match="--takes"):
+        training_main(["train", "--from-model", "--out", str(tmp_path / "x.onnx")])
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not onnx")
+    with pytest.raises(SystemExit, match="bad.onnx"):
+        training_main(["train", "--takes", str(takes), "--from-model", str(bad), "--out", str(tmp_path / "y.onnx")])
