@@ -111,3 +111,20 @@ def test_from_model_needs_takes_and_a_fine_tunable_file(tmp_path, takes):
     bad.write_bytes(b"not onnx")
     with pytest.raises(SystemExit, match="bad.onnx"):
         training_main(["train", "--takes", str(takes), "--from-model", str(bad), "--out", str(tmp_path / "y.onnx")])
+
+
+def test_emulator_motion_carries_an_upper_arm_station_with_the_others_imperfections():
+    """``--parts torso,head,right_hand,right_upper_arm``: station 4 is the upper-arm sensor, from the motion's
+    ground truth through the same virtual sensors (noise, distortion) as the hand; bad part names are refused."""
+    from armnet.commands.motion_source import check_parts, load_motion
+
+    parts = "torso,head,right_hand,right_upper_arm"
+    tr = load_motion("rot", parts=parts, duration_s=5.0, seed=3)
+    live = load_motion("rot", duration_s=5.0, seed=3)
+    assert sorted(tr.stations) == [1, 2, 3, 4] and len(tr) == len(live)
+    # stations 1-3 are the same sensors; station 4 moves with the arm (not the left hand's track)
+    assert np.allclose(tr.stations[3].pos, live.stations[3].pos, atol=0.02)
+    d_hand = np.linalg.norm(tr.stations[4].pos - tr.stations[3].pos, axis=1)
+    assert 0.05 < d_hand.mean() < 0.6 and np.std(np.diff(tr.stations[4].pos, axis=0)) > 0
+    with pytest.raises(ValueError, match="right_elbow"):
+        check_parts("torso,right_elbow")

@@ -30,6 +30,9 @@ def default_link() -> str:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--motion", help="a .take directory, a .bvh file, or a task: rand, rot, highrot "
                                          "(default: rand, procedural; rot/highrot press the stylus while grasping)")
+    parser.add_argument("--parts", default=None,
+                        help="body part of station 1,2,3,4 (default torso,head,right_hand,left_hand); a training "
+                             "session: e.g. torso,head,right_hand,right_upper_arm (upper arm from the ground truth)")
     parser.add_argument("--stations", type=int, default=4, choices=(1, 2, 3, 4),
                         help="receivers connected (stations 1..N; default 4)")
     parser.add_argument("--format", choices=("ascii", "binary"), default="ascii",
@@ -52,7 +55,7 @@ def _stop_on_sigterm(signum, frame) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    track = load_motion(args.motion, seed=args.seed)
+    track = load_motion(args.motion, seed=args.seed, **({"parts": args.parts} if args.parts else {}))
     missing = [s for s in range(1, args.stations + 1) if s not in track.stations]
     if missing:
         raise ValueError(f"the motion has no station(s) {missing}")

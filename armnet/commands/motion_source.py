@@ -17,27 +17,55 @@ LIVE_PARTS = ("torso", "head", "right_hand", "left_hand")
 TASKS = ("rand", "rot", "highrot")
 
 
-def load_motion(spec: str | None, *, seed: int = 0, duration_s: float | None = None) -> SensorTrack:
+def check_parts(parts) -> tuple[str, ...]:
+    """Body parts of stations 1..N (at most 4, each once, names from ``armnet.body.PARTS``), e.g. a training
+    session's ``torso,head,right_hand,right_upper_arm``; ValueError naming a bad one."""
+    from armnet.body import PARTS
+
+    parts = tuple(p.strip() for p in (parts.split(",") if isinstance(parts, str) else parts))
+    bad = [p for p in parts if p not in PARTS]
+    if bad or not parts or len(parts) > 4 or len(set(parts)) != len(parts):
+        raise ValueError(f"parts {','.join(parts)!r}: expected up to four different body parts of "
+                         f"{', '.join(PARTS)} (station 1 first)")
+    return parts
+
+
+def load_motion(spec: str | None, *, seed: int = 0, duration_s: float | None = None,
+                parts=LIVE_PARTS) -> SensorTrack:
     """``spec``: a ``.take`` directory, a ``.bvh`` file, a task name (``rand``/``rot``/``highrot``, user B), or
-    None for ``rand``. Stations beyond 4 (ground-truth upper arms) are left out. A task's station 1 reports the
-    stylus held during each grasp (:func:`armnet.motion.stylus_held`, never in ``rand``)."""
+    None for ``rand``. ``parts`` are the body parts on stations 1..4 (default :data:`LIVE_PARTS`; a training
+    session puts an upper arm on one, e.g. ``right_upper_arm``: virtual sensors emit it from the motion's ground
+    truth with the same imperfections as the others). A take keeps its own stations 1..4 when ``parts`` is the
+    default, else its stations are picked by part. A task's station 1 reports the stylus held during each grasp
+    (:func:`armnet.motion.stylus_held`, never in ``rand``)."""
+    parts = check_parts(parts)
     if spec is None or spec in TASKS:
-        return _task_track(spec or "rand", seed, duration_s)
+        return _task_track(spec or "rand", seed, duration_s, parts)
     path = Path(spec)
     if path.suffix == ".bvh":
         from armnet.mocap import load_bvh_body_motion
         from armnet.virtual_sensors import sensor_track
 
-        return _first_four(sensor_track(load_bvh_body_motion(path), parts=LIVE_PARTS, seed=seed).track)
+        return sensor_track(load_bvh_body_motion(path), parts=parts, seed=seed,
+                            stations={i + 1: p for i, p in enumerate(parts)}).track
     if path.is_dir():
         from armnet.takes import open_take
 
         take = open_take(path, on_corrupt="skip")
-        return _first_four(track_from_records(take.to_records(), take.units))
+        track = track_from_records(take.to_records(), take.units)
+        if parts == LIVE_PARTS:
+            return _first_four(track)
+        by_part = {p: s for s, p in take.stations.items()}
+        missing = [p for p in parts if by_part.get(p) not in track.stations]
+        if missing:
+            raise ValueError(f"{path}: the take has no station for {', '.join(missing)}")
+        return SensorTrack(track.t, {i + 1: track.stations[by_part[p]] for i, p in enumerate(parts)},
+                           {i + 1: track.buttons[by_part[p]] for i, p in enumerate(parts)
+                            if by_part[p] in track.buttons})
     raise ValueError(f"--motion {spec!r}: expected a .take directory, a .bvh file or one of {', '.join(TASKS)}")
 
 
-def _task_track(task: str, seed: int, duration_s: float | None) -> SensorTrack:
+def _task_track(task: str, seed: int, duration_s: float | None, parts=LIVE_PARTS) -> SensorTrack:
     from armnet.body import THESIS_USERS
     from armnet.motion import task_motion
     from armnet.virtual_sensors import sensor_track
@@ -45,7 +73,7 @@ def _task_track(task: str, seed: int, duration_s: float | None) -> SensorTrack:
     from armnet.motion import stylus_held
 
     motion = task_motion(task, THESIS_USERS["B"], seed=seed, duration_s=duration_s)
-    track = sensor_track(motion, parts=LIVE_PARTS, seed=seed).track
+    track = sensor_track(motion, parts=parts, seed=seed, stations={i + 1: p for i, p in enumerate(parts)}).track
     # the subject holds the stylus switch (station 1, item 16) while carrying a cylinder, as in the add-on
     return SensorTrack(track.t, track.stations, {1: stylus_held(motion, track.t)})
 

@@ -33,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--items", default="2,4,11,16,1", help="output list for every station (default 2,4,11,16,1)")
     parser.add_argument("--hemisphere", default=None, help="hemisphere vector x,y,z, e.g. 1,0,0 (default: device's)")
     parser.add_argument("--parts", default=",".join(DEFAULT_PARTS),
-                        help="body part of station 1,2,3,4 (default torso,head,right_hand,left_hand)")
+                        help="body part of station 1,2,3,4 (default torso,head,right_hand,left_hand); a training "
+                             "session trades one for an upper arm, e.g. torso,head,right_hand,right_upper_arm")
     parser.add_argument("--reset", action="store_true", help="send ^Y and wait out the self-test first")
     parser.add_argument("--reset-wait-s", type=float, default=10.0)
     parser.add_argument("--connect-timeout-s", type=float, default=10.0,
@@ -59,7 +60,9 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     labels = TakeLabels.from_name(args.name or out.name, notes=args.notes)
     items = tuple(int(x) for x in args.items.split(","))
-    parts = args.parts.split(",")
+    from .motion_source import check_parts
+
+    parts = list(check_parts(args.parts))
     reader = FastrakReader(args.port, baud=args.baud, mode=args.mode, items=items, units=args.units,
                            binary=args.format == "binary", hemisphere=_floats(args.hemisphere, 3, "--hemisphere"),
                            reset_first=args.reset, reset_wait_s=args.reset_wait_s)

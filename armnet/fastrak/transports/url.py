@@ -19,6 +19,8 @@ power_on      1: start in the power-up self-test                                
 seed          seed of the motion and of the faults' random bytes                     0
 pace          ``realtime`` (never ahead of the wall clock) or ``free`` (as fast as   realtime
               the host reads: tests, batch)
+parts         body parts of stations 1..4, e.g. ``torso,head,right_hand,right_upper_arm``  live four
+              (a training session: the upper arm from the motion's ground truth)
 ============  =====================================================================  =========
 
 The device runs on its own :class:`~armnet.fastrak.clock.DeviceClock` (``FastrakSerial.clock``, which the
@@ -50,7 +52,7 @@ from ..faults import parse_faults
 
 SCHEME = "fastrak"
 MOTION_LOADER = "armnet.commands.motion_source:load_motion"
-PARAMS = ("stations", "motion", "baud", "format", "units", "faults", "busy_s", "power_on", "seed", "pace")
+PARAMS = ("stations", "motion", "baud", "format", "units", "faults", "busy_s", "power_on", "seed", "pace", "parts")
 
 _motion_loader: Callable[..., Any] | None = None
 _lock = threading.Lock()
@@ -71,12 +73,12 @@ def set_motion_loader(loader: Callable[..., Any] | None) -> None:
     _motion_loader = loader
 
 
-def _load_motion(spec: str | None, seed: int):
+def _load_motion(spec: str | None, seed: int, parts: str | None = None):
     loader = _motion_loader
     if loader is None:
         module, _, name = MOTION_LOADER.partition(":")
         loader = getattr(importlib.import_module(module), name)
-    return loader(spec, seed=seed)
+    return loader(spec, seed=seed) if not parts else loader(spec, seed=seed, parts=parts)
 
 
 def register_device(device: FastrakDevice, clock: DeviceClock | None = None, name: str | None = None) -> str:
@@ -133,7 +135,7 @@ def _device_from_url(url: str) -> tuple[FastrakDevice, DeviceClock]:
                                      ("pace", pace, ("realtime", "free"))):
             if value not in allowed:
                 raise ValueError(f"{what} must be one of {', '.join(allowed)}, not {value!r}")
-        track = _load_motion(query.get("motion") or None, seed)
+        track = _load_motion(query.get("motion") or None, seed, query.get("parts") or None)
         device = FastrakDevice(track, connected=range(1, stations + 1), baud=int(query.get("baud", "115200")),
                                busy_s=float(query.get("busy_s", "10")), faults=parse_faults(query.get("faults")),
                                seed=seed, power_on_busy=query.get("power_on", "0") not in ("", "0"),
