@@ -114,6 +114,14 @@ def solve_arms(parts: dict[str, Poses], measurements: Measurements, predictor: P
     return arms
 
 
+def upper_arm_elbow_errors(parts: dict[str, Poses], arms: dict[str, "ArmPoses"], measurements: Measurements
+                           ) -> dict[str, np.ndarray]:
+    """Per side with a worn upper-arm sensor and a solved arm: the distance (N,) metres between the solved elbow
+    (network + IK) and the sensor's elbow (:func:`sensor_elbows`), both in the torso frame (``parts``)."""
+    truth = sensor_elbows(parts, measurements, [s for s in SIDES if s in arms])
+    return {side: np.linalg.norm(arms[side].elbow - e, axis=-1) for side, e in truth.items()}
+
+
 def sensor_elbows(parts: dict[str, Poses], measurements: Measurements, sides=SIDES) -> dict[str, np.ndarray]:
     """Ground-truth elbows (torso frame) from worn upper-arm sensors (2.4.3 step 2), by side."""
     out = {}

@@ -10,7 +10,7 @@ from __future__ import annotations
 import bpy
 from bpy.app.handlers import persistent
 
-from . import ops, panels, props, session
+from . import ops, panels, props, session, training
 
 
 @persistent
@@ -24,7 +24,7 @@ def _on_undo_redo(*_args):
 
 
 _HANDLERS = (("load_pre", _on_load_pre), ("undo_post", _on_undo_redo), ("redo_post", _on_undo_redo))
-_modules = (props, ops, panels)
+_modules = (props, ops, training, panels)
 
 
 def register():

@@ -77,7 +77,7 @@ class ARMNET_PT_calibration(_Panel, bpy.types.Panel):
         row.label(text="initialised" if s.calibrated else "not initialised")
         box = layout.box()
         box.label(text="Sensor offsets (part axes) and stations")
-        for part in session.LIVE_PARTS:
+        for part in session.STATION_PARTS:
             r = box.row(align=True)
             r.prop(s, f"offset_{part}")
             r.prop(s, f"station_{part}", text="")
@@ -188,8 +188,38 @@ class ARMNET_PT_record(_Panel, bpy.types.Panel):
         else:
             layout.operator("armnet.record_stop", icon='SNAP_FACE')
             layout.label(text=f"{STATE.recording.path.name}: {STATE.recording.rows} records")
+        live = STATE.live
+        if live is not None and live.elbow_error_cm:
+            box = layout.box()
+            box.label(text="Elbow error, network vs upper-arm sensor:")
+            for side, errs in sorted(live.elbow_error_cm.items()):
+                if errs:
+                    box.label(text=f"{side}: {errs[-1]:.1f} cm now, {sum(errs) / len(errs):.1f} cm mean "
+                                   f"(last {len(errs)} frames)")
         if s.last_take:
             layout.prop(s, "last_take")
+        _draw_train(layout, s)
+
+
+def _draw_train(layout, s) -> None:
+    """The Train step (blender_addon/training.py): takes -> a model in a separate Python with PyTorch."""
+    from . import training
+
+    box = layout.box()
+    box.label(text="Train from takes", icon='MOD_SKIN')
+    job = training.JOB
+    if job is not None and job.running:
+        box.label(text=job.status_line())
+        box.operator("armnet.train_cancel", icon='CANCEL')
+        return
+    col = box.column(align=True)
+    col.prop(s, "train_select")
+    col.prop(s, "train_personalise")
+    col.prop(s, "train_epochs")
+    col.prop(s, "train_out")
+    box.operator("armnet.train", icon='PLAY')
+    if job is not None:
+        box.label(text=job.status_line(), icon='ERROR' if job.error else 'INFO')
 
 
 class ARMNET_PT_bake(_Panel, bpy.types.Panel):

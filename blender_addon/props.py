@@ -43,6 +43,10 @@ class ArmNetPreferences(bpy.types.AddonPreferences):
                                   description="ONNX arm model used when a scene names none (empty: shipped model)")
     takes_folder: StringProperty(name="Takes folder", subtype='DIR_PATH', default="",
                                  description="Where takes are recorded (empty: the extension's user folder)")
+    training_python: StringProperty(
+        name="Training Python", subtype='FILE_PATH', default="",
+        description="A Python executable with ArmNet's 'training' package (PyTorch) installed, e.g. "
+                    "<checkout>/.venv/bin/python; the Train step runs it (Blender's own Python never imports torch)")
 
     def port_name(self) -> str:
         if self.serial_port == CUSTOM:
@@ -57,6 +61,7 @@ class ArmNetPreferences(bpy.types.AddonPreferences):
         layout.prop(self, "baud")
         layout.prop(self, "default_model")
         layout.prop(self, "takes_folder")
+        layout.prop(self, "training_python")
 
 
 def _apply_preset(self, context):
@@ -125,14 +130,27 @@ _annotations = {
 from armnet.virtual_sensors import Placement  # noqa: E402  (the default mounting the emulator also uses)
 
 _DEFAULT_OFFSETS = Placement().offsets
-for _part in ("torso", "head", "right_hand", "left_hand"):
+# the station map: live parts plus the upper arms a training session wears instead of one of them (0 = none)
+for _part in ("torso", "head", "right_hand", "left_hand", "right_upper_arm", "left_upper_arm"):
     _annotations[f"offset_{_part}"] = FloatVectorProperty(
         name=_part.replace("_", " ").title(), size=3, unit='LENGTH',
         default=tuple(float(v) for v in _DEFAULT_OFFSETS[_part]),
         description="Sensor offset O in the part's axes (X left, Y up, Z forward)")
-    _annotations[f"station_{_part}"] = IntProperty(name="Station", min=0, max=4,
-                                                   default={"torso": 1, "head": 2, "right_hand": 3,
-                                                            "left_hand": 4}[_part])
+    _annotations[f"station_{_part}"] = IntProperty(
+        name="Station", min=0, max=4, default={"torso": 1, "head": 2, "right_hand": 3, "left_hand": 4}.get(_part, 0),
+        description="FASTRAK station of this sensor (0: not worn). A training session trades a receiver for an "
+                    "upper-arm sensor, the ground truth the network learns")
+# Train (blender_addon/training.py)
+_annotations["train_select"] = StringProperty(
+    name="Set", default="", description="Thesis set name of the takes to train on, e.g. B-rot-1,2 (empty: all)")
+_annotations["train_personalise"] = BoolProperty(
+    name="Personalise", default=True,
+    description="Fine-tune the current model on the takes (off: train a new network from scratch)")
+_annotations["train_epochs"] = IntProperty(name="Epochs", default=0, min=0, max=1000,
+                                           description="Most epochs (0: the training default)")
+_annotations["train_out"] = StringProperty(
+    name="Output", subtype='FILE_PATH', default="",
+    description="Model file to write (empty: <takes folder>/models/<user>-<set>.onnx)")
 for _role in rig_names.ROLES:
     _annotations[f"bone_{_role}"] = _bone_prop(_role)
 

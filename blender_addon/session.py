@@ -27,6 +27,8 @@ from . import rig as rigmod
 
 EMULATOR = "EMULATOR"
 LIVE_PARTS = ("torso", "head", "right_hand", "left_hand")
+UPPER_ARMS = ("right_upper_arm", "left_upper_arm")
+STATION_PARTS = LIVE_PARTS + UPPER_ARMS  # the station map: a training session wears an upper-arm sensor
 DEFAULT_STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
 TAKE_UNITS = {"inches": "in", "cm": "cm"}
 CONNECT_TIMEOUT_S = 8.0     # emulator: no first frame within this is "device not answering"
@@ -68,6 +70,7 @@ class Live:
     camera_name: str = ""
     frames_applied: int = 0
     tick_ms: list = field(default_factory=list)
+    elbow_error_cm: dict = field(default_factory=dict)  # side -> errors vs the worn upper-arm sensor (Record panel)
     worker: object | None = None               # SolveThread
     applied_seq: int = 0
     last: dict = field(default_factory=dict)   # the newest frame and its solve (see live_tick)
@@ -138,10 +141,16 @@ def measurements_from_settings(s) -> Measurements:
 
 def calibration_from_settings(s) -> Calibration:
     offsets = {}
-    for part in LIVE_PARTS:
+    for part in STATION_PARTS:
         offsets[part] = SensorOffset(offset_m=np.array(getattr(s, f"offset_{part}"), float))
     corr = np.array(s.torso_correction, float).reshape(3, 3) if s.calibrated else np.eye(3)
-    stations = {int(getattr(s, f"station_{part}")): part for part in LIVE_PARTS if getattr(s, f"station_{part}") > 0}
+    stations = {}
+    for part in STATION_PARTS:
+        k = int(getattr(s, f"station_{part}"))
+        if k > 0 and k in stations:
+            raise SessionError(f"station map: station {k} is both {stations[k]} and {part}")
+        if k > 0:
+            stations[k] = part
     try:
         return Calibration(measurements_from_settings(s), stations, offsets, corr)
     except ValueError as exc:
@@ -151,7 +160,7 @@ def calibration_from_settings(s) -> Calibration:
 def calibration_to_settings(cal: Calibration, s) -> None:
     m = cal.measurements
     s.shoulder_half_width, s.upper_arm, s.forearm = m.shoulder_half_width_m, m.upper_arm_m, m.forearm_m
-    for part in LIVE_PARTS:
+    for part in STATION_PARTS:
         setattr(s, f"offset_{part}", tuple(cal.offset(part).offset_m))
         station = next((k for k, v in cal.stations.items() if v == part), 0)
         setattr(s, f"station_{part}", station)
@@ -224,9 +233,10 @@ def connect(context, port: str | None = None, baud: int | None = None) -> Device
     calibration = None
     if port == EMULATOR:
         emulator, capture, path = _start_emulator(s)
-        full = capture.calibration  # includes the ground-truth upper-arm stations, which are not on the wire
-        calibration = Calibration(full.measurements, {k: v for k, v in full.stations.items() if v in LIVE_PARTS},
-                                  {k: v for k, v in full.offsets.items() if k in LIVE_PARTS}, full.torso_correction)
+        full = capture.calibration  # every part; only those of the station map are on the wire
+        wire = emulated_stations(s)
+        calibration = Calibration(full.measurements, {k: part for part, k in wire.items()},
+                                  {k: v for k, v in full.offsets.items() if k in wire}, full.torso_correction)
         calibration_to_settings(calibration, s)
         reader_port, reset_wait = path, 0.5
     else:
@@ -266,6 +276,14 @@ def _check_port_free(port: str) -> None:
     ser.close()
 
 
+def emulated_stations(s) -> dict[str, int]:
+    """part -> station (1..4) of the settings' station map, for the emulator; SessionError if it is unusable."""
+    wire = {part: int(getattr(s, f"station_{part}")) for part in STATION_PARTS if getattr(s, f"station_{part}") > 0}
+    if sorted(wire.values()) != list(range(1, len(wire) + 1)) or "torso" not in wire:
+        raise SessionError(f"station map {wire}: the emulator needs a torso and stations numbered 1..N once each")
+    return wire
+
+
 def _start_emulator(s):
     from armnet.fastrak.emulator import Emulator
     from armnet.fastrak.faults import parse_faults
@@ -279,8 +297,11 @@ def _start_emulator(s):
     except ValueError as exc:
         raise SessionError(f"emulator faults: {exc}") from None
     motion = task_motion(s.emulator_task, user, seed=int(s.emulator_seed))
-    cap = sensor_track(motion, parts=LIVE_PARTS + ("right_upper_arm", "left_upper_arm"))
-    live = {k: v for k, v in cap.track.stations.items() if k in DEFAULT_STATIONS}
+    cap = sensor_track(motion, parts=STATION_PARTS)
+    # the station map decides what is on the wire: e.g. a training session's right upper arm on station 4,
+    # emitted from the motion's ground truth with the same imperfections as the other sensors
+    by_part = {part: k for k, part in cap.calibration.stations.items()}
+    live = {k: cap.track.stations[by_part[part]] for part, k in emulated_stations(s).items()}
     # the emulated subject holds the stylus switch (station 1, item 16) while carrying a cylinder
     buttons = {1: stylus_held(motion, cap.track.t)}
     # a pty where the OS has one (what third-party hosts open), else the in-process fastrak:// URL (Windows)
@@ -672,6 +693,15 @@ def _write_result(live: Live, frame, body: BodySolve, t: float) -> None:
     live.writer.write(rp.quats[0], rp.root_location[0])
     live.last = {"t": float(t), "frame": frame, "solve": body, "quats": rp.quats[0],
                  "root_location": rp.root_location[0], "bones": live.writer.names}
+    if any(p in body.torso_frame for p in UPPER_ARMS):  # a training session: the network vs the worn sensor
+        from armnet.arms import upper_arm_elbow_errors
+
+        dev = STATE.device
+        if dev is not None and dev.calibration is not None:
+            for side, d in upper_arm_elbow_errors(body.torso_frame, body.arms, dev.calibration.measurements).items():
+                errs = live.elbow_error_cm.setdefault(side, [])
+                errs.append(float(d[0]) * 100.0)
+                del errs[:-300]  # the last ~10 s
     if live.camera is not None:
         _place_camera(live, rp)
     if STATE.task_runtime is not None:
