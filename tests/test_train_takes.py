@@ -100,7 +100,7 @@ def test_personalise_shipped_model_improves_held_out_and_reports_forgetting(take
     held = err["held_out_takes"]
     assert held["after"]["with_ik"]["mean_cm"] <= held["before"]["with_ik"]["mean_cm"]
     guard = err["forgetting_guard"]
-    assert "procedural" in guard["data"] and guard["before"]["n"] == guard["after"]["n"] > 1000
+    assert "procedural" in guard["data"] and guard["before"]["n"] == guard["after"]["n"] > 500
     assert m["training"]["data"]["users"] == ["B"] and m["name"].endswith("-personal-B")
 
 

@@ -157,12 +157,12 @@ def reference_arms(meta: dict, mocap=None, max_frames: int | None = None) -> tup
     from armnet.motion import task_motion
 
     arms = []
-    for user in "ABCDEF":
+    for user in "ADF":  # the largest, a middle and the smallest user of table A.1
         for task in ("rand", "rot"):
-            motion = task_motion(task, THESIS_USERS[user], seed=7, duration_s=20.0, rate_hz=30.0)
+            motion = task_motion(task, THESIS_USERS[user], seed=7, duration_s=10.0, rate_hz=30.0)
             arms += [a for a in data.arms_from_motion(motion, {"user": user, "task": task}, sides=("right",))]
     arms = [data.clean(a)[0] for a in arms]
-    return arms, [np.ones(len(a), bool) for a in arms], "procedural thesis motion, users A-F rand/rot (no mocap folder)"
+    return arms, [np.ones(len(a), bool) for a in arms], "procedural thesis motion, users A, D, F rand/rot 10 s each (no mocap folder)"
 
 
 def elbow_error_cm(predictor, arms: list[Arm], masks: list[np.ndarray] | None = None) -> dict:

@@ -66,7 +66,7 @@ def test_record_train_load_live_and_predict(scene, sess, monkeypatch, tmp_path):
     assert sess.STATE.device.calibration.stations == {1: "torso", 2: "right_hand", 3: "right_upper_arm",
                                                       4: "left_hand"}
     assert bpy.ops.armnet.live_start() == {'FINISHED'}, sess.STATE.status
-    assert _record(scene, sess, 20.0) > 100
+    assert _record(scene, sess, 12.0) > 100
     take_path = Path(s.last_take)
     take = open_take(take_path)
     assert take.complete and take.name == "B-rot-1"
