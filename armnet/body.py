@@ -216,3 +216,50 @@ def body_in_torso_frame(sensor_poses: dict[int, Poses], calibration: Calibration
 def elbow_from_upper_arm_sensor(upper_arm_pos: np.ndarray, shoulder: np.ndarray, upper_arm_m: float) -> np.ndarray:
     """2.4.3 step 2: the elbow ``E = S + l_ua * SA/|SA|`` from the upper-arm sensor position A (torso frame)."""
     return shoulder + upper_arm_m * normalize(np.asarray(upper_arm_pos) - shoulder)
+
+
+def calibrate_upper_arm_offsets(sensor_poses: dict[int, Poses], calibration: Calibration,
+                                min_spread_m: float = 0.05) -> Calibration:
+    """The upper-arm sensors' offsets O measured from motion (the thesis measured the torso and arm offsets for each
+    user, 2.4.2), so that the offset sensor point lies on the shoulder->elbow line as 2.4.3 step 2 needs.
+
+    Seen from the upper-arm sensor, the wrist moves on a circle about the elbow (the elbow is a hinge; the circle's
+    plane contains the elbow), whatever the rest of the arm does: the circle's centre, fitted by linear least
+    squares to the wrist positions in the sensor's part frame (in their principal plane), is the elbow in that
+    frame, which is on the bone line, so it becomes O (part axes). An arm that never bent (wrist spread below
+    ``min_spread_m``) keeps the calibration's O. ``sensor_poses``: station -> sensor poses
+    (transmitter frame, the same N frames for every station), e.g. a take's ``sensor_track().stations``. Returns a
+    calibration with those offsets; the recorded poses stay raw."""
+    offsets = dict(calibration.offsets)
+    m = calibration.measurements
+    for side in SIDES:
+        part = f"{side}_upper_arm"
+        if part not in calibration.stations.values() or f"{side}_hand" not in calibration.stations.values():
+            continue
+        zero = Calibration(m, calibration.stations, {**offsets, part: SensorOffset(calibration.offset(part).axes)},
+                           calibration.torso_correction)
+        parts = part_poses(sensor_poses, zero)
+        raw, hand = parts[part], parts[f"{side}_hand"].pos
+        local = np.einsum("nji,nj->ni", raw.rot, hand - raw.pos)  # wrist in the upper-arm part's axes
+        local = local[np.isfinite(local).all(axis=1)]
+        if len(local) < 10:
+            continue
+        mean = local.mean(0)
+        _, sv, vt = np.linalg.svd(local - mean, full_matrices=False)
+        if sv[0] / np.sqrt(len(local)) < min_spread_m / 4:
+            continue
+        uv = (local - mean) @ vt[:2].T  # the hinge plane
+        # a circle of the forearm's radius through the wrist points; start on the side of the current O
+        o_uv = (calibration.offset(part).offset_m - mean) @ vt[:2].T
+        c = np.array([0.0, m.forearm_m if o_uv[1] >= 0 else -m.forearm_m])
+        for _ in range(30):
+            d = uv - c
+            dist = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+            r = dist - m.forearm_m
+            jac = -d / dist[:, None]
+            step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+            c = c + step
+            if np.linalg.norm(step) < 1e-7:
+                break
+        offsets[part] = SensorOffset(calibration.offset(part).axes, mean + c @ vt[:2])
+    return Calibration(m, calibration.stations, offsets, calibration.torso_correction)

@@ -128,3 +128,34 @@ def test_emulator_motion_carries_an_upper_arm_station_with_the_others_imperfecti
     assert 0.05 < d_hand.mean() < 0.6 and np.std(np.diff(tr.stations[4].pos, axis=0)) > 0
     with pytest.raises(ValueError, match="right_elbow"):
         check_parts("torso,right_elbow")
+
+
+def test_upper_arm_offset_calibration_puts_the_sensor_point_on_the_bone(tmp_path):
+    """A sensor strapped 2 cm off where the calibration says: the fitted offset moves the elbow of 2.4.3 step 2
+    back onto the true elbow (the recorded take is not changed)."""
+    from armnet.arms import sensor_elbows
+    from armnet.body import body_in_torso_frame, calibrate_upper_arm_offsets
+    from armnet.poses import Poses
+    from armnet.takes import open_take
+
+    parts = ("torso", "head", "right_hand", "right_upper_arm")
+    motion = task_motion("rand", THESIS_USERS["B"], seed=1, duration_s=30.0, rate_hz=60.0)
+    imp = Imperfections(reattach_offset_m=0.02, distortion_m=0.0, reattach_rotation_rad=0.0, position_noise_m=0.0,
+                        orientation_noise_rad=0.0, measurement_error_m=0.0)
+    cap = sensor_track(motion, imperfections=imp, seed=2, parts=parts, stations={i + 1: p for i, p in enumerate(parts)})
+    truth = Poses(cap.motion.elbow["right"], cap.motion.hand["right"].rot).relative_to(cap.motion.torso).pos
+
+    def err(cal):
+        el = sensor_elbows(body_in_torso_frame(cap.track.stations, cal), cal.measurements, ("right",))["right"]
+        return float(np.linalg.norm(el - truth, axis=1).mean())
+
+    fitted = calibrate_upper_arm_offsets(cap.track.stations, cap.calibration)
+    assert err(cap.calibration) > 0.015 and err(fitted) < 0.5 * err(cap.calibration)
+    assert fitted.offset("right_hand").offset_m.tolist() == cap.calibration.offset("right_hand").offset_m.tolist()
+    path = write_take_from_track(tmp_path / "B-rand-1.take", cap.track, cap.calibration, TakeLabels("B", "rand", 1))
+    raw = open_take(path).calibration().offset("right_upper_arm").offset_m
+    assert np.allclose(raw, cap.calibration.offset("right_upper_arm").offset_m)  # the take keeps what was recorded
+    out = tmp_path / "m.onnx"
+    assert training_main(["train", "--takes", str(tmp_path), "--kind", "frame", "--hidden", "16", "--epochs", "2",
+                          "--calibrate-upper-arm", "--out", str(out)]) == 0
+    assert armodel.OnnxPredictor(out).meta["training"]["frames"] > 500

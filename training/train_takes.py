@@ -49,7 +49,15 @@ def _run(args, events: Events) -> int:
     from training.train import plot_curves
 
     progress = not events.enabled
-    td = load_take_data(args.takes, tuple(args.select), session=args.session, progress=progress)
+    calibration_for = None
+    if getattr(args, "calibrate_upper_arm", False):
+        from armnet.body import calibrate_upper_arm_offsets
+
+        def calibration_for(take):
+            cal = take.calibration()
+            return calibrate_upper_arm_offsets(take.sensor_track(sorted(cal.stations)).stations, cal)
+    td = load_take_data(args.takes, tuple(args.select), session=args.session, progress=progress,
+                        calibration_for=calibration_for)
     summary = td.summary(Path(args.takes).name)
     events("data", **{k: summary[k] for k in ("users", "tasks", "sessions", "frames", "seconds", "cleaning")},
            takes=len(td.takes))
