@@ -120,6 +120,7 @@ def main() -> None:
             print(f"personalised_elbow_cm_{name}={test_error_cm(armodel.OnnxPredictor(out), motions):.3f}")
             print(f"personalise_seconds_{name}={seconds:.1f}")
             print(f"personalise_epochs_{name}={report['training']['fine_tune']['epochs']}")
+            print(f"personalise_guard_seconds_{name}={report['seconds_guard']:.1f}")
             print(f"forgetting_guard_increase_cm_{name}={report['errors']['forgetting_guard']['increase_cm']:.3f}",
                   flush=True)
 

@@ -261,15 +261,30 @@ def personalise(model_path, arms: list[Arm], out, *, cfg: PersonaliseConfig | No
     out = Path(out)
     path = export(net, metadata(kind.layout, spec, name, kind.normalisation, float(meta.get("frame_rate_hz", 30.0)),
                                 training, {}), out, tune_p.x[:2000])
-    held_after = elbow_error_cm(armodel.OnnxPredictor(path), held_arms)
+    personal = armodel.OnnxPredictor(path)
+    held_after = elbow_error_cm(personal, held_arms)
     seconds = time.time() - t0
     ref_arms, ref_masks, ref_what = reference if reference is not None else reference_arms(meta, mocap)
     guard = {"data": ref_what, "before": elbow_error_cm(original, ref_arms, ref_masks)["with_ik"],
-             "after": elbow_error_cm(armodel.OnnxPredictor(path), ref_arms, ref_masks)["with_ik"]}
+             "after": elbow_error_cm(personal, ref_arms, ref_masks)["with_ik"]}
     guard["increase_cm"] = guard["after"]["mean_cm"] - guard["before"]["mean_cm"]
     errors = {"held_out_takes": {"before": held_before, "after": held_after}, "forgetting_guard": guard}
-    # write the errors into the file's metadata too (same network, same check)
-    export(net, metadata(kind.layout, spec, name, kind.normalisation, float(meta.get("frame_rate_hz", 30.0)),
-                         training, errors), out, tune_p.x[:2000])
+    set_errors(path, errors)  # the same graph, now with what was measured
+    seconds_guard = time.time() - t0 - seconds
     return {"model": str(path), "name": name, "training": training, "errors": errors,
-            "history": hist.as_dict(), "seconds_fine_tune": round(seconds_tune, 2), "seconds": round(seconds, 2)}
+            "history": hist.as_dict(), "seconds_fine_tune": round(seconds_tune, 2),
+            "seconds_guard": round(seconds_guard, 2),
+            "seconds": round(time.time() - t0, 2)}
+
+
+def set_errors(path, errors: dict) -> None:
+    """Replace the ``errors`` of a model file's ``armnet`` metadata (graph untouched), re-checked by armnet."""
+    import json
+
+    proto = onnx.load(str(path))
+    prop = next(p for p in proto.metadata_props if p.key == armodel.METADATA_KEY)
+    meta = json.loads(prop.value)
+    meta["errors"] = errors
+    prop.value = json.dumps(meta, sort_keys=True)
+    onnx.save(proto, str(path))
+    armodel.load_onnx(path)
