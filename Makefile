@@ -4,6 +4,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 export ARMNET_MOCAP_DIR ?= $(abspath ../shared/mocap)
 export ARMNET_FASTRAK_CAPTURE ?= $(abspath ../shared/reference/fastrak_capture/real_ascii_capture.raw)
+# the Blender Train step's training environment (tests/blender/test_training_loop.py)
+export ARMNET_TRAINING_PYTHON ?= $(abspath $(BIN)/python)
 
 .PHONY: venv test test-core test-core-np1 demo bench clean
 

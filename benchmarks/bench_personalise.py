@@ -115,7 +115,7 @@ def main() -> None:
                                  progress=False)
             seconds = time.perf_counter() - t0
             name = budget_name(b)
-            print(f"takes_seconds_{name}={td.summary()['seconds'] / 2:.1f}")
+            print(f"takes_seconds_{name}={td.summary()['seconds']:.1f}")
             print(f"generic_elbow_cm_{name}={generic:.3f}")
             print(f"personalised_elbow_cm_{name}={test_error_cm(armodel.OnnxPredictor(out), motions):.3f}")
             print(f"personalise_seconds_{name}={seconds:.1f}")

@@ -170,7 +170,7 @@ def elbow_error_cm(predictor, arms: list[Arm], masks: list[np.ndarray] | None = 
     temporal models see their real history)."""
     res = evaluate.run(predictor, arms)
     if masks is not None:
-        for r, m in zip(res, masks):
+        for r, m in zip(res, masks, strict=True):
             r.arm = r.arm.subset(m)
             r.elbow_pred, r.elbow_ik = r.elbow_pred[m], r.elbow_ik[m]
     return evaluate.summary(res)
@@ -210,7 +210,7 @@ class _L2SP(torch.nn.Module):
         super().__init__()
         self.net = net
         self._w0 = _param_anchor(net)
-        for p, w0 in zip(net.parameters(), self._w0):
+        for p, w0 in zip(net.parameters(), self._w0, strict=True):
             p.register_hook(lambda g, p=p, w0=w0: g + 2.0 * anchor * (p.detach() - w0))
 
     def forward(self, x):

@@ -72,7 +72,8 @@ class TakeData:
     """The arms of a selection of takes and what the model's metadata says about them."""
 
     arms: list[Arm]
-    takes: dict[str, int] = field(default_factory=dict)   # take name -> frames (per arm, after cleaning)
+    takes: dict[str, int] = field(default_factory=dict)   # take name -> frames (all its arms, after cleaning)
+    take_seconds: dict[str, float] = field(default_factory=dict)  # take name -> seconds of motion kept
     users: list[str] = field(default_factory=list)
     tasks: list[str] = field(default_factory=list)
     sessions: list[int] = field(default_factory=list)
@@ -87,7 +88,7 @@ class TakeData:
         return {"source": "takes", "folder": folder_name, "sets": self.sets or ["every take"],
                 "users": self.users, "tasks": self.tasks, "sessions": self.sessions,
                 "takes": dict(sorted(self.takes.items())), "frames": self.frames,
-                "seconds": round(sum(float(a.t[-1] - a.t[0]) for a in self.arms if len(a)), 1),
+                "seconds": round(sum(self.take_seconds.values()), 1),
                 "arms": "right + mirrored left", "cleaning": self.cleaning.as_dict()}
 
 
@@ -120,6 +121,7 @@ def load_take_data(folder, select=(), session: int | None = None, calibration_fo
             a.labels["origin"] = len(out.arms) + i
         out.arms += arms
         out.takes[name] = int(sum(len(a) for a in arms))
+        out.take_seconds[name] = max((float(a.t[-1] - a.t[0]) for a in arms), default=0.0)
     if not out.arms:
         raise TakeError(f"{folder}: no usable frames in {len(paths)} take(s)")
     labs = [a.labels for a in out.arms]
