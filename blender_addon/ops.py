@@ -45,6 +45,7 @@ class ARMNET_OT_connect(bpy.types.Operator):
     """Open the serial port (or start the emulator) and read the tracker in the background"""
     bl_idname = "armnet.connect"
     bl_label = "Connect"
+    bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     port: StringProperty(name="Port", default="", description="Override the preferences' port")
 
@@ -70,6 +71,7 @@ class ARMNET_OT_calibrate_upright(bpy.types.Operator):
     """Sit-upright initialisation: the torso correction from the torso sensor's current orientation"""
     bl_idname = "armnet.calibrate_upright"
     bl_label = "Sit Upright"
+    bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     def execute(self, context):
         ok, _ = _guard(self, session.upright_from_device, context.scene.armnet)
@@ -165,6 +167,7 @@ class ARMNET_OT_live_start(bpy.types.Operator):
     """Animate the rig live from the tracker (Esc stops)"""
     bl_idname = "armnet.live_start"
     bl_label = "Start Live"
+    bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     _timer = None
 
@@ -189,9 +192,11 @@ class ARMNET_OT_live_start(bpy.types.Operator):
         if event.type == 'ESC' and event.value == 'PRESS':
             session.stop_live("Live stopped (Esc)")
             self._finish(context)
-            return {'CANCELLED'}
-        if event.type == 'G' and event.value in {'PRESS', 'RELEASE'} and event.shift is False:
+            return {'FINISHED'}  # the undo step: the rig as live left it
+        if event.type == 'G' and event.value in {'PRESS', 'RELEASE'} and not (event.shift or event.ctrl or
+                                                                             event.alt or event.oskey):
             context.scene.armnet.grasp = event.value == 'PRESS'
+            return {'RUNNING_MODAL'}  # the grasp key is ours while live: it must not also move the selection
         if event.type == 'TIMER':
             session.live_tick(context)
         return {'PASS_THROUGH'}
@@ -240,6 +245,7 @@ class ARMNET_OT_record_start(bpy.types.Operator):
     """Record every tracker record to a take"""
     bl_idname = "armnet.record_start"
     bl_label = "Record"
+    bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     def execute(self, context):
         ok, rec = _guard(self, session.start_recording, context)
@@ -253,6 +259,7 @@ class ARMNET_OT_record_stop(bpy.types.Operator):
     """Stop recording and close the take"""
     bl_idname = "armnet.record_stop"
     bl_label = "Stop Recording"
+    bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     def execute(self, context):
         path = session.stop_recording()
@@ -284,23 +291,43 @@ class ARMNET_OT_bake(bpy.types.Operator):
                 header = read_header(path)
             except (TakeError, OSError) as exc:
                 raise SessionError(f"take {path}: {exc}") from None
-            if not header.get("calibration"):
-                raise SessionError(f"take {path} has no calibration")
-            meas = Calibration.from_dict(header["calibration"]).measurements
-            arm, solver = session.build_solver(s, meas)
+            # a take without a calibration (``armnet record``) bakes with the scene's, and the report says so
+            cal = (Calibration.from_dict(header["calibration"]) if header.get("calibration")
+                   else session.calibration_from_settings(s))
+            arm, solver = session.build_solver(s, cal.measurements)
             predictor, _ = session.load_model(s.model_path)
-            return bake.bake(context, path, solver, predictor, arm, s.bake_action)
+            return bake.bake(context, path, solver, predictor, arm, s.bake_action,
+                             sample_keys=bool(getattr(s, "bake_sample_keys", False)), calibration=cal)
         ok, out = _guard(self, run)
         if not ok:
             return {'CANCELLED'}
-        self.report({'INFO'}, f"Baked {len(out['frames'])} frames into {out['action'].name}")
+        self.report({'INFO'}, out["report"])
+        return {'FINISHED'}
+
+
+class ARMNET_OT_move_old_data(bpy.types.Operator):
+    """Move takes and saved users left in the extension's folder (deleted on uninstall) to the data folder"""
+    bl_idname = "armnet.move_old_data"
+    bl_label = "Move to Data Folder"
+
+    def execute(self, context):
+        from . import user_data
+
+        ok, out = _guard(self, user_data.move_legacy, context)
+        if not ok:
+            return {'CANCELLED'}
+        moved, problems = out
+        for msg in problems:
+            self.report({'WARNING'}, msg)
+        where = moved[0].parent.parent if moved else user_data.data_folder(context)
+        self.report({'INFO'}, f"Moved {len(moved)} files to {where}")
         return {'FINISHED'}
 
 
 classes = (ARMNET_OT_report, ARMNET_OT_connect, ARMNET_OT_disconnect, ARMNET_OT_calibrate_upright,
            ARMNET_OT_save_user, ARMNET_OT_load_user, ARMNET_OT_detect_bones, ARMNET_OT_scale_to_user,
            ARMNET_OT_check_model, ARMNET_OT_live_start, ARMNET_OT_live_stop, ARMNET_OT_build_task,
-           ARMNET_OT_record_start, ARMNET_OT_record_stop, ARMNET_OT_bake)
+           ARMNET_OT_record_start, ARMNET_OT_record_stop, ARMNET_OT_bake, ARMNET_OT_move_old_data)
 
 
 register, unregister = bpy.utils.register_classes_factory(classes)
