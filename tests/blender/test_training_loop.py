@@ -24,6 +24,19 @@ SESSION = {"torso": 1, "right_hand": 2, "right_upper_arm": 3, "left_hand": 4, "h
 BVH = Path(__file__).resolve().parents[1] / "fixtures" / "synthetic" / "daz_like.bvh"
 
 
+DEFAULT_MAP = {"torso": 1, "head": 2, "right_hand": 3, "left_hand": 4, "right_upper_arm": 0, "left_upper_arm": 0}
+
+
+@pytest.fixture(autouse=True)
+def _default_station_map_after():
+    """The scene settings outlive a test: put the live station map back for the tests that follow."""
+    yield
+    s = bpy.context.scene.armnet
+    for part, station in DEFAULT_MAP.items():
+        setattr(s, f"station_{part}", station)
+    s.train_select, s.train_epochs, s.train_out = "", 0, ""
+
+
 def _python():
     exe = os.environ.get("ARMNET_TRAINING_PYTHON", "")
     if not exe or not Path(exe).is_file():
