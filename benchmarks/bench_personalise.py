@@ -56,11 +56,20 @@ def cut_take(src: Path, dst: Path, seconds: float) -> None:
         w.append([r for r in take.to_records()[:len(rows)]])
 
 
+def _calibrated(take):
+    from armnet.body import calibrate_upper_arm_offsets
+
+    cal = take.calibration()
+    return calibrate_upper_arm_offsets(take.sensor_track(sorted(cal.stations)).stations, cal)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
     ap.add_argument("--budgets", type=float, nargs="*", default=list(BUDGETS_MIN))
     ap.add_argument("--imperfect", action="store_true", help="takes with FASTRAK imperfections (default: perfect)")
+    ap.add_argument("--calibrate-upper-arm", action="store_true",
+                    help="measure the upper-arm offsets from each take (armnet.body.calibrate_upper_arm_offsets)")
     ap.add_argument("--lr", type=float, default=None)
     ap.add_argument("--anchor", type=float, default=None)
     ap.add_argument("--epochs", type=int, default=None)
@@ -108,7 +117,7 @@ def main() -> None:
                 left -= durations[p]
             out = tmp / f"personal_{b:g}.onnx"
             t0 = time.perf_counter()
-            td = load_take_data(folder, progress=False)
+            td = load_take_data(folder, progress=False, calibration_for=_calibrated if args.calibrate_upper_arm else None)
             cfg = PersonaliseConfig(**{k: v for k, v in (("lr", args.lr), ("anchor", args.anchor),
                                                           ("max_epochs", args.epochs)) if v is not None})
             report = personalise(None, td.arms, out, cfg=cfg, data_summary=td.summary(), mocap=args.mocap,

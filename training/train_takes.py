@@ -17,6 +17,9 @@ import sys
 from pathlib import Path
 
 
+WARN_FORGETTING_CM = 1.0  # the guard's increase above which the command warns
+
+
 class Events:
     """JSON-lines progress on stdout (when enabled); human-readable lines on stderr otherwise."""
 
@@ -76,6 +79,11 @@ def _run(args, events: Events) -> int:
                              progress=progress, on_epoch=events.epoch_callback(cfg.max_epochs, "personalise"))
         from training.train import History
 
+        guard = report["errors"]["forgetting_guard"]
+        if guard["increase_cm"] > WARN_FORGETTING_CM:
+            print(f"warning: the personalised model is {guard['increase_cm']:.2f} cm worse on the original model's "
+                  f"own validation data ({guard['data']}); check the takes' calibration, or try --anchor",
+                  file=sys.stderr)
         hist = History(**report["history"])
         plot_curves(hist, out.with_suffix(".curves.png"), f"personalised {report['name']}")
         result = {"model": str(out), "name": report["name"], "errors": report["errors"],
