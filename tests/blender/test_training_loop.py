@@ -31,6 +31,11 @@ DEFAULT_MAP = {"torso": 1, "head": 2, "right_hand": 3, "left_hand": 4, "right_up
 def _default_station_map_after():
     """The scene settings outlive a test: put the live station map back for the tests that follow."""
     yield
+    training = ext.submodule("training")
+    training.cancel()
+    if bpy.app.timers.is_registered(training._poll_timer):
+        bpy.app.timers.unregister(training._poll_timer)
+    training.JOB = None
     s = bpy.context.scene.armnet
     for part, station in DEFAULT_MAP.items():
         setattr(s, f"station_{part}", station)
