@@ -1,16 +1,17 @@
 """Elbow error with IK on people and capture sources a model never saw: LOPO and LOSO folds, per source, both arms.
 
-What it does (bounded: about 5-15 minutes on two cores):
+What it does (bounded: about 5 minutes on two idle cores, 15-30 when they are shared):
 
 1. Loads every BVH under ARMNET_MOCAP_DIR and ARMNET_MOCAP_EXTRA_DIR (files that do not load are skipped with the
    reason printed). A source is the first folder (bandai, cmu_daz, cmu_asf).
 2. The shipped model on the performers it was not trained on (its metadata lists its training performers):
-   ``elbow_err_cm_shipped_unseen[_<source>]``, beside the heuristic fallback and the best fixed elbow direction on
-   the same frames.
+   ``elbow_err_cm_shipped_unseen[_<source>]``, and the same motion on the thesis users' body proportions
+   (``..._unseen_thesis_proportions``), beside the heuristic fallback and the best fixed elbow direction on the
+   same frames.
 3. Leave-one-performer-out (``training.crossval.LOPO_FOLDS``: 5 folds of whole performer groups) and
    leave-one-source-out (one fold per source): the shipped model's recipe (``training.default_model``) retrained
-   per fold at benchmark size (one seed instead of three, at most ``--epochs`` epochs, at most ``--max-frames``
-   training frames), measured on the held-out arms through the exported ONNX file. Prints
+   per fold at benchmark size (one seed, at most ``--epochs`` epochs, at most ``--max-frames`` real training
+   frames plus the recipe's augmented copies), measured on the held-out arms through the exported ONNX file. Prints
    ``elbow_err_cm_lopo``, ``elbow_err_p95_cm_lopo``, ``elbow_err_cm_loso`` (+ p95), per source and per fold, and
    the heuristic's figures on the same frames (``..._heuristic``). Each held-out frame counts once.
 
@@ -69,11 +70,29 @@ def shipped_unseen(arms, model=None) -> None:
     print(f"shipped_unseen_frames_both_arms={sum(len(a) for a in unseen)}")
     predictors = {"shipped": shipped, "heuristic": HeuristicPredictor(),
                   "fixed_dir": FixedDirectionPredictor(best_fixed_direction(trained_on), "best-fixed-direction")}
+    rescaled = thesis_proportions(unseen)
     for name, pred in predictors.items():
         res = evaluate.run(pred, unseen)
         _print_summary(f"{name}_unseen", res)
         for src in sorted({a.labels["source"] for a in unseen}):
             _print_summary(f"{name}_unseen_{src}", [r for r in res if r.arm.labels["source"] == src])
+        _print_summary(f"{name}_unseen_thesis_proportions", evaluate.run(pred, rescaled))
+
+
+def thesis_proportions(arms, seed: int = 0):
+    """Every other arm with the joint angles kept and the segment lengths and shoulder width of a random thesis
+    user (table A.1): the same unseen motion on the body proportions FASTRAK users have (the mocap has two)."""
+    from armnet.body import THESIS_USERS
+    from training import data
+
+    rng = np.random.default_rng(seed)
+    users = list(THESIS_USERS.values())
+    out = []
+    for a in arms[::2]:
+        u = users[rng.integers(len(users))]
+        out.append(data.rescale_arm(a, u.upper_arm_m, u.forearm_m,
+                                    u.shoulder_half_width_m / a.measurements.shoulder_half_width_m))
+    return out
 
 
 def builtin_subject(model=None, seconds: float = 20.0) -> None:
@@ -102,7 +121,7 @@ def main(argv=None) -> int:
     ap.add_argument("--model", default=None, help="model file to measure as 'shipped' (default: the shipped one)")
     ap.add_argument("--quick", action="store_true", help="only the shipped model on unseen performers (no training)")
     ap.add_argument("--epochs", type=int, default=6, help="most epochs per fold network")
-    ap.add_argument("--max-frames", type=int, default=20000, help="most training frames (both arms) per fold")
+    ap.add_argument("--max-frames", type=int, default=20000, help="most real training frames (both arms) per fold")
     ap.add_argument("--protocols", nargs="*", default=["lopo", "loso"])
     ap.add_argument("--out", default="out/bench_accuracy")
     args = ap.parse_args(argv)
@@ -126,7 +145,7 @@ def main(argv=None) -> int:
     if not args.quick:
         fold_list = crossval.folds(arms, tuple(args.protocols))
         print(f"folds={','.join(f'{f.protocol}:{f.name}' for f in fold_list)}")
-        print(f"fold_recipe=default recipe, 1 seed, <= {args.epochs} epochs, <= {args.max_frames} training frames")
+        print(f"fold_recipe=default recipe, 1 seed, <= {args.epochs} epochs, <= {args.max_frames} real training frames + augmented copies")
         results = crossval.run_folds(arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=args.epochs),
                                      {"heuristic": HeuristicPredictor()}, max_train_frames=args.max_frames,
                                      out_dir=args.out)
