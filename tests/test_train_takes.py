@@ -96,7 +96,7 @@ def test_personalise_shipped_model_improves_held_out_and_reports_forgetting(take
                           "--epochs", "4", "--out", str(out)]) == 0
     m = armodel.OnnxPredictor(out).meta
     ft, err = m["training"]["fine_tune"], m["errors"]
-    assert ft["epochs"] <= 4 and m["training"]["personalised_from"]["name"] == "armnet-default-window-v1"
+    assert ft["epochs"] <= 4 and m["training"]["personalised_from"]["name"] == meta["name"]
     held = err["held_out_takes"]
     assert held["after"]["with_ik"]["mean_cm"] <= held["before"]["with_ik"]["mean_cm"]
     guard = err["forgetting_guard"]
