@@ -21,7 +21,7 @@ try:
 except ValueError:  # not installed as an extension (a plain add-on folder): no bundled wheels to check
     pass
 
-from . import ops, panels, props, session  # noqa: E402
+from . import ops, panels, props, session, training  # noqa: E402
 
 
 @persistent
@@ -35,7 +35,7 @@ def _on_undo_redo(*_args):
 
 
 _HANDLERS = (("load_pre", _on_load_pre), ("undo_post", _on_undo_redo), ("redo_post", _on_undo_redo))
-_modules = (props, ops, panels)
+_modules = (props, ops, training, panels)
 
 
 def register():
