@@ -10,6 +10,7 @@ from typing import Protocol
 
 import numpy as np
 
+from armnet import small_arm
 from armnet.body import SIDES, Measurements, elbow_from_upper_arm_sensor
 from armnet.ik import forearm_frame, ik_correct, mirror_points, mirror_rotations, place_hand, upper_arm_frame
 from armnet.poses import Poses
@@ -75,6 +76,8 @@ def solve_arm_on(hand: Poses, shoulder, upper_arm_m, forearm_m, elbow_pred: np.n
     """:func:`solve_arm` with the shoulder (3,) or (N,3) and the segment lengths (float or (N,)) given directly,
     so several arms of different proportions go through one batch."""
     s = np.asarray(shoulder, dtype=float)
+    if len(hand.pos) <= small_arm.SMALL_ROWS:
+        return _solve_arm_rows(hand, s, upper_arm_m, forearm_m, elbow_pred, ik)
     elbow = ik_correct(s, elbow_pred, hand.pos, upper_arm_m, forearm_m) if ik else np.asarray(elbow_pred, dtype=float)
     reach = norm(hand.pos - s)
     reachable = (reach <= upper_arm_m + forearm_m) & (reach >= np.abs(upper_arm_m - forearm_m))
@@ -84,6 +87,64 @@ def solve_arm_on(hand: Poses, shoulder, upper_arm_m, forearm_m, elbow_pred: np.n
     shoulder_n = np.broadcast_to(s, elbow.shape).copy()
     return ArmPoses(shoulder_n, elbow, hand_pos, np.asarray(elbow_pred, dtype=float), upper, forearm, hand.rot,
                     reachable)
+
+
+SAME_ARM_TOL_M = 1e-6  # metres: an arm "already sits" on a shoulder and lengths within this (a rig in Blender
+# keeps its bones in float32, ~1e-7 m at human scale; reuse then differs from a re-solve by at most ~3e-6 rad)
+
+
+def arm_already_on(arm: ArmPoses, shoulder, upper_arm_m: float, forearm_m: float,
+                   tol_m: float = SAME_ARM_TOL_M) -> ArmPoses | None:
+    """IK once: ``arm`` (a solved arm of its own side) as :func:`solve_arm_on` would solve it again on
+    ``shoulder`` (3,) or (N,3) and these segment lengths with its elbow as the prediction, when it already sits
+    there (every frame's shoulder within ``tol_m``, both segments of these lengths): that second solve is then the
+    identity up to rounding, so the arm is reused (``elbow_pred`` its elbow, ``reachable`` recomputed as the
+    solve does). None when it does not sit there (another rig's proportions: solve again)."""
+    s = np.asarray(shoulder, dtype=float)
+    if len(arm.elbow) <= small_arm.SMALL_ROWS:  # a live frame: plain floats
+        return _already_on_rows(arm, s, float(upper_arm_m), float(forearm_m), tol_m)
+    if np.abs(arm.shoulder - s).max(initial=0.0) > tol_m:
+        return None
+    upper = norm(arm.elbow - arm.shoulder)
+    fore = norm(arm.hand - arm.elbow)
+    if np.abs(upper - upper_arm_m).max(initial=0.0) > tol_m or np.abs(fore - forearm_m).max(initial=0.0) > tol_m:
+        return None
+    reach = norm(arm.hand - s)
+    reachable = (reach <= upper_arm_m + forearm_m) & (reach >= abs(upper_arm_m - forearm_m))
+    return ArmPoses(arm.shoulder, arm.elbow, arm.hand, arm.elbow, arm.upper_arm_rot, arm.forearm_rot, arm.hand_rot,
+                    reachable)
+
+
+def _already_on_rows(arm: ArmPoses, s: np.ndarray, ua: float, fa: float, tol_m: float) -> ArmPoses | None:
+    """:func:`arm_already_on` of a few rows in plain floats."""
+    n = len(arm.elbow)
+    reachable = []
+    for sh, want, e, h in zip(arm.shoulder.tolist(), np.broadcast_to(s, (n, 3)).tolist(), arm.elbow.tolist(),
+                              arm.hand.tolist()):
+        if max(abs(sh[0] - want[0]), abs(sh[1] - want[1]), abs(sh[2] - want[2])) > tol_m:
+            return None
+        if abs(small_arm.norm(small_arm.sub(e, sh)) - ua) > tol_m or abs(small_arm.norm(small_arm.sub(h, e)) - fa) > tol_m:
+            return None
+        reach = small_arm.norm(small_arm.sub(h, want))
+        reachable.append(reach <= ua + fa and reach >= abs(ua - fa))
+    return ArmPoses(arm.shoulder, arm.elbow, arm.hand, arm.elbow, arm.upper_arm_rot, arm.forearm_rot, arm.hand_rot,
+                    np.array(reachable, dtype=bool))
+
+
+def _solve_arm_rows(hand: Poses, s: np.ndarray, upper_arm_m, forearm_m, elbow_pred, ik: bool) -> ArmPoses:
+    """:func:`solve_arm_on` of a few rows in plain floats (:mod:`armnet.small_arm`, no numpy dispatch per op)."""
+    n = len(hand.pos)
+    shoulder_n = np.array(np.broadcast_to(s, (n, 3)), dtype=float)
+    ua = np.broadcast_to(np.asarray(upper_arm_m, dtype=float), (n,)).tolist()
+    fa = np.broadcast_to(np.asarray(forearm_m, dtype=float), (n,)).tolist()
+    elbow_pred = np.asarray(elbow_pred, dtype=float)
+    rows = [small_arm.solve_arm(h, r, sh, a, f, e, ik) for h, r, sh, a, f, e in
+            zip(hand.pos.tolist(), hand.rot.tolist(), shoulder_n.tolist(), ua, fa,
+                np.broadcast_to(elbow_pred, (n, 3)).tolist())]
+    return ArmPoses(shoulder_n, np.array([r[0] for r in rows]).reshape(n, 3), np.array([r[1] for r in rows]).reshape(n, 3),
+                    elbow_pred, np.array([r[2] for r in rows]).reshape(n, 3, 3),
+                    np.array([r[3] for r in rows]).reshape(n, 3, 3), hand.rot,
+                    np.array([r[4] for r in rows], dtype=bool).reshape(n))
 
 
 def mirror_arm(arm: ArmPoses) -> ArmPoses:
@@ -113,6 +174,14 @@ def solve_arms(parts: dict[str, Poses], measurements: Measurements, predictor: P
         arm = both.rows(slice(i * n, (i + 1) * n))
         arms[side] = arm if side == "right" else mirror_arm(arm)
     return arms
+
+
+def upper_arm_elbow_errors(parts: dict[str, Poses], arms: dict[str, "ArmPoses"], measurements: Measurements
+                           ) -> dict[str, np.ndarray]:
+    """Per side with a worn upper-arm sensor and a solved arm: the distance (N,) metres between the solved elbow
+    (network + IK) and the sensor's elbow (:func:`sensor_elbows`), both in the torso frame (``parts``)."""
+    truth = sensor_elbows(parts, measurements, [s for s in SIDES if s in arms])
+    return {side: np.linalg.norm(arms[side].elbow - e, axis=-1) for side, e in truth.items()}
 
 
 def sensor_elbows(parts: dict[str, Poses], measurements: Measurements, sides=SIDES) -> dict[str, np.ndarray]:

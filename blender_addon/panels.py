@@ -77,7 +77,7 @@ class ARMNET_PT_calibration(_Panel, bpy.types.Panel):
         row.label(text="initialised" if s.calibrated else "not initialised")
         box = layout.box()
         box.label(text="Sensor offsets (part axes) and stations")
-        for part in session.LIVE_PARTS:
+        for part in session.STATION_PARTS:
             r = box.row(align=True)
             r.prop(s, f"offset_{part}")
             r.prop(s, f"station_{part}", text="")
@@ -151,7 +151,6 @@ class ARMNET_PT_live(_Panel, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
-        s = context.scene.armnet
         if STATE.live is None:
             row = layout.row()
             row.enabled = STATE.device is not None
@@ -166,7 +165,6 @@ class ARMNET_PT_live(_Panel, bpy.types.Panel):
             if live.worker is not None and live.worker.solve_ms:
                 ms = sorted(live.worker.solve_ms[-200:])
                 layout.label(text=f"solve {ms[len(ms) // 2]:.2f} ms per frame (solver thread)")
-        layout.prop(s, "live_running", text="Running")
         _status(layout)
 
 
@@ -192,8 +190,58 @@ class ARMNET_PT_record(_Panel, bpy.types.Panel):
         else:
             layout.operator("armnet.record_stop", icon='SNAP_FACE')
             layout.label(text=f"{STATE.recording.path.name}: {STATE.recording.rows} records")
+        live = STATE.live
+        if live is not None and live.elbow_error_cm:
+            box = layout.box()
+            box.label(text="Elbow error, network vs upper-arm sensor:")
+            for side, errs in sorted(live.elbow_error_cm.items()):
+                if errs:
+                    box.label(text=f"{side}: {errs[-1]:.1f} cm now, {sum(errs) / len(errs):.1f} cm mean "
+                                   f"(last {len(errs)} frames)")
         if s.last_take:
             layout.prop(s, "last_take")
+        _draw_train(layout, s)
+        _data_folder(layout, context)
+
+
+def _draw_train(layout, s) -> None:
+    """The Train step (blender_addon/training.py): takes -> a model in a separate Python with PyTorch."""
+    from . import training
+
+    box = layout.box()
+    box.label(text="Train from takes", icon='MOD_SKIN')
+    job = training.JOB
+    if job is not None and job.running:
+        box.label(text=job.status_line())
+        box.operator("armnet.train_cancel", icon='CANCEL')
+        return
+    col = box.column(align=True)
+    col.prop(s, "train_select")
+    col.prop(s, "train_personalise")
+    col.prop(s, "train_epochs")
+    col.prop(s, "train_out")
+    box.operator("armnet.train", icon='PLAY')
+    if job is not None:
+        box.label(text=job.status_line(), icon='ERROR' if job.error else 'INFO')
+
+
+def _data_folder(layout, context) -> None:
+    """Where takes and users go (user_data), changeable; files left in the old location offered for moving."""
+    from . import user_data
+
+    s = context.scene.armnet
+    box = layout.box()
+    box.prop(s, "data_folder")
+    try:
+        box.label(text=f"Takes: {user_data.folder('takes', context, create=False)}", icon='FILE_FOLDER')
+        old = user_data.legacy_files(context)
+    except Exception as exc:  # a bad path must not break the panel
+        box.label(text=f"Data folder: {exc}", icon='ERROR')
+        return
+    if old:
+        what = ", ".join(f"{len(v)} {k.replace('_', ' ')}" for k, v in old.items())
+        box.label(text=f"{what} in the extension folder (deleted on uninstall)", icon='ERROR')
+        box.operator("armnet.move_old_data", icon='FORWARD')
 
 
 class ARMNET_PT_bake(_Panel, bpy.types.Panel):

@@ -9,6 +9,7 @@ One session at a time, held in :data:`STATE`. Every failure becomes a :class:`Se
 from __future__ import annotations
 
 import json
+import sys
 import threading
 import time
 import traceback
@@ -20,6 +21,7 @@ import numpy as np
 
 from armnet.arms import sensor_elbows
 from armnet.body import Calibration, Measurements, SensorOffset, part_poses, torso_frame, upright_correction
+from armnet.names import path_in
 from armnet.poses import Poses
 from armnet.rig_pose import BodySolve, RigError, RigSolver, solve_body, stage_anchor
 
@@ -27,10 +29,13 @@ from . import rig as rigmod
 
 EMULATOR = "EMULATOR"
 LIVE_PARTS = ("torso", "head", "right_hand", "left_hand")
+UPPER_ARMS = ("right_upper_arm", "left_upper_arm")
+STATION_PARTS = LIVE_PARTS + UPPER_ARMS  # the station map: a training session wears an upper-arm sensor
 DEFAULT_STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
 TAKE_UNITS = {"inches": "in", "cm": "cm"}
 CONNECT_TIMEOUT_S = 8.0     # emulator: no first frame within this is "device not answering"
 CONNECT_TIMEOUT_DEVICE_S = 30.0  # a real FASTRAK may need the reader's ^Y reset (about 10 s self-test) first
+GIL_SWITCH_S = 0.0005      # the interpreter's thread switch interval while the solver thread runs
 LOST_TIMEOUT_S = 3.0        # no new frame for this long during a session: the device is lost, the session ends
 
 
@@ -68,6 +73,7 @@ class Live:
     camera_name: str = ""
     frames_applied: int = 0
     tick_ms: list = field(default_factory=list)
+    elbow_error_cm: dict = field(default_factory=dict)  # side -> errors vs the worn upper-arm sensor (Record panel)
     worker: object | None = None               # SolveThread
     applied_seq: int = 0
     last: dict = field(default_factory=dict)   # the newest frame and its solve (see live_tick)
@@ -81,6 +87,12 @@ class Recording:
     path: Path
     rows: int = 0
     t0: float = field(default_factory=time.time)
+    first_arrival_s: float | None = None   # the take's first record: events before it are not the take's
+
+    def append(self, records) -> None:
+        if records and self.first_arrival_s is None:
+            self.first_arrival_s = float(records[0].arrival_s)
+        self.rows = self.writer.append(records)
 
 
 @dataclass
@@ -140,10 +152,16 @@ def measurements_from_settings(s) -> Measurements:
 
 def calibration_from_settings(s) -> Calibration:
     offsets = {}
-    for part in LIVE_PARTS:
+    for part in STATION_PARTS:
         offsets[part] = SensorOffset(offset_m=np.array(getattr(s, f"offset_{part}"), float))
     corr = np.array(s.torso_correction, float).reshape(3, 3) if s.calibrated else np.eye(3)
-    stations = {int(getattr(s, f"station_{part}")): part for part in LIVE_PARTS if getattr(s, f"station_{part}") > 0}
+    stations = {}
+    for part in STATION_PARTS:
+        k = int(getattr(s, f"station_{part}"))
+        if k > 0 and k in stations:
+            raise SessionError(f"station map: station {k} is both {stations[k]} and {part}")
+        if k > 0:
+            stations[k] = part
     try:
         return Calibration(measurements_from_settings(s), stations, offsets, corr)
     except ValueError as exc:
@@ -153,7 +171,7 @@ def calibration_from_settings(s) -> Calibration:
 def calibration_to_settings(cal: Calibration, s) -> None:
     m = cal.measurements
     s.shoulder_half_width, s.upper_arm, s.forearm = m.shoulder_half_width_m, m.upper_arm_m, m.forearm_m
-    for part in LIVE_PARTS:
+    for part in STATION_PARTS:
         setattr(s, f"offset_{part}", tuple(cal.offset(part).offset_m))
         station = next((k for k, v in cal.stations.items() if v == part), 0)
         setattr(s, f"station_{part}", station)
@@ -187,20 +205,30 @@ def upright_from_device(s) -> np.ndarray:
 
 
 def users_dir() -> Path:
-    return Path(bpy.utils.extension_path_user(__package__, path="users", create=True))
+    from . import user_data
+
+    return user_data.folder("users")
+
+
+def user_file(s) -> tuple[str, Path]:
+    """The user name (text field, stored in the .blend: data, validated) and its ``.json`` inside the users
+    folder; SessionError for a name such as ``../../x`` or an absolute path."""
+    name = s.user.strip() or "user"
+    try:
+        return name, path_in(users_dir(), name, ".json", what="user name")
+    except ValueError as exc:
+        raise SessionError(str(exc)) from None
 
 
 def save_user(s) -> Path:
     cal = calibration_from_settings(s)
-    name = s.user.strip() or "user"
-    path = users_dir() / f"{name}.json"
+    name, path = user_file(s)
     path.write_text(json.dumps({"user": name, "calibration": cal.to_dict()}, indent=1))
     return path
 
 
 def load_user(s) -> Path:
-    name = s.user.strip() or "user"
-    path = users_dir() / f"{name}.json"
+    name, path = user_file(s)
     if not path.is_file():
         raise SessionError(f"no saved calibration for user {name!r}")
     try:
@@ -208,6 +236,8 @@ def load_user(s) -> Path:
     except (ValueError, KeyError, json.JSONDecodeError) as exc:
         raise SessionError(f"{path.name}: {exc}") from None
     calibration_to_settings(cal, s)
+    if STATE.device is not None:  # the running session uses what the panel now shows
+        STATE.device.calibration = calibration_from_settings(s)
     return path
 
 
@@ -226,9 +256,10 @@ def connect(context, port: str | None = None, baud: int | None = None) -> Device
     calibration = None
     if port == EMULATOR:
         emulator, capture, path = _start_emulator(s)
-        full = capture.calibration  # includes the ground-truth upper-arm stations, which are not on the wire
-        calibration = Calibration(full.measurements, {k: v for k, v in full.stations.items() if v in LIVE_PARTS},
-                                  {k: v for k, v in full.offsets.items() if k in LIVE_PARTS}, full.torso_correction)
+        full = capture.calibration  # every part; only those of the station map are on the wire
+        wire = emulated_stations(s)
+        calibration = Calibration(full.measurements, {k: part for part, k in wire.items()},
+                                  {k: v for k, v in full.offsets.items() if k in wire}, full.torso_correction)
         calibration_to_settings(calibration, s)
         reader_port, reset_wait = path, 0.5
     else:
@@ -268,6 +299,14 @@ def _check_port_free(port: str) -> None:
     ser.close()
 
 
+def emulated_stations(s) -> dict[str, int]:
+    """part -> station (1..4) of the settings' station map, for the emulator; SessionError if it is unusable."""
+    wire = {part: int(getattr(s, f"station_{part}")) for part in STATION_PARTS if getattr(s, f"station_{part}") > 0}
+    if sorted(wire.values()) != list(range(1, len(wire) + 1)) or "torso" not in wire:
+        raise SessionError(f"station map {wire}: the emulator needs a torso and stations numbered 1..N once each")
+    return wire
+
+
 def _start_emulator(s):
     from armnet.fastrak.emulator import Emulator
     from armnet.fastrak.faults import parse_faults
@@ -281,8 +320,11 @@ def _start_emulator(s):
     except ValueError as exc:
         raise SessionError(f"emulator faults: {exc}") from None
     motion = task_motion(s.emulator_task, user, seed=int(s.emulator_seed))
-    cap = sensor_track(motion, parts=LIVE_PARTS + ("right_upper_arm", "left_upper_arm"))
-    live = {k: v for k, v in cap.track.stations.items() if k in DEFAULT_STATIONS}
+    cap = sensor_track(motion, parts=STATION_PARTS)
+    # the station map decides what is on the wire: e.g. a training session's right upper arm on station 4,
+    # emitted from the motion's ground truth with the same imperfections as the other sensors
+    by_part = {part: k for k, part in cap.calibration.stations.items()}
+    live = {k: cap.track.stations[by_part[part]] for part, k in emulated_stations(s).items()}
     # the emulated subject holds the stylus switch (station 1, item 16) while carrying a cylinder
     buttons = {1: stylus_held(motion, cap.track.t)}
     # a pty where the OS has one (what third-party hosts open), else the in-process fastrak:// URL (Windows)
@@ -425,7 +467,6 @@ def start_live(context) -> Live:
     STATE.live = Live(predictor, label, solver, writer, arm, camera, anchor=ensure_anchor(dev),
                       armature_name=arm.name, camera_name=camera.name if camera is not None else "",
                       passive_state=passive_state, passive=passive_state.read(arm))
-    s.live_running = True
     STATE.live.worker = SolveThread(dev, STATE.live)
     STATE.live.worker.start()
     notify("INFO", f"Live on {arm.name} with {label}")
@@ -440,10 +481,6 @@ def stop_live(reason: str = "") -> None:
     STATE.live = None
     if live is not None and live.worker is not None:
         live.worker.stop()
-    try:
-        bpy.context.scene.armnet.live_running = False
-    except Exception:
-        pass
     if live is not None and reason:
         notify("ERROR" if reason.startswith("!") else "INFO", reason.lstrip("!"))
 
@@ -459,11 +496,9 @@ def swap_model(path: str) -> str:
 
 # -------------------------------------------------------------------------------------------------- recording
 def takes_dir(context=None) -> Path:
-    p = prefs(context)
-    folder = bpy.path.abspath(p.takes_folder) if p and p.takes_folder else ""
-    path = Path(folder) if folder else Path(bpy.utils.extension_path_user(__package__, path="takes", create=True))
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    from . import user_data
+
+    return user_data.folder("takes", context)
 
 
 def start_recording(context) -> Recording:
@@ -477,8 +512,11 @@ def start_recording(context) -> Recording:
     s = context.scene.armnet
     cal = dev.calibration or calibration_from_settings(s)
     dev.calibration = cal
-    labels = TakeLabels(s.take_user.strip() or s.user.strip() or "U", s.take_task, int(s.take_run),
-                        int(s.take_session))
+    try:
+        labels = TakeLabels(s.take_user.strip() or s.user.strip() or "U", s.take_task, int(s.take_run),
+                            int(s.take_session))
+    except TakeError as exc:  # names typed in the panel are data: a bad one is the user's to fix
+        raise SessionError(str(exc)) from None
     folder = takes_dir(context)
     path = folder / f"{labels.name}.take"
     while path.exists():
@@ -500,7 +538,6 @@ def start_recording(context) -> Recording:
         if STATE.live is None:
             dev.reader.drain_records()  # the take starts now (while live, the solver thread drains)
         STATE.recording = Recording(writer, path)
-    s.recording = True
     s.last_take = str(path)
     notify("INFO", f"Recording {path.name}")
     return STATE.recording
@@ -510,10 +547,6 @@ def stop_recording() -> Path | None:
     with STATE.rec_lock:
         rec = STATE.recording
         STATE.recording = None
-    try:
-        bpy.context.scene.armnet.recording = False
-    except Exception:
-        pass
     if rec is None:
         return None
     dev = STATE.device
@@ -521,13 +554,15 @@ def stop_recording() -> Path | None:
         if dev is not None and STATE.live is None:
             rest = dev.reader.drain_records()
             if rest:
-                rec.rows = rec.writer.append(rest)
+                rec.append(rest)
     except Exception:
         pass
     try:
         rec.writer.close()
     except Exception as exc:
         notify("ERROR", f"closing take {rec.path.name}: {exc}")
+    else:
+        notify("INFO", f"Take {rec.path.name} saved ({rec.rows} records)")
     return rec.path
 
 
@@ -556,6 +591,9 @@ class SolveThread(threading.Thread):
         from armnet.fastrak.frames import FrameAssembler
 
         frames = FrameAssembler(self.stations)
+        switch = sys.getswitchinterval()
+        # the solver holds the GIL for most of a frame: hand it to Blender's main thread within 0.5 ms, not 5 ms
+        sys.setswitchinterval(min(switch, GIL_SWITCH_S))
         try:
             ready = getattr(self.dev.reader, "records_ready", None)
             while not self.stop_event.is_set():
@@ -570,7 +608,7 @@ class SolveThread(threading.Thread):
                 with STATE.rec_lock:
                     rec = STATE.recording
                     if rec is not None:
-                        rec.rows = rec.writer.append(records)
+                        rec.append(records)
                 index, device_s = self.clock.add([r.station for r in records], [r.arrival_s for r in records])
                 for r, k, t in zip(records, index.tolist(), device_s.tolist()):
                     done = frames.add(r)
@@ -578,6 +616,8 @@ class SolveThread(threading.Thread):
                         self._solve(done, t, k)
         except BaseException as exc:  # reported by live_tick on the main thread
             self.error = exc
+        finally:
+            sys.setswitchinterval(switch)
 
     def _solve(self, frame, t: float, index: int) -> None:
         t0 = time.perf_counter()
@@ -613,7 +653,7 @@ def live_tick(context=None) -> bool:
             with STATE.rec_lock:
                 rec = STATE.recording
                 if rec is not None and records:
-                    rec.rows = rec.writer.append(records)
+                    rec.append(records)
         elif live.worker is not None and live.worker.error is not None:
             raise live.worker.error
         now = time.monotonic()
@@ -638,7 +678,8 @@ def live_tick(context=None) -> bool:
                 return False
         if live is None:
             return False
-        gone = rig_gone(live)
+        gone = "" if rig_alive(live) else f"armature {live.armature_name} was deleted"
+        gone = gone or rig_gone(live)
         if gone:
             stop_live(f"!Live stopped: {gone}")
             return False
@@ -714,6 +755,15 @@ def _write_result(live: Live, frame, body: BodySolve, t: float, index: int | Non
     live.last = {"t": float(t), "index": index, "arrival_s": float(frame[max(frame)].arrival_s),
                  "frame": frame, "solve": body, "quats": rp.quats[0],
                  "root_location": rp.root_location[0], "bones": live.writer.names}
+    if any(p in body.torso_frame for p in UPPER_ARMS):  # a training session: the network vs the worn sensor
+        from armnet.arms import upper_arm_elbow_errors
+
+        dev = STATE.device
+        if dev is not None and dev.calibration is not None:
+            for side, d in upper_arm_elbow_errors(body.torso_frame, body.arms, dev.calibration.measurements).items():
+                errs = live.elbow_error_cm.setdefault(side, [])
+                errs.append(float(d[0]) * 100.0)
+                del errs[:-300]  # the last ~10 s
     if live.camera is not None:
         _place_camera(live, rp)
     if STATE.task_runtime is not None:
@@ -763,8 +813,24 @@ def ensure_timer() -> None:
     STATE.timer_running = True
 
 
+def rig_alive(live: Live) -> bool:
+    """False once the live armature was deleted: removed from the file (its Python object then raises
+    ReferenceError) or from every scene (Delete in the viewport)."""
+    try:
+        return live.armature.type == 'ARMATURE' and bool(live.armature.users_scene)
+    except ReferenceError:
+        return False
+
+
 def rebind_after_undo() -> None:
-    """Undo/redo replace Blender's data: find the live armature and camera again by name (or stop live)."""
+    """Undo/redo replace Blender's data: the session takes its calibration from the scene again (what the
+    panel shows), and finds the live armature and camera again by name (or stops live)."""
+    dev = STATE.device
+    if dev is not None:
+        try:
+            dev.calibration = calibration_from_settings(bpy.context.scene.armnet)
+        except Exception as exc:  # an invalid restored calibration: keep the session's, say so
+            notify("WARNING", f"calibration after undo not used: {exc}")
     live = STATE.live
     if live is None:
         return

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+
 from armnet import takes
 from armnet.device_clock import CYCLE_S
 from armnet.fastrak.codec import Record
@@ -70,13 +71,14 @@ def test_version_1_take_opens_with_its_anchor_and_device_times(tmp_path):
     h = json.loads(hp.read_text())
     h["version"] = 1
     del h["stage_anchor"]
+    del h["checksum"]  # version 1 had none
     hp.write_text(json.dumps(h))
     old = open_take(take.path)
     np.testing.assert_allclose(old.stage_anchor().pos[0], [0.1, 0.2, 0.3])
     np.testing.assert_array_equal(old.device_times().index, np.arange(40))
     # version 2: a header field
     new = _take(tmp_path, recs, name="B-rot-2", stage_anchor=Poses(np.zeros((1, 3)), np.eye(3)[None]))
-    assert new.header["version"] == 2 and new.header["stage_anchor"]["pos"] == [0.0, 0.0, 0.0]
+    assert new.header["version"] >= 2 and new.header["stage_anchor"]["pos"] == [0.0, 0.0, 0.0]
     assert _take(tmp_path, recs, name="B-rot-3").stage_anchor() is None
 
 
@@ -101,10 +103,9 @@ def test_slerp_and_resampling():
 
 
 def _plain_rig():
+    from armnet.body import THESIS_USERS
     from armnet.rig_names import detect
     from armnet.rig_pose import RigGeometry, RigSolver
-
-    from armnet.body import THESIS_USERS
 
     bones = [("root", None, (0, 0, 0), (0, 0.3, 0)), ("torso", "root", (0, 0, 1.0), (0, 0.2, 1.0)),
              ("chest", "torso", (0, 0, 1.3), (0, 0.2, 1.3)), ("neck", "chest", (0, 0, 1.5), (0, 0, 1.6)),
@@ -122,12 +123,11 @@ def _plain_rig():
 def test_chunked_take_solve_equals_one_call_and_frame_by_frame(tmp_path):
     """The bake's chunked solve with the shipped temporal model equals one call for the whole take, and each
     frame solved alone (as live does, its history carried) equals its row."""
+    from armnet.body import THESIS_USERS
     from armnet.model import load_predictor
     from armnet.motion import task_motion
     from armnet.spine import solve_frames, solve_take_pose
     from armnet.virtual_sensors import sensor_track
-
-    from armnet.body import THESIS_USERS
 
     cap = sensor_track(task_motion("rand", THESIS_USERS["B"], seed=1), parts=tuple(STATIONS.values()))
     tr = cap.track
@@ -168,3 +168,58 @@ def test_window_rows_equal_the_training_features():
     full = window_features(t, base, lags)
     for n in (1, 3, 80):
         np.testing.assert_allclose(window_rows(t, base, lags, n), full[-n:], rtol=0, atol=1e-12)
+
+
+def _rig_of(user):
+    """A plain rig of ``user``'s proportions (shoulders at +-l_s, the measured segment lengths), T-pose."""
+    from armnet.rig_names import detect
+    from armnet.rig_pose import RigGeometry, RigSolver
+
+    ls, ua, fa, z = user.shoulder_half_width_m, user.upper_arm_m, user.forearm_m, 1.45
+    bones = [("root", None, (0, 0, 0), (0, 0.3, 0)), ("torso", "root", (0, 0, 1.0), (0, 0.2, 1.0)),
+             ("chest", "torso", (0, 0, 1.3), (0, 0.2, 1.3)), ("neck", "chest", (0, 0, z), (0, 0, 1.6)),
+             ("head", "neck", (0, 0, 1.6), (0, 0, 1.8))]
+    for s, x in (("L", 1), ("R", -1)):
+        bones += [(f"upper_arm_fk.{s}", "chest", (x * ls, 0, z), (x * (ls + ua), 0, z)),
+                  (f"forearm_fk.{s}", f"upper_arm_fk.{s}", (x * (ls + ua), 0, z), (x * (ls + ua + fa), 0, z)),
+                  (f"hand_fk.{s}", f"forearm_fk.{s}", (x * (ls + ua + fa), 0, z), (x * (ls + ua + fa + .08), 0, z))]
+    names = [b[0] for b in bones]
+    parents = [names.index(b[1]) if b[1] else -1 for b in bones]
+    geom = RigGeometry.from_heads_tails(names, parents, [b[2] for b in bones], [b[3] for b in bones])
+    return RigSolver(geom, detect(geom.names).mapping, user)
+
+
+def test_ik_once_on_a_rig_of_the_users_proportions(tmp_path, monkeypatch):
+    """On a rig of the user's proportions the rig's arms are armnet's (no second IK) and the bones equal those of
+    solving the arms again on the rig; another rig's proportions are solved again."""
+    from armnet.body import THESIS_USERS
+    from armnet.model import HeuristicPredictor
+    from armnet.motion import task_motion
+    from armnet.rig_pose import RigSolver, solve_body
+    from armnet.virtual_sensors import sensor_track
+
+    user = THESIS_USERS["B"]
+    cap = sensor_track(task_motion("rand", user, seed=2), parts=tuple(STATIONS.values()))
+    sensors = {s: cap.track.stations[s][::7] for s in STATIONS}
+    solver = _rig_of(user)
+    assert solver.arms_already_on_rig(solve_body(solver, sensors, cap.calibration, HeuristicPredictor()).arms)
+    once = solve_body(solver, sensors, cap.calibration, HeuristicPredictor())
+    for side in ("right", "left"):
+        assert once.rig.arms[side].elbow is once.arms[side].elbow
+    monkeypatch.setattr(RigSolver, "arms_already_on_rig", lambda self, arms, shoulders=None: None)
+    twice = solve_body(solver, sensors, cap.calibration, HeuristicPredictor(), anchor=once.anchor)
+    d = np.minimum(np.abs(once.rig.quats - twice.rig.quats).max(-1), np.abs(once.rig.quats + twice.rig.quats).max(-1))
+    assert d.max() < 1e-7
+    np.testing.assert_allclose(once.rig.root_location, twice.rig.root_location, atol=1e-9)
+    for side in ("right", "left"):
+        np.testing.assert_allclose(once.rig.arms[side].hand, twice.rig.arms[side].hand, atol=1e-9)
+        np.testing.assert_array_equal(once.rig.arms[side].reachable, twice.rig.arms[side].reachable)
+    monkeypatch.undo()
+    for k in (0, 5, 11):  # one frame (the live path, plain floats) reuses the arms too and equals its row
+        one = solve_body(solver, {s: p[k:k + 1] for s, p in sensors.items()}, cap.calibration, HeuristicPredictor(),
+                         anchor=once.anchor)
+        assert one.rig.arms["left"].elbow is one.arms["left"].elbow
+        np.testing.assert_allclose(one.rig.quats[0], once.rig.quats[k], atol=1e-12)
+        np.testing.assert_array_equal(one.rig.arms["right"].reachable, once.rig.arms["right"].reachable[k:k + 1])
+    other = _plain_rig()
+    assert other.arms_already_on_rig(solve_body(other, sensors, cap.calibration, HeuristicPredictor()).arms) is None

@@ -15,7 +15,7 @@ import sys
 import tempfile
 import time
 
-from armnet.fastrak.emulator import Emulator
+from armnet.fastrak.emulator import Emulator, pty_available
 from armnet.fastrak.faults import FAULT_KINDS, parse_faults
 
 from .motion_source import load_motion
@@ -30,6 +30,9 @@ def default_link() -> str:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--motion", help="a .take directory, a .bvh file, or a task: rand, rot, highrot "
                                          "(default: rand, procedural; rot/highrot press the stylus while grasping)")
+    parser.add_argument("--parts", default=None,
+                        help="body part of station 1,2,3,4 (default torso,head,right_hand,left_hand); a training "
+                             "session: e.g. torso,head,right_hand,right_upper_arm (upper arm from the ground truth)")
     parser.add_argument("--stations", type=int, default=4, choices=(1, 2, 3, 4),
                         help="receivers connected (stations 1..N; default 4)")
     parser.add_argument("--format", choices=("ascii", "binary"), default="ascii",
@@ -52,11 +55,14 @@ def _stop_on_sigterm(signum, frame) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not pty_available():
+        raise ValueError("this OS has no pseudo-terminals for other programs to open; armnet's own driver reaches "
+                         'an emulated FASTRAK in process: armnet record --port "fastrak://?stations=4"')
     link = args.link or default_link()
     if args.link is None and os.path.exists(link):
         raise ValueError(f"{link} points at a live pty (another `armnet emulate`?); stop it, remove the link, "
                          "or pass --link")
-    track = load_motion(args.motion, seed=args.seed)
+    track = load_motion(args.motion, seed=args.seed, **({"parts": args.parts} if args.parts else {}))
     missing = [s for s in range(1, args.stations + 1) if s not in track.stations]
     if missing:
         raise ValueError(f"the motion has no station(s) {missing}")

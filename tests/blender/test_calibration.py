@@ -4,6 +4,7 @@ and the sit-upright initialisation from the live torso sensor."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import bpy
@@ -20,8 +21,8 @@ def test_save_and_load_user(scene, sess):
     s.shoulder_half_width, s.upper_arm, s.forearm = 0.2, 0.31, 0.27
     s.offset_right_hand = (0.01, 0.06, -0.02)
     assert bpy.ops.armnet.save_user() == {'FINISHED'}
-    path = Path(bpy.utils.extension_path_user(ext.MODULE, path="users")) / "Tester.json"
-    assert path.is_file()
+    path = ext.submodule("session").users_dir() / "Tester.json"  # the data folder: survives an uninstall
+    assert path.is_file() and not path.is_relative_to(bpy.utils.user_resource('EXTENSIONS'))
     assert not Path(ext.submodule("session").__file__).parent.joinpath("users").exists()
     data = json.loads(path.read_text())
     assert data["calibration"]["measurements"]["upper_arm_m"] == pytest.approx(0.31)
@@ -55,3 +56,17 @@ def test_sit_upright_initialisation(scene, sess):
     torso = part_poses(poses, dev.calibration)["torso"]
     assert np.dot(torso.rot[0][:, 1], [0.0, 0.0, -1.0]) > 0.95
     assert dev.anchor is not None
+
+
+@pytest.mark.parametrize("bad", ["../../x", "/tmp/armnet-evil", "a/b", "x\u202e"])
+def test_a_user_name_cannot_write_outside_the_users_folder(scene, sess, bad):
+    s = scene.armnet
+    users = ext.submodule("session").users_dir()
+    target = Path(os.path.normpath(users / f"{bad}.json"))  # where a naive join would write
+    before = set(users.parent.rglob("*.json"))
+    s.user = bad
+    with pytest.raises(RuntimeError, match="user name"):
+        bpy.ops.armnet.save_user()
+    with pytest.raises(RuntimeError, match="user name"):
+        bpy.ops.armnet.load_user()
+    assert set(users.parent.rglob("*.json")) == before and not target.exists()
