@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from training import data, evaluate, pipeline
+from training import data, evaluate
 from training.data import Arm, CleanReport
 
 # LOPO folds: whole performer groups held out together (groups of CMU subjects keep the number of folds small).
@@ -52,12 +52,7 @@ def load_arms(roots, report: CleanReport | None = None, log=sys.stderr) -> list[
             except (ValueError, KeyError, OSError) as exc:
                 print(f"skipped {f.path.name}: {str(exc).splitlines()[0][:160]}", file=log)
                 continue
-            for arm in data.arms_from_motion(motion, lab):
-                arm, rep = data.clean(arm)
-                if report is not None:
-                    report.add(rep)
-                if len(arm) > 1:
-                    arms.append(arm)
+            arms += data.cleaned(data.arms_from_motion(motion, lab), report)
     return arms
 
 

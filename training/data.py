@@ -116,6 +116,18 @@ def clean(arm: Arm) -> tuple[Arm, CleanReport]:
     return arm.subset(keep), rep
 
 
+def cleaned(arms, report: CleanReport | None = None) -> list[Arm]:
+    """Each arm :func:`clean`\ ed, its report added to ``report``; arms left with fewer than two frames dropped."""
+    out = []
+    for arm in arms:
+        arm, rep = clean(arm)
+        if report is not None:
+            report.add(rep)
+        if len(arm) > 1:
+            out.append(arm)
+    return out
+
+
 # --------------------------------------------------------------------------------------------- augmentation
 def rescale_arm(arm: Arm, upper_arm_m: float, forearm_m: float, shoulder_scale: float = 1.0) -> Arm:
     """The same joint angles on an arm of other proportions: the shoulder moves by ``shoulder_scale`` in the torso

@@ -45,10 +45,9 @@ from tqdm import tqdm
 
 from armnet import armspec, metrics
 from armnet import features as feats
-from armnet.body import THESIS_USERS, Calibration, Measurements
-from armnet.ik import mirror_points
+from armnet.body import THESIS_USERS, Measurements
 from armnet.poses import Poses
-from armnet.takes import HAS_EULER, HAS_QUAT, UNITS_TO_M, Take, TakeError, TakeLabels, open_take
+from armnet.takes import Take, TakeError, TakeLabels, open_take
 from armnet.take_sets import TakeCollection
 
 from training import appendix_c as C
@@ -121,70 +120,14 @@ class Recording:
         return data.n_frames(self.arms)
 
 
-def _station_poses(take: Take, station: int) -> tuple[np.ndarray, Poses]:
-    """Times (s) and transmitter-frame poses (metres) of one station's rows."""
-    from armnet.fastrak.sensor_poses import values_to_poses
-
-    rows = take.station_rows(station)
-    scale = UNITS_TO_M[take.units] * 100.0  # values_to_poses takes centimetres
-    values = {2: rows["pos"] * scale}
-    if np.all(rows["fields"] & HAS_QUAT):
-        values[11] = rows["quat"]
-    elif np.all(rows["fields"] & HAS_EULER):
-        values[4] = rows["euler_deg"]
-    else:
-        raise TakeError(f"{take.path}: station {station} has rows without an orientation")
-    return rows["arrival_s"].astype(float), values_to_poses(values, "cm")
-
-
 def arms_from_take(take: Take, sides=None) -> list[Arm]:
     """The arms of a take (needs its calibration, a torso sensor and, per arm, hand and upper-arm sensors): the hand
     in the torso frame and the true elbow from the upper-arm sensor (2.4.3 step 2), left arms mirrored (2.5.3),
-    cleaned (4.3.2, 4.3.3). ``sides`` default: the header's ``extra["sides"]``, else every side with both sensors.
+    cleaned (4.3.2, 4.3.3), on the take's complete frames (the one rule: :meth:`armnet.takes.Take.body_frames`).
+    ``sides`` default: the header's ``extra["sides"]``, else every side with both sensors."""
+    from training.takes_data import arms_from_take as from_take
 
-    Uses ``training.data.arms_from_take`` instead when the training code provides one."""
-    shared = getattr(data, "arms_from_take", None)
-    if shared is not None:
-        return shared(take, sides=sides)
-    from armnet.arms import canonical_hand, sensor_elbows
-    from armnet.body import body_in_torso_frame
-
-    if not take.header.get("calibration"):
-        raise TakeError(f"{take.path}: no calibration in the header, so no torso frame")
-    cal = Calibration.from_dict(take.header["calibration"])
-    by_part = {part: st for st, part in take.stations.items()}
-    if "torso" not in by_part:
-        raise TakeError(f"{take.path}: no torso sensor")
-    if sides is None:
-        sides = take.header.get("extra", {}).get("sides") or \
-            [s for s in ("right", "left") if f"{s}_hand" in by_part and f"{s}_upper_arm" in by_part]
-    parts_needed = {"torso"} | {f"{s}_{k}" for s in sides for k in ("hand", "upper_arm")}
-    missing = sorted(parts_needed - set(by_part))
-    if missing:
-        raise TakeError(f"{take.path}: no sensor for {', '.join(missing)} (experiments need the true elbow from an "
-                        f"upper-arm sensor)")
-    stations = {by_part[p]: None for p in parts_needed}
-    t = None
-    for st in stations:
-        ts, poses = _station_poses(take, st)
-        stations[st] = poses
-        t = ts if t is None or len(ts) < len(t) else t
-    n = len(t)
-    stations = {st: p[:n] for st, p in stations.items()}
-    parts = body_in_torso_frame(stations, cal)
-    m = cal.measurements
-    elbows = sensor_elbows(parts, m, sides)
-    lab = take.labels
-    arms = []
-    for side in sides:
-        hand = canonical_hand(parts, side)
-        elbow = elbows[side] if side == "right" else mirror_points(elbows[side])
-        labels = {"take": lab.name, "user": lab.user, "performer": lab.user, "task": lab.task, "run": lab.run,
-                  "session": lab.session, "side": side, "source": "take"}
-        arm, _ = data.clean(Arm(t - t[0], hand.pos, hand.rot, elbow, m.shoulder.copy(), m, labels))
-        if len(arm) > 1:
-            arms.append(arm)
-    return arms
+    return from_take(take, sides=sides)
 
 
 def load_recordings(folder, progress: bool = True) -> list[Recording]:

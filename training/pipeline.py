@@ -76,12 +76,7 @@ def load_mocap_arms(root, performers=None, exclude=(), report: CleanReport | Non
         if (performers is not None and lab["performer"] not in performers) or lab["performer"] in exclude:
             continue
         motion = load_bvh_body_motion(f.path)
-        for arm in data.arms_from_motion(motion, dict(lab, take=f.labels.take_name, file=f.path.name)):
-            arm, rep = data.clean(arm)
-            if report is not None:
-                report.add(rep)
-            if len(arm) > 1:
-                arms.append(arm)
+        arms += data.cleaned(data.arms_from_motion(motion, dict(lab, take=f.labels.take_name, file=f.path.name)), report)
     return arms
 
 

@@ -59,12 +59,8 @@ def arms_from_take(take: Take, sides=None, calibration=None, report: CleanReport
         elbow = elbows[side] if side == "right" else mirror_points(elbows[side])
         labels = {"take": lab.name, "user": lab.user, "performer": lab.user, "task": lab.task, "run": lab.run,
                   "session": lab.session, "side": side, "source": "take"}
-        arm, rep = data.clean(Arm(t - t[0], hand.pos, hand.rot, elbow, m.shoulder.copy(), m, labels))
-        if report is not None:
-            report.add(rep)
-        if len(arm) > 1:
-            arms.append(arm)
-    return arms
+        arms.append(Arm(t - t[0], hand.pos, hand.rot, elbow, m.shoulder.copy(), m, labels))
+    return data.cleaned(arms, report)
 
 
 @dataclass
