@@ -29,6 +29,7 @@ ext.exit_cleanly_on_old_bpy()
 def pytest_sessionfinish(session, exitstatus):
     ext.EXIT_STATUS[0] = int(exitstatus)
 
+LIVE_STATION_MAP = {"torso": 1, "head": 2, "right_hand": 3, "left_hand": 4, "right_upper_arm": 0, "left_upper_arm": 0}
 MIXAMO = ("Hips", "Spine", "Spine1", "Spine2", "Neck", "Head")
 
 
@@ -66,6 +67,8 @@ def scene(addon, sess, tmp_path):
     for name in ("armature", "head_camera"):
         setattr(s, name, None)
     s.user_preset = "B"
+    for part, station in LIVE_STATION_MAP.items():  # an earlier test may have mapped a training session
+        setattr(s, f"station_{part}", station)
     s.emulator_task = "rand"
     s.emulator_faults = ""
     s.model_path = ""

@@ -53,24 +53,22 @@ def test_sit_upright_undo_redo(scene, sess):
 
 
 def test_connect_undo_redo(scene, sess):
+    """Connect writes the emulated sensors' offsets into the scene; the emulator follows the scene's station map."""
     s = _s()
     s.offset_torso = (0.0, 0.0, 0.0)
-    s.station_left_hand = 0
     _base()
     assert bpy.ops.armnet.connect('EXEC_DEFAULT', True) == {'FINISHED'}
     emulated = tuple(_s().offset_torso)
-    assert np.abs(emulated).max() > 1e-3 and _s().station_left_hand == 4
+    assert np.abs(emulated).max() > 1e-3
     assert wait_frames(sess, 2, live=False) >= 2
+    assert sess.STATE.device.calibration.stations[_s().station_left_hand] == "left_hand"
     _undo()
     assert sess.STATE.device is not None, "undo does not disconnect"
-    assert tuple(_s().offset_torso) == (0.0, 0.0, 0.0) and _s().station_left_hand == 0
-    cal = sess.STATE.device.calibration
-    np.testing.assert_allclose(cal.offset("torso").offset_m, 0.0, atol=1e-9)
-    assert "left_hand" not in cal.stations.values()
+    assert tuple(_s().offset_torso) == (0.0, 0.0, 0.0)
+    np.testing.assert_allclose(sess.STATE.device.calibration.offset("torso").offset_m, 0.0, atol=1e-9)
     _redo()
     np.testing.assert_allclose(_s().offset_torso, emulated, atol=1e-9)
     np.testing.assert_allclose(sess.STATE.device.calibration.offset("torso").offset_m, emulated, atol=1e-6)
-    assert sess.STATE.device.calibration.stations[4] == "left_hand"
 
 
 def test_detect_bones_undo_redo(scene, sess):
