@@ -7,7 +7,9 @@ What it does (bounded: about 5 minutes on two idle cores, 15-30 when they are sh
 2. The shipped model on the performers it was not trained on (its metadata lists its training performers):
    ``elbow_err_cm_shipped_unseen[_<source>]``, and the same motion on the thesis users' body proportions
    (``..._unseen_thesis_proportions``), beside the heuristic fallback and the best fixed elbow direction on the
-   same frames.
+   same frames. The shipped model trains on every performer, so it has none: then the LOPO/LOSO figures its
+   metadata recorded when it was trained (``elbow_err_cm_shipped_recorded_<lopo|loso>``) are printed instead,
+   and step 3 measures the recipe again.
 3. Leave-one-performer-out (``training.crossval.LOPO_FOLDS``: 5 folds of whole performer groups) and
    leave-one-source-out (one fold per source): the shipped model's recipe (``training.default_model``) retrained
    per fold at benchmark size (one seed, at most ``--epochs`` epochs, at most ``--max-frames`` real training
@@ -28,6 +30,8 @@ import time
 
 import numpy as np
 import torch
+
+from training.default_model import FOLD_EPOCHS, FOLD_MAX_FRAMES
 
 
 def best_fixed_direction(arms, n_dirs: int = 400, max_frames: int = 6000, seed: int = 0) -> np.ndarray:
@@ -58,16 +62,25 @@ def _print_summary(prefix: str, results) -> None:
 
 
 def shipped_unseen(arms, model=None) -> None:
-    """Step 2: the shipped model (and baselines) on every performer it was not trained on, per source."""
+    """Step 2: the shipped model (and baselines) on every performer it was not trained on, per source. A model
+    trained on every performer has none: then its recorded recipe figures (its metadata's LOPO/LOSO folds) are
+    printed instead, and the fold step below re-measures them."""
     from armnet.model import FixedDirectionPredictor, HeuristicPredictor, load_predictor
     from training import evaluate
 
     shipped = load_predictor(model)
     seen = set(shipped.meta.get("training", {}).get("performers", []))
     unseen = [a for a in arms if a.labels["performer"] not in seen]
-    trained_on = [a for a in arms if a.labels["performer"] in seen] or arms
-    print(f"shipped_unseen_performers={','.join(sorted({a.labels['performer'] for a in unseen}))}")
+    print(f"shipped_unseen_performers={','.join(sorted({a.labels['performer'] for a in unseen})) or 'none'}")
     print(f"shipped_unseen_frames_both_arms={sum(len(a) for a in unseen)}")
+    if not unseen:
+        errors = shipped.meta.get("errors", {})
+        for protocol in ("lopo", "loso"):
+            if f"{protocol}_mean_cm" in errors:
+                print(f"elbow_err_cm_shipped_recorded_{protocol}={errors[f'{protocol}_mean_cm']:.2f}")
+                print(f"elbow_err_p95_cm_shipped_recorded_{protocol}={errors[f'{protocol}_p95_cm']:.2f}")
+        return
+    trained_on = [a for a in arms if a.labels["performer"] in seen] or arms
     predictors = {"shipped": shipped, "heuristic": HeuristicPredictor(),
                   "fixed_dir": FixedDirectionPredictor(best_fixed_direction(trained_on), "best-fixed-direction")}
     rescaled = thesis_proportions(unseen)
@@ -120,8 +133,9 @@ def main(argv=None) -> int:
     ap.add_argument("--mocap-extra", default=os.environ.get("ARMNET_MOCAP_EXTRA_DIR"))
     ap.add_argument("--model", default=None, help="model file to measure as 'shipped' (default: the shipped one)")
     ap.add_argument("--quick", action="store_true", help="only the shipped model on unseen performers (no training)")
-    ap.add_argument("--epochs", type=int, default=6, help="most epochs per fold network")
-    ap.add_argument("--max-frames", type=int, default=20000, help="most real training frames (both arms) per fold")
+    ap.add_argument("--epochs", type=int, default=FOLD_EPOCHS, help="most epochs per fold network")
+    ap.add_argument("--max-frames", type=int, default=FOLD_MAX_FRAMES,
+                    help="most real training frames (both arms) per fold")
     ap.add_argument("--protocols", nargs="*", default=["lopo", "loso"])
     ap.add_argument("--out", default="out/bench_accuracy")
     args = ap.parse_args(argv)

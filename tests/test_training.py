@@ -181,3 +181,32 @@ def test_window_layout_starts_with_the_per_frame_layout():
     net = ArmMLP(10, (4,), 2).eval()
     with torch.no_grad():
         torch.testing.assert_close(FirstInputs(net, 10)(torch.from_numpy(window)), net(torch.from_numpy(frame)))
+
+
+def test_swivel_mixture_outputs_its_most_likely_hypothesis_and_learns_two_modes(tmp_path):
+    """An ambiguous swivel (two equally likely answers for the same input): a plain regression averages them
+    (the output shrinks towards the origin), the winner-takes-all mixture keeps one answer on the unit circle;
+    the exported graph outputs the most likely hypothesis, equal to PyTorch's."""
+    from training.export import export, metadata
+    from training.nets import SwivelMixture
+    from training.train import TrainConfig, fit
+
+    torch.manual_seed(0)
+    n = 2000
+    x = torch.randn(n, 10)
+    angle = 0.5 * x[:, 0] + torch.where(torch.rand(n) < 0.5, 0.0, 2.0)  # two answers, 2 rad apart
+    y = torch.stack([torch.cos(angle), torch.sin(angle)], 1)
+    p = data.Patterns(x.numpy(), y.numpy(), np.ones(n, np.float32), np.arange(n) // 50)
+    net = SwivelMixture(10, (32, 32), k=2)
+    fit(net, p, p.take(np.arange(500)), TrainConfig(max_epochs=15, batch_size=64, progress=False, patience=15))
+    with torch.no_grad():
+        u, logits = net.hypotheses(x[:500])
+        out = net(x[:500])
+        picked = u[torch.arange(500), logits.argmax(1)]
+    torch.testing.assert_close(out, picked)
+    gap = torch.atan2(u[:, 0, 1] * u[:, 1, 0] - u[:, 0, 0] * u[:, 1, 1], (u[:, 0] * u[:, 1]).sum(1)).abs()
+    assert float(gap.median()) > 1.5                # the two hypotheses found the two answers
+    assert float(out.norm(dim=1).median()) > 0.75   # a pick: the average of the two has norm cos(1 rad) = 0.54
+    path = export(net, metadata(("hand6d", 1, {}), armspec.get_spec("swivel", 1), "m", ""), tmp_path / "m.onnx",
+                  x[:500].numpy())  # raises if onnxruntime differs from PyTorch
+    assert OnnxPredictor(path).run(x[:5].numpy()).shape == (5, 2)

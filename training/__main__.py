@@ -47,8 +47,10 @@ def cmd_train_default(args) -> int:
     from training.default_model import train_default
 
     extra = args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")
-    report = train_default([_mocap(args), extra], Path(args.out) if args.out else None, Path(args.report_dir))
-    print(json.dumps({"errors_held_out": report["errors_held_out"], "training": report["training"]}, indent=1))
+    report = train_default([_mocap(args), extra], Path(args.out) if args.out else None, Path(args.report_dir),
+                           folds=not args.no_folds)
+    errors = {k: v for k, v in report["errors"].items() if k != "summary"}
+    print(json.dumps({"errors": errors, "training": report["training"]}, indent=1))
     return 0
 
 
@@ -131,6 +133,8 @@ def main(argv=None) -> int:
     d.add_argument("--mocap-extra", help="a second mocap folder (default: ARMNET_MOCAP_EXTRA_DIR)")
     d.add_argument("--out", help="default: the package's armnet/data/default_model.onnx")
     d.add_argument("--report-dir", default="out/training/default")
+    d.add_argument("--no-folds", action="store_true",
+                   help="skip the recipe's LOPO/LOSO folds (the file then carries no error figures)")
     d.set_defaults(run=cmd_train_default)
 
     e = sub.add_parser("evaluate", help="elbow error of a model file (or 'heuristic') on mocap performers")

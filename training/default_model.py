@@ -1,7 +1,8 @@
 """The shipped default model: one recipe, one command (``python -m training train-default --mocap DIR``).
 
-Trained on the mocap folder's BVH files (through :mod:`armnet.mocap`) minus whole held-out performer groups, then
-measured on those groups, which it never saw; the measured errors go into the file's metadata and a JSON report.
+Trained on every BVH file of the mocap folders (through :mod:`armnet.mocap`); its figures are the recipe's own
+leave-one-performer-out and leave-one-source-out folds (retrained per fold, measured on what each fold never saw),
+which go into the file's metadata and a JSON report beside it.
 """
 
 from __future__ import annotations
@@ -23,29 +24,34 @@ from training.train import plot_curves
 
 KIND = "window"
 FRAME_MEMBERS = True               # add per-frame (hand6d) members: they generalise better across sources
-HELD_OUT = ("bandai2B", "cmu14")   # one Bandai actor (styles masculine, normal) and one CMU subject
+HELD_OUT: tuple[str, ...] = ()     # performer groups kept out of the shipped model (none: its figures are the folds')
 AUGMENT: dict = {"sensors": 1}    # one augmented copy per arm: remounted sensors, room error, 30-120 Hz, proportions
 SEEDS = (0, 1)                     # two window and two per-frame members, averaged inside one ONNX graph
 MAX_EPOCHS = 12                    # bounded: about 3 minutes on two idle cores
 MAX_FRAMES = None                  # all training frames (an int caps them, every take keeping its share)
 LAGS_S = None                      # None: armnet.features.DEFAULT_LAGS_S
-NAME = "armnet-default-window-v2"
+MIXTURE = 0                        # > 0: that many swivel hypotheses per member (training.nets.SwivelMixture)
+LOSS = "sse"                       # training.train.TrainConfig.loss
+NAME = "armnet-default-window-v3"
+FOLD_EPOCHS = 6                    # the recipe's LOPO/LOSO folds at benchmark size (crossval_figures, bench_accuracy)
+FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), plus the recipe's augmented copies
 
 
 def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None = None, progress: bool = True,
-                 frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S):
+                 frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S,
+                 mixture: int = MIXTURE, loss: str = LOSS):
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed) plus, with
     ``frame_members``, as many per-frame members; ``max_epochs`` shortens training (benchmarks).
     Returns (ensemble, kind, histories, summary)."""
     augment = AUGMENT if augment is None else augment
-    config = {"max_epochs": max_epochs} if max_epochs else {}
-    kind = pipeline.get_kind(KIND, **config)
+    config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss)
+    kind = pipeline.get_kind(KIND, mixture=mixture, **config)
     if lags_s is not None:
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
     net, hists, summary = pipeline.train_ensemble(kind, train_arms, seeds=seeds, augment=augment,
                                                   progress=progress, desc=desc)
     if frame_members:
-        frame_kind = pipeline.get_kind("frame", **config)
+        frame_kind = pipeline.get_kind("frame", mixture=mixture, **config)
         n_frame = feats.input_size(*frame_kind.layout)
         frame_net, frame_hists, frame_summary = pipeline.train_ensemble(frame_kind, train_arms, seeds=seeds,
                                                                         augment=augment, progress=progress,
@@ -69,10 +75,34 @@ def recipe_predictor(seeds=(0,), augment=None, max_epochs: int | None = None, pr
     return train_fn
 
 
+def crossval_figures(every, report_dir: Path, epochs: int = FOLD_EPOCHS, max_frames: int = FOLD_MAX_FRAMES,
+                     log=None) -> dict:
+    """The recipe's honest figures: retrained per leave-one-performer-out and leave-one-source-out fold at benchmark
+    size (:mod:`training.crossval`, the folds ``benchmarks/bench_accuracy.py`` prints), beside the heuristic on the
+    same held-out frames. Returns the ``errors`` metadata (cm, with IK): flat means first, then the details."""
+    import sys
+
+    from training import crossval
+
+    fold_list = crossval.folds(every)
+    results = crossval.run_folds(every, fold_list, recipe_predictor(seeds=(0,), max_epochs=epochs),
+                                 {"heuristic": armodel.HeuristicPredictor()}, max_train_frames=max_frames,
+                                 out_dir=Path(report_dir) / "crossval", log=log or sys.stderr)
+    model, heuristic = crossval.summarise(results, "model"), crossval.summarise(results, "heuristic")
+    out: dict = {f"{p}_{k}_cm": model[p]["overall"][f"{k}_cm"] for p in model for k in ("mean", "p95")}
+    out["protocol"] = (f"this recipe retrained per fold (whole performers / whole sources held out), 1 seed, <= {epochs}"
+                       f" epochs, <= {max_frames} real training frames + augmented copies; measured on the held-out "
+                       f"arms through the exported file (python benchmarks/bench_accuracy.py prints the same folds)")
+    out["summary"] = {"model": model, "heuristic": heuristic, "folds": [f"{f.protocol}:{f.name}" for f in fold_list]}
+    return out
+
+
 def train_default(mocap_dirs, out: Path | None = None, report_dir: Path = Path("out/training/default"),
-                  held_out=HELD_OUT, seeds=SEEDS, progress: bool = True) -> dict:
-    """Train, export and measure the default model on every BVH under ``mocap_dirs`` (a folder or a list of
-    folders) but the ``held_out`` performers; returns the report (also written next to the model)."""
+                  held_out=HELD_OUT, seeds=SEEDS, progress: bool = True, folds: bool = True) -> dict:
+    """Train and export the default model on every BVH under ``mocap_dirs`` (a folder or a list of folders) but
+    the ``held_out`` performers (none by default). Its ``errors`` metadata: with ``folds``, the recipe's
+    leave-one-performer-out / leave-one-source-out figures (:func:`crossval_figures`); the held-out groups' errors
+    when there are any. Returns the report (also written next to the model)."""
     from training import crossval
 
     out = Path(out) if out else armodel.default_model_path()
@@ -86,6 +116,7 @@ def train_default(mocap_dirs, out: Path | None = None, report_dir: Path = Path("
     if not train_arms:
         raise ValueError(f"{', '.join(map(str, dirs))}: no BVH files to train on")
     train_arms = crossval.cap_frames(train_arms, MAX_FRAMES, np.random.default_rng(0))
+    errors: dict = crossval_figures(every, report_dir) if folds else {}
     net, kind, hists, summary = train_recipe(train_arms, seeds=seeds, progress=progress, max_epochs=MAX_EPOCHS)
     performers = sorted({a.labels["performer"] for a in train_arms})
     training = dict(summary, kind=KIND, description=summary.get("description", kind.description),
@@ -94,23 +125,22 @@ def train_default(mocap_dirs, out: Path | None = None, report_dir: Path = Path("
                     arms="right + mirrored left", held_out=list(held_out), cleaning=clean.as_dict(),
                     sources=sorted({a.labels["source"] for a in train_arms}), max_frames=MAX_FRAMES,
                     command="python -m training train-default --mocap <mocap dir> --mocap-extra <mocap-extra dir>")
-    # measure on the held-out groups through the exported file (the run-time path)
-    tmp = report_dir / "candidate.onnx"
-    pipeline.export_kind(net, kind, tmp, NAME, train_arms, training)
-    predictor = armodel.OnnxPredictor(tmp)
-    errors = {}
-    for group, arms in test_arms.items():
-        res = evaluate.run(predictor, arms)
-        errors[group] = evaluate.summary(res)
-        if res:
-            evaluate.plot_arm(res[0], report_dir / f"held_out_{group}.png", f"default model on {res[0].arm.labels['take']}"
-                              f" ({res[0].arm.labels['side']} arm, never seen)")
+    if test_arms:  # measure on the held-out groups through the exported file (the run-time path)
+        tmp = report_dir / "candidate.onnx"
+        predictor = armodel.OnnxPredictor(pipeline.export_kind(net, kind, tmp, NAME, train_arms, training))
+        errors["held_out"] = {}
+        for group, arms in test_arms.items():
+            res = evaluate.run(predictor, arms)
+            errors["held_out"][group] = evaluate.summary(res)
+            if res:
+                evaluate.plot_arm(res[0], report_dir / f"held_out_{group}.png", f"default model on "
+                                  f"{res[0].arm.labels['take']} ({res[0].arm.labels['side']} arm, never seen)")
+        tmp.unlink(missing_ok=True)
     path = pipeline.export_kind(net, kind, out, NAME, train_arms, training, errors)
     for i, hist in enumerate(hists):
         plot_curves(hist, report_dir / f"curves_member{i}.png", f"default model member {i}",
                     "mean loss per pattern (radius-weighted swivel SSE/2)")
-    report = {"model": out.name, "name": NAME, "training": training, "errors_held_out": errors,
+    report = {"model": out.name, "name": NAME, "training": training, "errors": errors,
               "history": [h.as_dict() for h in hists], "seconds_total": round(time.time() - t0, 1)}
     path.with_suffix(".json").write_text(json.dumps(report, indent=1, sort_keys=True))
-    tmp.unlink(missing_ok=True)
     return report

@@ -53,6 +53,42 @@ class ArmMLP(nn.Module):
         return self.net((x - self.x_mean) / self.x_std)
 
 
+class SwivelMixture(nn.Module):
+    """K swivel hypotheses and their logits from one :class:`ArmMLP` (``3K`` linear outputs: K (cos, sin) pairs,
+    then K logits), trained winner-takes-all (:meth:`pattern_loss`). The graph outputs the (cos, sin) of the most
+    likely hypothesis, so the file stays a ``swivel`` v1 model and an ensemble of them averages those picks."""
+
+    def __init__(self, n_in: int, hidden=(128, 128), k: int = 3, ce_weight: float = 0.05, relax: float = 0.05):
+        super().__init__()
+        self.k, self.ce_weight, self.relax = int(k), float(ce_weight), float(relax)
+        self.net = ArmMLP(n_in, hidden, 3 * self.k)
+        self.shape = f"{self.net.shape}(mixture {self.k})"
+
+    def set_normalisation(self, x: torch.Tensor) -> None:
+        self.net.set_normalisation(x)
+
+    def hypotheses(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(swivels (N, K, 2), logits (N, K))."""
+        out = self.net(x)
+        return out[:, : 2 * self.k].reshape(-1, self.k, 2), out[:, 2 * self.k:]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        u, logits = self.hypotheses(x)
+        best = (logits >= logits.max(1, keepdim=True).values).float()
+        best = best / best.sum(1, keepdim=True)   # ties share
+        return (u * best[:, :, None]).sum(1)
+
+    def pattern_loss(self, x: torch.Tensor, y: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        """Per-pattern loss (B,): the radius-weighted SSE/2 of the closest hypothesis (plus ``relax`` of the
+        others' mean, so none dies), and the cross-entropy of the logits against that winner."""
+        u, logits = self.hypotheses(x)
+        sse = 0.5 * ((u - y[:, None, :]) ** 2).sum(2) * (w**2)[:, None]
+        best = sse.min(1)
+        wta = (1 - self.relax) * best.values + self.relax * sse.mean(1)
+        ce = nn.functional.cross_entropy(logits, best.indices, reduction="none")
+        return wta + self.ce_weight * ce * (w**2).mean()
+
+
 class Ensemble(nn.Module):
     """The mean output of several trained networks of the same input and output layout (one ONNX graph).
     For ``swivel`` outputs the mean (cos, sin) is decoded by its angle, i.e. a circular mean."""

@@ -22,7 +22,7 @@ from armnet import features as feats
 from training import data
 from training.data import Arm, CleanReport
 from training.export import export, metadata
-from training.nets import ArmMLP, ThesisMLP
+from training.nets import ArmMLP, SwivelMixture, ThesisMLP
 from training.train import History, TrainConfig, fit, set_seed
 
 
@@ -34,6 +34,7 @@ class Kind:
     config: TrainConfig
     description: str
     normalisation: str = ""
+    mixture: int = 0  # > 0: that many swivel hypotheses (training.nets.SwivelMixture)
 
 
 KINDS: dict[str, Kind] = {
@@ -53,12 +54,15 @@ KINDS: dict[str, Kind] = {
 }
 
 
-def get_kind(name: str, hidden: tuple[int, ...] | None = None, **config) -> Kind:
+def get_kind(name: str, hidden: tuple[int, ...] | None = None, mixture: int = 0, **config) -> Kind:
     if name not in KINDS:
         raise ValueError(f"unknown model kind {name!r} (known: {', '.join(KINDS)})")
     k = KINDS[name]
     if hidden is not None:
         k = replace(k, hidden=tuple(hidden))
+    if mixture:
+        k = replace(k, mixture=int(mixture), description=f"{k.description}; {mixture} swivel hypotheses, the most "
+                                                           f"likely one output")
     if config:
         k = replace(k, config=replace(k.config, **config))
     return k
@@ -86,6 +90,8 @@ def make_net(kind: Kind) -> torch.nn.Module:
     n_in = feats.input_size(*kind.layout)
     if kind.spec[0].startswith("thesis"):
         return ThesisMLP(n_in, kind.hidden, spec.n_outputs)
+    if kind.mixture:
+        return SwivelMixture(n_in, kind.hidden, kind.mixture)
     return ArmMLP(n_in, kind.hidden, spec.n_outputs)
 
 

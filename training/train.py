@@ -29,6 +29,7 @@ class TrainConfig:
     batch_size: int = 256
     max_epochs: int = 40
     patience: int = 8
+    loss: str = "sse"  # "sse": SSE/2 (times w^2); "dist": sqrt(SSE) (times w), the elbow distance itself
     seed: int = 0
     progress: bool = True
     extra: dict = field(default_factory=dict)
@@ -54,20 +55,24 @@ def set_seed(seed: int) -> None:
     torch.set_num_threads(2)
 
 
-def _pattern_loss(out: torch.Tensor, y: torch.Tensor, w: torch.Tensor, weighted: bool) -> torch.Tensor:
-    """Per-pattern loss (B,): SSE/2 (3.5), times the squared weight for weighted (elbow-scaled) targets."""
+def _pattern_loss(out: torch.Tensor, y: torch.Tensor, w: torch.Tensor, weighted: bool, loss: str = "sse") -> torch.Tensor:
+    """Per-pattern loss (B,): SSE/2 (3.5), times the squared weight for weighted (elbow-scaled) targets; with
+    ``loss="dist"`` the square root of 2 SSE times the weight (for swivel targets: about the elbow distance, m)."""
     sse = 0.5 * ((out - y) ** 2).sum(1)
+    if loss == "dist":
+        d = torch.sqrt(2 * sse + 1e-8)
+        return d * w if weighted else d
     return sse * w**2 if weighted else sse
 
 
-def evaluate_loss(model: torch.nn.Module, p: Patterns, weighted: bool, batch: int = 65536) -> float:
+def evaluate_loss(model: torch.nn.Module, p: Patterns, weighted: bool, batch: int = 65536, loss: str = "sse") -> float:
     """Mean per-pattern loss of ``model`` on ``p``."""
     model.eval()
     total = 0.0
     with torch.no_grad():
         for i in range(0, len(p), batch):
             x, y, w = (torch.from_numpy(a[i:i + batch]) for a in (p.x, p.y, p.w))
-            total += float(_pattern_loss(model(x), y, w, weighted).sum())
+            total += float(_pattern_loss(model(x), y, w, weighted, loss).sum())
     return total / max(len(p), 1)
 
 
@@ -98,7 +103,10 @@ def fit(model: torch.nn.Module, train: Patterns, val: Patterns, cfg: TrainConfig
         total = 0.0
         for i in range(0, len(order), cfg.batch_size):
             idx = order[i:i + cfg.batch_size]
-            loss = _pattern_loss(model(x_all[idx]), y_all[idx], w_all[idx], weighted)
+            if hasattr(model, "pattern_loss"):  # a model with its own training loss (training.nets.SwivelMixture)
+                loss = model.pattern_loss(x_all[idx], y_all[idx], w_all[idx])
+            else:
+                loss = _pattern_loss(model(x_all[idx]), y_all[idx], w_all[idx], weighted, cfg.loss)
             # backprop sums per-pattern gradients (appendix B); AdamW averages them
             step_loss = loss.sum() if cfg.optimizer == "backprop" else loss.mean()
             opt.zero_grad(set_to_none=True)
@@ -108,7 +116,7 @@ def fit(model: torch.nn.Module, train: Patterns, val: Patterns, cfg: TrainConfig
         if sched is not None:
             sched.step()
         hist.train.append(total / len(train))
-        hist.val.append(evaluate_loss(model, val, weighted))
+        hist.val.append(evaluate_loss(model, val, weighted, loss=cfg.loss))
         if hist.val[-1] < hist.best_val:
             hist.best_val, hist.best_epoch = hist.val[-1], epoch
             best_state = copy.deepcopy(model.state_dict())
