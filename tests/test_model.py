@@ -132,22 +132,16 @@ def test_shipped_default_model_loads_and_declares_its_training():
     assert pred.path == armodel.default_model_path()
     assert pred.meta["arm_spec"] == {"name": "swivel", "version": 1}
     assert pred.temporal
-    assert pred.meta["training"]["held_out"] and pred.meta["errors"]
+    errors, training = pred.meta["errors"], pred.meta["training"]
+    assert errors["lopo_mean_cm"] > 0 and errors["loso_mean_cm"] > 0 and "performers" in training
     arm = synthetic_arms(1, seed=2, seconds=2)[0]
     elbow = pred.predict_elbow(arm.hand_pos, arm.hand_rot, arm.measurements, stream="right", t=arm.t)
     assert elbow.shape == (len(arm), 3) and np.isfinite(elbow).all()
 
 
-@pytest.mark.skipif(not __import__("os").environ.get("ARMNET_MOCAP_DIR"), reason="ARMNET_MOCAP_DIR not set")
-def test_shipped_model_beats_the_heuristic_on_a_performer_it_never_saw():
-    import os
-
-    from training import evaluate, pipeline
-
-    pred = armodel.load_predictor()
-    group = pred.meta["training"]["held_out"][-1]
-    assert group not in pred.meta["training"]["performers"]
-    arms = pipeline.load_mocap_arms(os.environ["ARMNET_MOCAP_DIR"], performers=(group,))
-    shipped = evaluate.summary(evaluate.run(pred, arms))["with_ik"]["mean_cm"]
-    heuristic = evaluate.summary(evaluate.run(armodel.HeuristicPredictor(), arms))["with_ik"]["mean_cm"]
-    assert shipped < heuristic
+def test_shipped_model_recipe_beats_the_heuristic_on_performers_and_sources_it_never_saw():
+    """The shipped model trains on every performer; its recipe's leave-one-performer-out and leave-one-source-out
+    folds (recorded in its metadata with the heuristic on the same held-out frames) are what it never saw."""
+    s = armodel.load_predictor().meta["errors"]["summary"]
+    for protocol in ("lopo", "loso"):
+        assert s["model"][protocol]["overall"]["mean_cm"] < s["heuristic"][protocol]["overall"]["mean_cm"]

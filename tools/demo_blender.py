@@ -134,18 +134,21 @@ def main(argv=None) -> int:
               f"rms={100 * np.sqrt((e ** 2).mean()):.2f} n={len(e)}")
     for side, e in _elbow_errors(dev, samples, baseline=True).items():
         print(f"elbow_error_{side}_cm_mean_heuristic_baseline={100 * e.mean():.2f}")
-    print(f"elbow_error_cm_mean_shipped_model_held_out={_held_out_error():.2f}  (real people it never saw, "
-          "from the model's metadata; the lines above are the built-in procedural subject)")
+    print(f"elbow_error_cm_mean_shipped_model_held_out={_held_out_error():.2f}  (real people its recipe never saw: "
+          "leave-one-performer-out, from the model's metadata; the lines above are the built-in procedural subject)")
     print(f"blend={blend}")
     return 0
 
 
 def _held_out_error() -> float:
-    """The shipped model's mean elbow error with IK (cm) on the performers held out from its training, pooled over
-    the groups in its metadata (frame-weighted)."""
+    """The shipped model's mean elbow error with IK (cm) on people it never saw, from its metadata: its recipe's
+    leave-one-performer-out figure, or (older files) the held-out groups pooled (frame-weighted)."""
     from armnet.model import default_model_path, read_metadata
 
-    groups = read_metadata(default_model_path()).get("errors", {}).values()
+    errors = read_metadata(default_model_path()).get("errors", {})
+    if "lopo_mean_cm" in errors:
+        return float(errors["lopo_mean_cm"])
+    groups = errors.get("held_out", errors).values()
     n = sum(g["with_ik"]["n"] for g in groups)
     return sum(g["with_ik"]["mean_cm"] * g["with_ik"]["n"] for g in groups) / max(n, 1)
 

@@ -126,7 +126,8 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
     summary = {"train_patterns": len(train_p), "val_patterns": len(val_p), "augment": aug, "seed": seed,
                "shape": net.shape, "best_epoch": hist.best_epoch, "epochs": len(hist.val),
                "best_val_loss": hist.best_val, "seconds": round(hist.seconds, 1), "optimizer": cfg.optimizer,
-               "lr": cfg.lr, "momentum": cfg.momentum, "batch_size": cfg.batch_size}
+               "lr": cfg.lr, "momentum": cfg.momentum, "batch_size": cfg.batch_size, "loss": cfg.loss,
+               "mixture": kind.mixture}
     return net, hist, summary
 
 
