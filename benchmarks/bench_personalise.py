@@ -1,7 +1,8 @@
 """Personalisation on a performer the shipped model never saw: fine-tune on 0.5, 1, 2 and 5 minutes of that
 performer's takes, measure on the same performer's other clips.
 
-Data: the first held-out Bandai performer group named in the shipped model's metadata (``bandai2B``) of the mocap
+Data: the first Bandai performer group the generic model (``--generic``, default the shipped one) was not trained on
+(its metadata's ``training.performers``; a LOPO fold model of ``train-default`` for ``bandai2B``) of the mocap
 folder (``ARMNET_MOCAP_DIR`` or ``--mocap``). Its clips 1-6 of every content and style become takes through
 ``armnet convert-bvh``'s own function (virtual sensors with FASTRAK imperfections, torso, head, both hands, both
 upper arms); the budgets take whole takes in a seeded order, the last one cut to the budget. Clips 7-8 are the
@@ -66,6 +67,8 @@ def _calibrated(take):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
+    ap.add_argument("--generic", help="the model to personalise (default: the shipped one); it must not have seen "
+                                      "the Bandai performer measured on")
     ap.add_argument("--budgets", type=float, nargs="*", default=list(BUDGETS_MIN))
     ap.add_argument("--imperfect", action="store_true", help="takes with FASTRAK imperfections (default: perfect)")
     ap.add_argument("--calibrate-upper-arm", action="store_true",
@@ -84,13 +87,21 @@ def main() -> None:
     from training.personalise import PersonaliseConfig, personalise
     from training.takes_data import load_take_data
 
-    meta = armodel.read_metadata(armodel.default_model_path())
-    group = next(g for g in meta["training"]["held_out"] if g.startswith("bandai"))
-    files = [f for f in mocap_files(args.mocap) if f.labels.performer == group]
+    generic_path = Path(args.generic) if args.generic else armodel.default_model_path()
+    seen = set(armodel.read_metadata(generic_path).get("training", {}).get("performers", []))
+    every = mocap_files(args.mocap)
+    group = next((g for g in sorted({f.labels.performer for f in every}) if g.startswith("bandai") and g not in seen),
+                 None)
+    if group is None:
+        print(f"bench_personalise: skipped: {generic_path.name} saw every Bandai performer; pass --generic a model "
+              "that did not (python -m training train-default keeps its LOPO fold models: "
+              "<report-dir>/crossval/lopo_bandai2B.onnx)", file=sys.stderr)
+        return
+    files = [f for f in every if f.labels.performer == group]
     pool = [f for f in files if f.labels.take not in TEST_TAKES]
     test = [f for f in files if f.labels.take in TEST_TAKES]
     motions = [load_bvh_body_motion(f.path) for f in test]
-    generic = test_error_cm(armodel.OnnxPredictor(armodel.default_model_path()), motions)
+    generic = test_error_cm(armodel.OnnxPredictor(generic_path), motions)
     print(f"personalise_group={group}")
     print(f"test_clips={len(test)}")
     print(f"test_frames={sum(len(m.t) for m in motions)}")
@@ -120,7 +131,7 @@ def main() -> None:
             td = load_take_data(folder, progress=False, calibration_for=_calibrated if args.calibrate_upper_arm else None)
             cfg = PersonaliseConfig(**{k: v for k, v in (("lr", args.lr), ("anchor", args.anchor),
                                                           ("max_epochs", args.epochs)) if v is not None})
-            report = personalise(None, td.arms, out, cfg=cfg, data_summary=td.summary(), mocap=args.mocap,
+            report = personalise(generic_path, td.arms, out, cfg=cfg, data_summary=td.summary(), mocap=args.mocap,
                                  progress=False)
             seconds = time.perf_counter() - t0
             name = budget_name(b)

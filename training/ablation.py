@@ -25,8 +25,10 @@ VARIANTS: dict[str, dict] = {
     "+ sensor augmentation, 1 s causal context": {"augment": {"sensors": 1}, "lags_s": LONG_LAGS_S},
     "+ mounting and room error only": {"augment": {"sensors": 1, "sensors_parts": ["mount", "room"]}},
     "+ sensor augmentation on all the real frames (twice the patterns)": {"augment": {"sensors": 1}, "full_frames": True},
+    "+ distance loss (sqrt SSE x radius: the mean elbow error)": {"augment": {"sensors": 1}, "loss": "dist"},
+    "+ 3 swivel hypotheses (winner-takes-all, most likely output)": {"augment": {"sensors": 1}, "mixture": 3},
 }
-FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:bandai", "loso:cmu_daz")
+FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
 
 def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6, max_frames: int = 20000,

@@ -70,6 +70,7 @@ def recipe_predictor(seeds=(0,), augment=None, max_epochs: int | None = None, pr
     def train_fn(train_arms, path):
         net, kind, _, summary = train_recipe(train_arms, seeds=seeds, augment=augment, max_epochs=max_epochs,
                                              progress=progress, **recipe)
+        summary = dict(summary, performers=sorted({a.labels["performer"] for a in train_arms}))
         return armodel.OnnxPredictor(pipeline.export_kind(net, kind, path, Path(path).stem, train_arms, summary))
 
     return train_fn
