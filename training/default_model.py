@@ -80,7 +80,7 @@ def crossval_figures(every, report_dir: Path, epochs: int = FOLD_EPOCHS, max_fra
                      log=None) -> dict:
     """The recipe's honest figures: retrained per leave-one-performer-out and leave-one-source-out fold at benchmark
     size (:mod:`training.crossval`, the folds ``benchmarks/bench_accuracy.py`` prints), beside the heuristic on the
-    same held-out frames. Returns the ``errors`` metadata (cm, with IK): flat means first, then the details."""
+    same held-out frames; the fold models stay in ``<report_dir>/crossval``. Returns :func:`fold_errors`."""
     import sys
 
     from training import crossval
@@ -89,12 +89,21 @@ def crossval_figures(every, report_dir: Path, epochs: int = FOLD_EPOCHS, max_fra
     results = crossval.run_folds(every, fold_list, recipe_predictor(seeds=(0,), max_epochs=epochs),
                                  {"heuristic": armodel.HeuristicPredictor()}, max_train_frames=max_frames,
                                  out_dir=Path(report_dir) / "crossval", log=log or sys.stderr)
+    return fold_errors(results, epochs, max_frames)
+
+
+def fold_errors(results, epochs: int = FOLD_EPOCHS, max_frames: int = FOLD_MAX_FRAMES) -> dict:
+    """The ``errors`` metadata of fold results (:func:`training.crossval.run_folds`, a model and a ``heuristic``):
+    cm with IK, the flat means first (``lopo_mean_cm``, ``loso_p95_cm``, ...), then the protocol and the details."""
+    from training import crossval
+
     model, heuristic = crossval.summarise(results, "model"), crossval.summarise(results, "heuristic")
     out: dict = {f"{p}_{k}_cm": model[p]["overall"][f"{k}_cm"] for p in model for k in ("mean", "p95")}
     out["protocol"] = (f"this recipe retrained per fold (whole performers / whole sources held out), 1 seed, <= {epochs}"
                        f" epochs, <= {max_frames} real training frames + augmented copies; measured on the held-out "
                        f"arms through the exported file (python benchmarks/bench_accuracy.py prints the same folds)")
-    out["summary"] = {"model": model, "heuristic": heuristic, "folds": [f"{f.protocol}:{f.name}" for f in fold_list]}
+    out["summary"] = {"model": model, "heuristic": heuristic,
+                      "folds": [f"{r.fold.protocol}:{r.fold.name}" for r in results]}
     return out
 
 
