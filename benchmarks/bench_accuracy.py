@@ -127,6 +127,19 @@ def builtin_subject(model=None, seconds: float = 20.0) -> None:
         print(f"elbow_err_cm_builtin_{name}_{side}={evaluate.summary(r)['with_ik']['mean_cm']:.2f}")
 
 
+def reusing(train_fn):
+    """``train_fn`` that loads the fold's model file when it already exists (same folds, same recipe: the caller's
+    responsibility) and trains it otherwise."""
+    from pathlib import Path
+
+    from armnet.model import OnnxPredictor
+
+    def fn(train_arms, path):
+        return OnnxPredictor(path) if Path(path).exists() else train_fn(train_arms, path)
+
+    return fn
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
@@ -138,6 +151,9 @@ def main(argv=None) -> int:
                     help="most real training frames (both arms) per fold")
     ap.add_argument("--protocols", nargs="*", default=["lopo", "loso"])
     ap.add_argument("--out", default="out/bench_accuracy")
+    ap.add_argument("--reuse-folds", action="store_true",
+                    help="measure a fold's model already in --out (<protocol>_<fold>.onnx, e.g. from runs of "
+                         "--protocols split over processes) instead of retraining it")
     args = ap.parse_args(argv)
     if not args.mocap:
         builtin_subject(args.model)
@@ -160,7 +176,10 @@ def main(argv=None) -> int:
         fold_list = crossval.folds(arms, tuple(args.protocols))
         print(f"folds={','.join(f'{f.protocol}:{f.name}' for f in fold_list)}")
         print(f"fold_recipe=default recipe, 1 seed, <= {args.epochs} epochs, <= {args.max_frames} real training frames + augmented copies")
-        results = crossval.run_folds(arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=args.epochs),
+        train_fn = recipe_predictor(seeds=(0,), max_epochs=args.epochs)
+        if args.reuse_folds:
+            train_fn = reusing(train_fn)
+        results = crossval.run_folds(arms, fold_list, train_fn,
                                      {"heuristic": HeuristicPredictor()}, max_train_frames=args.max_frames,
                                      out_dir=args.out)
         crossval.print_figures(crossval.summarise(results, "model"))
