@@ -161,7 +161,7 @@ def main(argv=None) -> int:
         return 0
     if not args.mocap_extra:
         print("bench_accuracy: ARMNET_MOCAP_EXTRA_DIR not set; measuring on ARMNET_MOCAP_DIR only", file=sys.stderr)
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)
     from armnet.model import HeuristicPredictor
     from training import crossval
     from training.default_model import recipe_predictor

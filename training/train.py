@@ -49,10 +49,13 @@ class History:
         return asdict(self)
 
 
+TORCH_THREADS = 1  # intra-op threads: these nets are small; on a busy 2-core machine two threads are 10-40x slower
+
+
 def set_seed(seed: int) -> None:
     torch.manual_seed(seed)
     np.random.seed(seed % 2**32)
-    torch.set_num_threads(2)
+    torch.set_num_threads(TORCH_THREADS)
 
 
 def _pattern_loss(out: torch.Tensor, y: torch.Tensor, w: torch.Tensor, weighted: bool, loss: str = "sse") -> torch.Tensor:
