@@ -210,3 +210,16 @@ def test_swivel_mixture_outputs_its_most_likely_hypothesis_and_learns_two_modes(
     path = export(net, metadata(("hand6d", 1, {}), armspec.get_spec("swivel", 1), "m", ""), tmp_path / "m.onnx",
                   x[:500].numpy())  # raises if onnxruntime differs from PyTorch
     assert OnnxPredictor(path).run(x[:5].numpy()).shape == (5, 2)
+
+
+def test_loss_options_weigh_patterns_by_the_ik_circle():
+    """``sse``: SSE/2 x r^2 (the squared elbow distance, halved); ``dist``: r x chord (the elbow distance);
+    ``flex``: SSE/2 x r^3 / FLEX_REF_M (flexed arms, large circles, weigh more)."""
+    from training.train import FLEX_REF_M, _pattern_loss
+
+    out, y = torch.tensor([[1.0, 0.0], [0.0, 1.0]]), torch.tensor([[0.0, 1.0], [0.0, 1.0]])
+    w = torch.tensor([0.1, 0.2])
+    torch.testing.assert_close(_pattern_loss(out, y, w, True), torch.tensor([0.01, 0.0]))
+    torch.testing.assert_close(_pattern_loss(out, y, w, True, "dist"), torch.tensor([0.1 * 2**0.5, 0.0]), atol=1e-3,
+                               rtol=0)
+    torch.testing.assert_close(_pattern_loss(out, y, w, True, "flex"), torch.tensor([0.001 / FLEX_REF_M, 0.0]))

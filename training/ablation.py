@@ -27,6 +27,8 @@ VARIANTS: dict[str, dict] = {
     "+ sensor augmentation on all the real frames (twice the patterns)": {"augment": {"sensors": 1}, "full_frames": True},
     "+ distance loss (sqrt SSE x radius: the mean elbow error)": {"augment": {"sensors": 1}, "loss": "dist"},
     "+ 3 swivel hypotheses (winner-takes-all, most likely output)": {"augment": {"sensors": 1}, "mixture": 3},
+    "+ flexion-weighted loss (SSE x radius^3 / 0.15 m)": {"augment": {"sensors": 1}, "loss": "flex"},
+    "+ 12 epochs (the shipped model's)": {"augment": {"sensors": 1}, "epochs": 12},
 }
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
@@ -53,7 +55,8 @@ def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6,
         print(f"variant: {name}", file=log)
         recipe = dict(recipe)
         copies = 0 if recipe.pop("full_frames", False) else int(recipe.get("augment", {}).get("sensors", 0))
-        results = crossval.run_folds(arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=epochs, **recipe),
+        n_epochs = int(recipe.pop("epochs", epochs))
+        results = crossval.run_folds(arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=n_epochs, **recipe),
                                      max_train_frames=max_frames // (1 + copies), out_dir=out / "models", log=log)
         report["variants"][name] = {"recipe": {k: (list(v) if isinstance(v, tuple) else v)
                                                for k, v in (variants or VARIANTS)[name].items()},

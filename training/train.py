@@ -29,7 +29,8 @@ class TrainConfig:
     batch_size: int = 256
     max_epochs: int = 40
     patience: int = 8
-    loss: str = "sse"  # "sse": SSE/2 (times w^2); "dist": sqrt(SSE) (times w), the elbow distance itself
+    loss: str = "sse"  # "sse": SSE/2 (times w^2); "dist": sqrt(SSE) (times w), the elbow distance itself;
+    #                    "flex": SSE/2 times w^3 / FLEX_REF_M (hard, flexed postures weigh more)
     seed: int = 0
     progress: bool = True
     extra: dict = field(default_factory=dict)
@@ -49,6 +50,7 @@ class History:
         return asdict(self)
 
 
+FLEX_REF_M = 0.15  # loss "flex": the IK circle radius at which a pattern weighs as with "sse"
 TORCH_THREADS = 1  # intra-op threads: these nets are small; on a busy 2-core machine two threads are 10-40x slower
 
 
@@ -65,6 +67,8 @@ def _pattern_loss(out: torch.Tensor, y: torch.Tensor, w: torch.Tensor, weighted:
     if loss == "dist":
         d = torch.sqrt(2 * sse + 1e-8)
         return d * w if weighted else d
+    if loss == "flex" and weighted:  # flexed arms (large IK circles) count more: w^3 / FLEX_REF_M
+        return sse * w**3 / FLEX_REF_M
     return sse * w**2 if weighted else sse
 
 
