@@ -44,6 +44,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from bisect import bisect_left
 from dataclasses import replace
 from pathlib import Path
 
@@ -242,7 +243,7 @@ class OnnxPredictor:
         self.reset()
 
     def reset(self) -> None:
-        self._history: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # stream -> (t (H,), base features (H,10))
+        self._history: dict[str, tuple[list, list]] = {}  # stream -> (times (H,), base feature rows (H, 10))
 
     def run(self, x: np.ndarray) -> np.ndarray:
         """Raw network outputs (N,K) for inputs (N,D)."""
@@ -255,43 +256,73 @@ class OnnxPredictor:
         # the stream's history is kept as per-frame base features (a ring of the last history_s seconds), so a
         # new frame costs its own features only; rows equal those of encoding the whole stream at once
         n = len(hand_pos)
-        past_t, past_base = self._history.get(stream, (np.zeros(0), np.zeros((0, 10))))
+        past_t, past_base = self._history.get(stream, ([], []))
         if t is None:
-            start = past_t[-1] + 1.0 / self.frame_rate_hz if len(past_t) else 0.0
+            start = past_t[-1] + 1.0 / self.frame_rate_hz if past_t else 0.0
             t = start + np.arange(n) / self.frame_rate_hz
         t = np.asarray(t, float).reshape(-1)
         if len(t) != n:
             raise ValueError(f"{len(t)} frame times for {n} frames")
         if n > 1 and np.any(np.diff(t) < 0):
             raise ValueError("frame times must not decrease")
-        if len(past_t) and t[0] <= past_t[-1]:
-            past_t, past_base = np.zeros(0), np.zeros((0, 10))
         m = measurements
         if n == 1:  # a live frame: plain floats over the short history, the same row as the batch's
-            return self._inputs_one(stream, past_t, past_base, float(t[0]), hand_pos, hand_rot, m)
+            row = self.row_one(stream, float(t[0]), np.asarray(hand_pos, float).reshape(3).tolist(),
+                               np.asarray(hand_rot, float).reshape(3, 3).tolist(), m)
+            return np.array([row], dtype=np.float32)
+        if past_t and t[0] <= past_t[-1]:
+            past_t, past_base = [], []
         base = feats.frame_features(hand_pos, hand_rot, m.shoulder, m.upper_arm_m, m.forearm_m)
-        all_t = np.concatenate([past_t, t]) if len(past_t) else t
-        all_base = np.concatenate([past_base, base]) if len(past_t) else base
+        all_t = np.concatenate([past_t, t]) if past_t else t
+        all_base = np.concatenate([np.reshape(past_base, (-1, 10)), base]) if past_t else base
         x = feats.window_rows(all_t, all_base, self._layout[2]["lags_s"], n).astype(np.float32)
         keep = all_t >= all_t[-1] - self.history_s - 2.0 / self.frame_rate_hz
         keep[-2:] = True
-        self._history[stream] = (all_t[keep], all_base[keep])
+        self._history[stream] = (all_t[keep].tolist(), all_base[keep].tolist())
         return x
 
-    def _inputs_one(self, stream: str, past_t, past_base, t: float, hand_pos, hand_rot, m) -> np.ndarray:
-        """:meth:`inputs` of one frame (features.frame_features_one / window_row_one), history updated alike."""
-        base = feats.frame_features_one(np.asarray(hand_pos, float).reshape(3).tolist(),
-                                        np.asarray(hand_rot, float).reshape(3, 3).tolist(), m.shoulder.tolist(),
-                                        m.upper_arm_m, m.forearm_m)
-        all_t = past_t.tolist() + [t]
-        all_base = past_base.tolist() + [base]
+    def row_one(self, stream: str, t: float, hand_pos, hand_rot, m) -> list:
+        """:meth:`inputs` of one frame of a temporal layout in plain floats (``hand_pos`` 3 floats, ``hand_rot``
+        rows): features.frame_features_one / window_row_one over the stream's ring of recent frames, updated
+        alike (the frames of the last ``history_s`` seconds and two more, as the batch keeps)."""
+        past_t, past_base = self._history.get(stream, ([], []))
+        if past_t and t <= past_t[-1]:
+            past_t, past_base = [], []
+        base = feats.frame_features_one(hand_pos, hand_rot, self._shoulder_of(m), m.upper_arm_m, m.forearm_m)
+        all_t, all_base = past_t + [t], past_base + [base]
         row = feats.window_row_one(all_t, all_base, self._layout[2]["lags_s"])
-        cut = all_t[-1] - self.history_s - 2.0 / self.frame_rate_hz
-        first = len(all_t) - 2
-        keep = [i for i, ti in enumerate(all_t) if ti >= cut or i >= first]
-        self._history[stream] = (np.array([all_t[i] for i in keep], dtype=float),
-                                 np.array([all_base[i] for i in keep], dtype=float).reshape(-1, 10))
-        return np.array([row], dtype=np.float32)
+        # times increase, so the frames kept (at or after the cut, or among the last two) are a suffix
+        i0 = min(bisect_left(all_t, t - self.history_s - 2.0 / self.frame_rate_hz), len(all_t) - 2)
+        self._history[stream] = (all_t[i0:], all_base[i0:]) if i0 > 0 else (all_t, all_base)
+        return row
+
+    @staticmethod
+    def _shoulder_of(m) -> list:
+        return [-m.shoulder_half_width_m, 0.0, 0.0] if m.right_shoulder_m is None else list(m.right_shoulder_m)
+
+    def elbows_one(self, hands: list, measurements, t: float | None) -> list:
+        """Predicted elbows (3-tuples) of one frame's right-arm hands [(stream, pos 3 floats, rot rows)], each
+        stream's history updated: ONE onnxruntime call for all of them; the row of :meth:`predict_elbow`."""
+        m = measurements
+        x = []
+        for stream, p, r in hands:
+            if not self.temporal:
+                x.append(feats.encode(*self._layout, np.array([p]), np.array([r]), m)[0])
+                continue
+            past_t = self._history.get(stream, ([], []))[0]
+            tt = t if t is not None else (past_t[-1] + 1.0 / self.frame_rate_hz if past_t else 0.0)
+            x.append(self.row_one(stream, float(tt), p, r, m))
+        y = self.session.run([self._out], {self._in: np.array(x, dtype=np.float32)})[0]
+        out = y.tolist()
+        if self.spec.key == "swivel/v1" and math.isfinite(math.fsum(v for o in out for v in o)):
+            s, ua, fa = self._shoulder_of(m), float(m.upper_arm_m), float(m.forearm_m)
+            elbows = [small_arm.elbow_from_swivel(s, h, math.atan2(o[1], o[0]), ua, fa)
+                      for (_, h, _), o in zip(hands, out)]
+            if math.isfinite(math.fsum(v for e in elbows for v in e)):
+                return elbows
+        e = self.decode(y.astype(float), np.array([h for _, h, _ in hands], dtype=float),
+                        np.array([r for _, _, r in hands], dtype=float), m)
+        return [tuple(v) for v in e.tolist()]
 
     def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None) -> np.ndarray:
         hand_pos = np.asarray(hand_pos, float).reshape(-1, 3)
@@ -383,6 +414,17 @@ class HeuristicPredictor:
         forearm_dir = np.asarray(hand_rot, float).reshape(-1, 3, 3)[:, :, 1] + self.bias
         forearm_dir /= np.maximum(np.linalg.norm(forearm_dir, axis=1, keepdims=True), 1e-9)
         return hand_pos + measurements.forearm_m * forearm_dir
+
+    def elbows_one(self, hands: list, measurements, t: float | None = None) -> list:
+        """:meth:`predict_elbow` of one frame's hands [(stream, pos 3 floats, rot rows)] in plain floats."""
+        bx, by, bz = self.bias.tolist()
+        fa = float(measurements.forearm_m)
+        out = []
+        for _, p, r in hands:
+            d = (r[0][1] + bx, r[1][1] + by, r[2][1] + bz)
+            n = max(small_arm.norm(d), 1e-9)
+            out.append((p[0] + fa * (d[0] / n), p[1] + fa * (d[1] / n), p[2] + fa * (d[2] / n)))
+        return out
 
 
 def load_predictor(path=None):

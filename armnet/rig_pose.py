@@ -43,6 +43,7 @@ Frames and decisions (written here, tested in tests/blender/test_rig_pose.py):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -340,6 +341,7 @@ class RigSolver:
         root = idx["root"]
         self.moves_with_root = np.array([b == root or root in g.ancestors(b) for b in self.chain])
         self.origin_in_chest = np.linalg.inv(g.rest[chest]) @ np.append(self.origin_rest, 1.0)
+        self.frame_solver = None   # armnet.small_body.FrameSolver of the last calibration (solve_one)
 
     # ------------------------------------------------------------------------------------------- rest frames
     def _hand_rest(self, side, hand_dir, canon, to_torso) -> np.ndarray:
@@ -554,6 +556,9 @@ def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, p
     :meth:`RigSolver.solve` (``passive``: the in-between bones' local transforms, N or 1 frames, see
     :meth:`RigSolver.passive_locals`). ``anchor``: the stage frame (None: from the first frame's torso). The live
     session calls it once per frame, the bake once per take."""
+    if all(len(p) == 1 for p in sensor_poses.values()):  # a live frame: plain floats, the batch's row
+        return solve_one(solver, {s: (tuple(p.pos[0].tolist()), tuple(map(tuple, p.rot[0].tolist())))
+                                  for s, p in sensor_poses.items()}, calibration, predictor, anchor, t, passive)
     parts = part_poses(sensor_poses, calibration)
     missing = [p for p in LIVE_PARTS_REQUIRED if p not in parts]
     if missing:
@@ -569,3 +574,19 @@ def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, p
     torso = to_stage(anchor, parts["torso"])
     head = to_stage(anchor, parts["head"]) if "head" in parts else None
     return BodySolve(anchor, parts, tf, arms, torso, head, solver.solve(torso, head, arms, passive), t)
+
+
+def solve_one(solver: RigSolver, sensors: dict, calibration, predictor, anchor: Poses | None = None, t=None,
+              passive: np.ndarray | None = None) -> BodySolve:
+    """:func:`solve_body` of one frame given as plain floats (station -> (pos 3-tuple metres, rot rows),
+    transmitter frame): :class:`armnet.small_body.FrameSolver`, kept on the solver per calibration."""
+    from armnet.small_body import FrameSolver
+
+    fs = solver.frame_solver
+    if fs is None or fs.calibration is not calibration:
+        fs = solver.frame_solver = FrameSolver(solver, calibration)
+    if t is not None:
+        t = float(np.asarray(t, float).reshape(-1)[0])
+        if not math.isfinite(t):
+            t = None
+    return fs.solve(sensors, predictor, anchor, t, passive)
