@@ -24,6 +24,14 @@ class Poses:
         if len(self.pos) != len(self.rot):
             raise ValueError(f"Poses: {len(self.pos)} positions but {len(self.rot)} rotations")
 
+    @classmethod
+    def of(cls, pos: np.ndarray, rot: np.ndarray) -> "Poses":
+        """Poses of arrays already float (N,3) and (N,3,3), taken as they are (no conversion or check: a live
+        frame's solve builds ten of them)."""
+        out = cls.__new__(cls)
+        out.pos, out.rot = pos, rot
+        return out
+
     def __len__(self) -> int:
         return len(self.pos)
 

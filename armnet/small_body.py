@@ -73,13 +73,6 @@ def mirror_rotation(r) -> tuple:
     return ((r[0][0], -r[0][1], -r[0][2]), (-r[1][0], r[1][1], r[1][2]), (-r[2][0], r[2][1], r[2][2]))
 
 
-def _arrays(points: list, mats: list):
-    """Plain points (3-tuples) and matrices (row tuples) -> (k,1,3) and (k,1,3,3) float arrays in two calls."""
-    p = np.array(points, dtype=float).reshape(len(points), 1, 3) if points else None
-    m = np.array(mats, dtype=float).reshape(len(mats), 1, 3, 3) if mats else None
-    return p, m
-
-
 class FrameSolver:
     """One rig (:class:`armnet.rig_pose.RigSolver`) and one calibration, precomputed for :meth:`solve`."""
 
@@ -119,6 +112,7 @@ class FrameSolver:
                              float(rm.forearm_m)) for side, rm in s.rig_measurements.items()}
         self._passive_key: bytes | None = b""
         self._fixed: list = []
+        self._anchor: tuple = (None,)
 
     # ------------------------------------------------------------------------------------------------ chain
     def _chain_constants(self, passive) -> list:
@@ -211,7 +205,7 @@ class FrameSolver:
     def solve(self, sensors: dict, predictor, anchor: Poses | None, t: float | None, passive=None):
         """Sensor poses by station (pos 3-tuple metres, rot rows; transmitter frame) -> the
         :class:`armnet.rig_pose.BodySolve` of :func:`armnet.rig_pose.solve_body` for this one frame."""
-        from armnet.rig_pose import LIVE_PARTS_REQUIRED, BodySolve, RigPose, stage_anchor
+        from armnet.rig_pose import LIVE_PARTS_REQUIRED, stage_anchor
 
         parts = {}
         for station, (pos, rot) in sensors.items():
@@ -230,35 +224,88 @@ class FrameSolver:
         tf = {name: (mtv(tr, small_arm.sub(p, tp)), mtm(tr, r)) for name, (p, r) in parts.items()}
         arms = self._arms(tf, predictor, t)
 
-        ap, ar = tuple(anchor.pos[0].tolist()), rows(anchor.rot[0])
+        if anchor is not self._anchor[0]:
+            self._anchor = (anchor, tuple(anchor.pos[0].tolist()), rows(anchor.rot[0]))
+        _, ap, ar = self._anchor
         torso = (mtv(ar, small_arm.sub(tp, ap)), mtm(ar, tr))
         head = None
         if "head" in parts:
             hp, hr = parts["head"]
             head = (mtv(ar, small_arm.sub(hp, ap)), mtm(ar, hr))
-        rig_arms, reused, targets_rot, extra = self._rig(torso, head, arms, passive)
+        return self._arrays(anchor, parts, tf, arms, torso, head, t, *self._rig(torso, head, arms, passive))
+
+    def _arrays(self, anchor, parts, tf, arms, torso, head, t, rig_arms, reused, frames, quats, root_loc, R, P,
+                want, targets):
+        """The plain results as the batch's N = 1 arrays: every float in ONE numpy array, the fields views of it."""
+        from armnet.rig_pose import BodySolve, RigPose
+
+        flat: list = []
+        sizes: list = []
+
+        def put(values: tuple, shape: tuple) -> None:
+            flat.extend(values)
+            sizes.append((len(values), shape))
 
         names = list(parts)
-        tf_p, tf_r = _arrays([tf[n][0] for n in names], [tf[n][1] for n in names])
-        pa_p, pa_r = _arrays([parts[n][0] for n in names], [parts[n][1] for n in names])
-        stage_p, stage_r = _arrays([torso[0]] + ([head[0]] if head else []), [torso[1]] + ([head[1]] if head else []))
-        out_arms = _arm_arrays(arms)
+        for d in (parts, tf):
+            for n in names:
+                put(d[n][0], (1, 3))
+                put(d[n][1][0] + d[n][1][1] + d[n][1][2], (1, 3, 3))
+        for pose in (torso, head) if head is not None else (torso,):
+            put(pose[0], (1, 3))
+            put(pose[1][0] + pose[1][1] + pose[1][2], (1, 3, 3))
+        arm_sets = (arms,) if reused else (arms, rig_arms)
+        for a_set in arm_sets:
+            for side in SIDES:
+                a = a_set[side]
+                for p in a[:4]:
+                    put(tuple(p), (1, 3))
+                for m in a[4:7]:
+                    put(m[0] + m[1] + m[2], (1, 3, 3))
+        frame_names = list(frames)
+        for n in frame_names:
+            m = frames[n]
+            put(m[0] + m[1] + m[2], (1, 3, 3))
+        put(tuple(v for q in quats for v in q), (1, len(quats), 4))
+        put(root_loc, (1, 3))
+        put(want, (1, 3))
+        for p in targets:
+            put(p, (1, 3))
+        pose_flat: list = []
+        for r, p in zip(R, P):
+            pose_flat += (r[0][0], r[0][1], r[0][2], p[0], r[1][0], r[1][1], r[1][2], p[1],
+                          r[2][0], r[2][1], r[2][2], p[2], 0.0, 0.0, 0.0, 1.0)
+        put(tuple(pose_flat), (1, len(R), 4, 4))
+        arr = np.array(flat, dtype=float)
+        views = []
+        o = 0
+        for size, shape in sizes:
+            views.append(arr[o:o + size].reshape(shape))
+            o += size
+        v = iter(views)
+        out_parts = {n: Poses.of(next(v), next(v)) for n in names}
+        out_tf = {n: Poses.of(next(v), next(v)) for n in names}
+        stage = Poses.of(next(v), next(v))
+        stage_head = Poses.of(next(v), next(v)) if head is not None else None
+        reach = np.array([arms[s][7] for s in SIDES] + [rig_arms[s][7] for s in SIDES], dtype=bool).reshape(4, 1)
+        out_arms = {}
+        for i, side in enumerate(SIDES):
+            out_arms[side] = ArmPoses(next(v), next(v), next(v), next(v), next(v), next(v), next(v), reach[i])
         if reused:  # armnet's arrays, the elbow as the prediction (armnet.arms.arm_already_on)
-            out_rig_arms = {side: ArmPoses(a.shoulder, a.elbow, a.hand, a.elbow, a.upper_arm_rot, a.forearm_rot,
-                                           a.hand_rot, np.array([rig_arms[side][7]], dtype=bool))
-                            for side, a in out_arms.items()}
+            out_rig = {side: ArmPoses(a.shoulder, a.elbow, a.hand, a.elbow, a.upper_arm_rot, a.forearm_rot,
+                                      a.hand_rot, reach[2 + i]) for i, (side, a) in enumerate(out_arms.items())}
         else:
-            out_rig_arms = _arm_arrays(rig_arms)
-        frame_names = list(targets_rot)
-        fr = np.array([targets_rot[n] for n in frame_names], dtype=float).reshape(len(frame_names), 1, 3, 3)
-        quats, root_loc, pose, want, tg, sh = extra
-        rp = RigPose(self.solver.driven_names, quats, root_loc, self.solver.chain_names, pose,
-                     {k: v for k, v in zip(("right_elbow", "right_hand", "left_elbow", "left_hand"), tg)},
-                     out_rig_arms, dict(zip(frame_names, fr)), want, self.ms, dict(zip(SIDES, sh)))
+            out_rig = {side: ArmPoses(next(v), next(v), next(v), next(v), next(v), next(v), next(v), reach[2 + i])
+                       for i, side in enumerate(SIDES)}
+        out_frames = {n: next(v) for n in frame_names}
+        q, root, origin = next(v), next(v), next(v)
+        out_targets = {k: next(v) for k in ("right_elbow", "right_hand", "left_elbow", "left_hand")}
+        pose = next(v)
+        shoulders = {side: pose[:, self.upper[side][0], :3, 3] for side in SIDES}
+        rp = RigPose(self.solver.driven_names, q, root, self.solver.chain_names, pose, out_targets, out_rig,
+                     out_frames, origin, self.ms, shoulders)
         tt = None if t is None else np.array([t], dtype=float)
-        return BodySolve(anchor, {n: Poses(pa_p[i], pa_r[i]) for i, n in enumerate(names)},
-                         {n: Poses(tf_p[i], tf_r[i]) for i, n in enumerate(names)}, out_arms,
-                         Poses(stage_p[0], stage_r[0]), Poses(stage_p[1], stage_r[1]) if head else None, rp, tt)
+        return BodySolve(anchor, out_parts, out_tf, out_arms, stage, stage_head, rp, tt)
 
     def _rig(self, torso, head, arms: dict, passive):
         """:meth:`armnet.rig_pose.RigSolver.solve` of one frame."""
@@ -295,21 +342,13 @@ class FrameSolver:
                  for k, pk, f in self.driven]
         bk, basis = self.root_basis
         root_loc = mtv(basis if bk is None else mm(R[bk], basis), delta)
-        tg = []
+        targets_pos = []
         for side in SIDES:
             a = rig_arms[side]
             for p in (a[1], a[2]):
                 v = mv(a_torso, p)
-                tg.append(np.array([[want[0] + ms * v[0], want[1] + ms * v[1], want[2] + ms * v[2]]]))
-        flat: list[float] = []
-        for r, p in zip(R, P):
-            flat += (r[0][0], r[0][1], r[0][2], p[0], r[1][0], r[1][1], r[1][2], p[1],
-                     r[2][0], r[2][1], r[2][2], p[2], 0.0, 0.0, 0.0, 1.0)
-        pose = np.array(flat, dtype=float).reshape(1, n, 4, 4)
-        sh = [pose[:, self.upper[side][0], :3, 3] for side in SIDES]
-        extra = (np.array([quats], dtype=float), np.array([root_loc], dtype=float), pose, np.array([want], dtype=float),
-                 tg, sh)
-        return rig_arms, reused, targets, extra
+                targets_pos.append((want[0] + ms * v[0], want[1] + ms * v[1], want[2] + ms * v[2]))
+        return rig_arms, reused, targets, quats, root_loc, R, P, want, targets_pos
 
 
 def _no_translation(m: np.ndarray) -> np.ndarray:
@@ -323,22 +362,6 @@ def _mirror_arm(a: tuple) -> tuple:
     reachable)."""
     return (mirror_point(a[0]), mirror_point(a[1]), mirror_point(a[2]), mirror_point(a[3]), mirror_rotation(a[4]),
             mirror_rotation(a[5]), mirror_rotation(a[6]), a[7])
-
-
-def _arm_arrays(arms: dict) -> dict:
-    """Plain arms -> :class:`armnet.arms.ArmPoses` of one frame, every side's arrays in two numpy calls."""
-    sides = list(arms)
-    pts, mats = [], []
-    for side in sides:
-        a = arms[side]
-        pts += [a[0], a[1], a[2], a[3]]
-        mats += [a[4], a[5], a[6]]
-    p, m = _arrays(pts, mats)
-    out = {}
-    for i, side in enumerate(sides):
-        out[side] = ArmPoses(p[4 * i], p[4 * i + 1], p[4 * i + 2], p[4 * i + 3], m[3 * i], m[3 * i + 1],
-                             m[3 * i + 2], np.array([arms[side][7]], dtype=bool))
-    return out
 
 
 def predict_elbows_one(predictor, hands: list, measurements, t: float | None) -> list:
