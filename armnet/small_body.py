@@ -13,6 +13,8 @@ Vectors are 3-tuples, matrices tuples of rows; the frames and units of :mod:`arm
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from armnet import small_arm
@@ -232,13 +234,18 @@ class FrameSolver:
         if "head" in parts:
             hp, hr = parts["head"]
             head = (mtv(ar, small_arm.sub(hp, ap)), mtm(ar, hr))
-        return self._arrays(anchor, parts, tf, arms, torso, head, t, *self._rig(torso, head, arms, passive))
+        res = self._rig(torso, head, arms, passive)
+        rest = _Deferred(lambda: self._arrays(parts, tf, arms, torso, head, *res))
+        quats, root_loc = res[3], res[4]
+        rp = _LazyRigPose.made(rest, bones=self.solver.driven_names, quats=np.array([quats], dtype=float),
+                               root_location=np.array([root_loc], dtype=float), chain=self.solver.chain_names,
+                               scale=self.ms)
+        return _LazyBodySolve.made(rest, anchor=anchor, rig=rp, t=None if t is None else np.array([t], dtype=float))
 
-    def _arrays(self, anchor, parts, tf, arms, torso, head, t, rig_arms, reused, frames, quats, root_loc, R, P,
-                want, targets):
-        """The plain results as the batch's N = 1 arrays: every float in ONE numpy array, the fields views of it."""
-        from armnet.rig_pose import BodySolve, RigPose
-
+    def _arrays(self, parts, tf, arms, torso, head, rig_arms, reused, frames, quats, root_loc, R, P, want,
+                targets) -> dict:
+        """The rest of the results as the batch's N = 1 arrays (every float in ONE numpy array, the fields views
+        of it): the BodySolve's fields and the RigPose's (``rig.``-prefixed) by name."""
         flat: list = []
         sizes: list = []
 
@@ -266,8 +273,6 @@ class FrameSolver:
         for n in frame_names:
             m = frames[n]
             put(m[0] + m[1] + m[2], (1, 3, 3))
-        put(tuple(v for q in quats for v in q), (1, len(quats), 4))
-        put(root_loc, (1, 3))
         put(want, (1, 3))
         for p in targets:
             put(p, (1, 3))
@@ -298,14 +303,13 @@ class FrameSolver:
             out_rig = {side: ArmPoses(next(v), next(v), next(v), next(v), next(v), next(v), next(v), reach[2 + i])
                        for i, side in enumerate(SIDES)}
         out_frames = {n: next(v) for n in frame_names}
-        q, root, origin = next(v), next(v), next(v)
+        origin = next(v)
         out_targets = {k: next(v) for k in ("right_elbow", "right_hand", "left_elbow", "left_hand")}
         pose = next(v)
         shoulders = {side: pose[:, self.upper[side][0], :3, 3] for side in SIDES}
-        rp = RigPose(self.solver.driven_names, q, root, self.solver.chain_names, pose, out_targets, out_rig,
-                     out_frames, origin, self.ms, shoulders)
-        tt = None if t is None else np.array([t], dtype=float)
-        return BodySolve(anchor, out_parts, out_tf, out_arms, stage, stage_head, rp, tt)
+        return {"parts": out_parts, "torso_frame": out_tf, "arms": out_arms, "torso": stage, "head": stage_head,
+                "rig.pose": pose, "rig.targets": out_targets, "rig.arms": out_rig, "rig.frames": out_frames,
+                "rig.origin": origin, "rig.shoulders": shoulders}
 
     def _rig(self, torso, head, arms: dict, passive):
         """:meth:`armnet.rig_pose.RigSolver.solve` of one frame."""
@@ -351,6 +355,46 @@ class FrameSolver:
         return rig_arms, reused, targets, quats, root_loc, R, P, want, targets_pos
 
 
+class _Deferred:
+    """Fields built once, on first use, by ``build`` (a dict by name); safe to race (the same values either way)."""
+
+    def __init__(self, build):
+        self.build, self.fields = build, None
+
+    def get(self, name: str):
+        if self.fields is None:
+            self.fields = self.build()
+        return self.fields[name]
+
+
+def _lazy(base, prefix: str):
+    """A subclass of the dataclass ``base`` whose instances hold some fields and take the others from a
+    :class:`_Deferred` when first read (a cached property per field, shadowed by the fields given)."""
+
+    class Lazy(base):
+        @classmethod
+        def made(cls, rest: _Deferred, **fields):
+            out = cls.__new__(cls)
+            out.__dict__.update(fields, _rest=rest)
+            return out
+
+    def deferred(key: str):
+        return lambda self: self.__dict__["_rest"].get(key)
+
+    for name in base.__dataclass_fields__:
+        prop = functools.cached_property(deferred(prefix + name))
+        prop.__set_name__(Lazy, name)
+        setattr(Lazy, name, prop)
+    Lazy.__name__ = Lazy.__qualname__ = f"Lazy{base.__name__}"
+    return Lazy
+
+
+def _lazy_classes():
+    from armnet.rig_pose import BodySolve, RigPose
+
+    return _lazy(BodySolve, ""), _lazy(RigPose, "rig.")
+
+
 def _no_translation(m: np.ndarray) -> np.ndarray:
     out = np.array(m, dtype=float, copy=True)
     out[:3, 3] = 0.0
@@ -364,6 +408,30 @@ def _mirror_arm(a: tuple) -> tuple:
             mirror_rotation(a[5]), mirror_rotation(a[6]), a[7])
 
 
+def record_poses(frame: dict, units: str) -> dict:
+    """One frame's records (station -> :class:`armnet.fastrak.codec.Record`) as sensor poses in plain floats,
+    station -> (pos 3-tuple metres, rot rows): :func:`armnet.fastrak.sensor_poses.records_to_poses` of one
+    record per station (the quaternion, else direction cosines, else Euler angles, else identity)."""
+    from armnet.fastrak.sensor_poses import metres_per_unit, values_to_poses
+    from armnet.rotations import _matrix_from_quaternion_row
+
+    k = metres_per_unit(units)
+    out = {}
+    for station, r in frame.items():
+        v = r.values
+        p = v.get(2)
+        pos = (p[0] * k, p[1] * k, p[2] * k) if p is not None else (0.0, 0.0, 0.0)
+        q = v.get(11)
+        if q is not None:
+            out[station] = (pos, tuple(map(tuple, _matrix_from_quaternion_row(q))))
+        elif 5 in v and 6 in v and 7 in v:
+            out[station] = (pos, (tuple(map(float, v[5])), tuple(map(float, v[6])), tuple(map(float, v[7]))))
+        else:
+            poses = values_to_poses({c: np.array([v[c]], float) for c in (2, 4) if c in v}, units)
+            out[station] = (pos, rows(poses.rot[0]))
+    return out
+
+
 def predict_elbows_one(predictor, hands: list, measurements, t: float | None) -> list:
     """Predicted elbows (3-tuples) of one frame's right-arm hands [(stream, pos, rot rows)]: a predictor's own
     ``elbows_one`` (one network call for all of them) where it has one, else its ``predict_elbow`` per stream."""
@@ -374,3 +442,6 @@ def predict_elbows_one(predictor, hands: list, measurements, t: float | None) ->
     return [tuple(np.asarray(predictor.predict_elbow(np.array([p]), np.array([r]), measurements, stream=s, t=tt),
                              float).reshape(3).tolist()) for s, p, r in hands]
 
+
+
+_LazyBodySolve, _LazyRigPose = _lazy_classes()

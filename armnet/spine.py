@@ -114,6 +114,17 @@ def solve_frames(solver, frames: Frames, calibration, predictor, anchor: Poses |
                       passive=passive)
 
 
+def solve_frame_records(solver, frame: dict, units: str, calibration, predictor, anchor: Poses | None = None,
+                        t: float | None = None, passive=None):
+    """One complete live frame (station -> Record, device units) -> :class:`armnet.rig_pose.BodySolve` at device
+    time ``t`` (s): :func:`solve_frames`' path for N = 1 in plain floats from the records on
+    (:func:`armnet.small_body.record_poses`, :func:`armnet.rig_pose.solve_one`), equal to the batch's row."""
+    from armnet.rig_pose import solve_one
+    from armnet.small_body import record_poses
+
+    return solve_one(solver, record_poses(frame, units), calibration, predictor, anchor=anchor, t=t, passive=passive)
+
+
 # ------------------------------------------------------------------------------------------------ resampling
 def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Spherical interpolation of unit quaternions (..., 4) with weights w (...,) in [0, 1], along the shorter

@@ -106,3 +106,31 @@ def test_one_frame_with_the_shipped_network_equals_its_row(proportions):
         _assert_same(one, batch, k, 1e-6)
         if proportions == "user":
             assert one.rig.arms["left"].elbow is one.arms["left"].elbow
+
+
+@pytest.mark.parametrize("codes", [(2, 11), (2, 5, 6, 7), (2, 4), (11,)])
+def test_a_frame_of_records_equals_the_batch_of_its_poses(codes):
+    """The live entry (armnet.spine.solve_frame_records: records -> plain poses -> the one-frame solve) equals
+    the batch's row of the same records as sensor poses (armnet.fastrak.sensor_poses.records_to_poses)."""
+    from armnet.fastrak.frames import FrameAssembler
+    from armnet.fastrak.sensor_poses import records_to_poses, track_to_records
+    from armnet.poses import SensorTrack
+    from armnet.spine import solve_frame_records
+    from test_spine import _plain_rig
+
+    cap = sensor_track(task_motion("rand", USER, seed=4), parts=("torso", "head", "right_hand", "left_hand"))
+    tr = cap.track
+    sub = np.arange(0, 48, 6)
+    records = track_to_records(SensorTrack(tr.t[sub], {s: p[sub] for s, p in tr.stations.items()}), "cm", codes)
+    fa = FrameAssembler(tuple(sorted(tr.stations)))
+    frames = [f for f in (fa.add(r) for r in records) if f is not None]
+    assert len(frames) == len(sub)
+    solver = _plain_rig()
+    poses = [records_to_poses([f[s] for s in sorted(f)], "cm") for f in frames]
+    batch = solve_body(solver, {s: type(poses[0][s])(np.concatenate([p[s].pos for p in poses]),
+                                                     np.concatenate([p[s].rot for p in poses])) for s in poses[0]},
+                       cap.calibration, HeuristicPredictor(), t=tr.t[sub])
+    for k, f in enumerate(frames):
+        one = solve_frame_records(solver, f, "cm", cap.calibration, HeuristicPredictor(), anchor=batch.anchor,
+                                  t=float(tr.t[sub][k]))
+        _assert_same(one, batch, k, 1e-9)
