@@ -4,6 +4,10 @@ Mixamo-named rig. Prints ``name=value`` lines:
 - ``live_frame_cpu_ms_median``: CPU time of the solver thread per frame (shipped model, both arms, torso, head,
   rig pose), median; target <= 0.3 on a quiet machine. ``live_frame_cpu_ms_mean_all``: the thread's whole CPU time
   (drain, device clock, frames, solve) over the frames it solved.
+- ``live_frame_cpu_ms_back_to_back``: the same frames solved again one after another on the main thread after
+  the session (warm caches): what the code costs, beside what a frame costs on a thread that sleeps ~33 ms
+  between frames while the rest of the machine runs (the median above, larger by the caches' refill; on a loaded
+  machine several times larger: ``load_average_1min`` is printed last).
 - ``live_frame_vs_model_call_ratio``: that median / one warm onnxruntime call of the same model on one frame,
   timed in the same run; target <= 8.  ``live_frame_cpu_ms_heuristic``: the same with armnet's heuristic.
 - ``record_to_result_ms_p50``: the device side's write of a frame's last record -> its solved pose ready for the
@@ -17,6 +21,7 @@ Runs in a bpy venv (``ARMNET_BPY_PYTHON`` or ``.venv-bpy45/bin/python`` beside t
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -39,10 +44,10 @@ def _instrument(sess):
     orig = worker._solve
     log = []
 
-    def solve(frame, *args):
+    def solve(frame, t, *args):
         c0 = time.thread_time()
-        orig(frame, *args)
-        log.append((time.thread_time() - c0, time.monotonic(), frame[max(frame)]))
+        orig(frame, t, *args)
+        log.append((time.thread_time() - c0, time.monotonic(), frame[max(frame)], frame, t))
 
     worker._solve = solve
     return log
@@ -94,9 +99,22 @@ def _session(sess, model: str, seconds: float):
     c0, n0 = time.clock_gettime(clk), len(log)
     late = _run_ticks(sess, seconds)
     cpu_all = (time.clock_gettime(clk) - c0) / max(1, len(log) - n0)
-    predictor = sess.STATE.live.predictor
+    live = sess.STATE.live
     bpy.ops.armnet.live_stop()
-    return log, late, cpu_all, predictor
+    return log, late, cpu_all, live
+
+
+def _back_to_back(sess, dev, live, log) -> float:
+    """The session's frames solved again one after another on this thread (the predictor's history afresh):
+    the median CPU time (ms) of the same work with warm caches, beside the solver thread's (a frame every ~33 ms,
+    the machine's other work in between)."""
+    live.predictor.reset()
+    out = []
+    for _, _, _, frame, t in log:
+        c0 = time.thread_time()
+        sess.solve_frame(dev, live, frame, t)
+        out.append(time.thread_time() - c0)
+    return float(np.median(out[20:])) * 1e3
 
 
 def main() -> int:
@@ -121,7 +139,8 @@ def main() -> int:
         time.sleep(0.05)
         sess.live_tick(bpy.context)
 
-    log, late_on, cpu_all, predictor = _session(sess, "", 8.0)
+    log, late_on, cpu_all, live = _session(sess, "", 8.0)
+    predictor = live.predictor
     # alternate blocks: live on (solver thread running) / off (device connected, reader running)
     on, off = [], []
     for _ in range(3):
@@ -131,6 +150,7 @@ def main() -> int:
         bpy.ops.armnet.live_stop()
     log_h, _, _, _ = _session(sess, "heuristic", 4.0)
     setup = dev.reader.setup
+    warm = _back_to_back(sess, dev, live, log)
     sess.shutdown()
 
     # one warm onnxruntime call of the same model on one frame
@@ -151,14 +171,15 @@ def main() -> int:
         for r in parser.feed(data, t):
             if isinstance(r, Record):
                 sent[(r.station, r.values.get(2))] = t
-    lat = [(ready - sent[(rec.station, rec.values.get(2))]) * 1e3 for _, ready, rec in log[20:]
+    lat = [(ready - sent[(rec.station, rec.values.get(2))]) * 1e3 for _, ready, rec, _, _ in log[20:]
            if (rec.station, rec.values.get(2)) in sent]
 
-    cpu = np.array([c for c, _, _ in log[20:]]) * 1e3
-    cpu_h = np.array([c for c, _, _ in log_h[20:]]) * 1e3
+    cpu = np.array([c for c, *_ in log[20:]]) * 1e3
+    cpu_h = np.array([c for c, *_ in log_h[20:]]) * 1e3
     p99_on, p99_off = np.percentile(on, 99), np.percentile(off, 99)
     print(f"live_frame_cpu_ms_median={np.median(cpu):.3f}")
     print(f"live_frame_cpu_ms_mean_all={cpu_all * 1e3:.3f}")
+    print(f"live_frame_cpu_ms_back_to_back={warm:.3f}")
     print(f"live_model_call_ms_median={call_ms:.3f}")
     print(f"live_frame_vs_model_call_ratio={np.median(cpu) / call_ms:.1f}")
     print(f"live_frame_cpu_ms_heuristic={np.median(cpu_h):.3f}")
@@ -168,6 +189,7 @@ def main() -> int:
     print(f"main_tick_late_ms_p99_without_solver={p99_off:.2f}")
     print(f"main_tick_late_ratio={p99_on / max(p99_off, 1e-3):.2f}")
     print(f"live_frames_measured={len(cpu)}")
+    print(f"load_average_1min={os.getloadavg()[0]:.2f}")
     return 0
 
 
