@@ -112,8 +112,7 @@ class FrameSolver:
         self.root_basis = (None, rows(g.rest[root, :3, :3])) if rp < 0 else (s.chain_pos[rp], self.rel_R[s.root_k])
         self.rig_m = {side: (tuple(float(v) for v in np.asarray(rm.shoulder, float).tolist()), float(rm.upper_arm_m),
                              float(rm.forearm_m)) for side, rm in s.rig_measurements.items()}
-        self._passive_key: bytes | None = b""
-        self._fixed: list = []
+        self._chain: tuple = (b"", [])   # (passive key, chain constants) of the last passive pose seen
         self._anchor: tuple = (None,)
 
     # ------------------------------------------------------------------------------------------------ chain
@@ -122,8 +121,8 @@ class FrameSolver:
         ``passive`` ((1,P,4,4) or None): ("L", rotation, translation) of ``rel @ passive`` for an in-between
         bone, ("C", rotation, position) for a bone whose whole ancestry is in-between bones (the root's)."""
         key = None if passive is None else passive.tobytes()
-        if key == self._passive_key:
-            return self._fixed
+        if key == self._chain[0]:
+            return self._chain[1]
         s = self.solver
         out: list = []
         for k, (pk, role, _, _) in enumerate(self.steps):
@@ -142,7 +141,7 @@ class FrameSolver:
                 out.append(("C", mm(pr, lr), add(pp, mv(pr, lt))))
             else:
                 out.append(("L", lr, lt))
-        self._passive_key, self._fixed = key, out
+        self._chain = (key, out)   # one assignment: another thread never sees a key with the wrong constants
         return out
 
     def _place(self, R: list, P: list, fixed: list, targets: dict, arm: bool) -> None:
