@@ -8,7 +8,10 @@ per in-between bones' pose (``passive``), the chain transforms that do not depen
 3x3 products on tuples: part poses, the torso frame, both arms (:mod:`armnet.small_arm`, one network call for
 both: :meth:`armnet.model.OnnxPredictor.elbows_one`), the stage frame and the rig's chain. The result is the
 same :class:`armnet.rig_pose.BodySolve` as the batch's row (same formulas, to rounding: tests/test_small_body.py).
-Vectors are 3-tuples, matrices tuples of rows; the frames and units of :mod:`armnet.rig_pose`.
+Its bone quaternions and root location (what the rig is written from) are arrays at once; its other fields (part
+poses, torso frame, arms, pose matrices, targets, anatomical frames) are built from the plain results on first
+read, all in one numpy array (the live loop reads them only for a head camera, task contacts or an upper-arm
+sensor check). Vectors are 3-tuples, matrices tuples of rows; the frames and units of :mod:`armnet.rig_pose`.
 """
 
 from __future__ import annotations
@@ -22,9 +25,6 @@ from armnet.arms import SAME_ARM_TOL_M, ArmPoses
 from armnet.body import SIDES
 from armnet.poses import Poses
 from armnet.rotations import _quaternion_from_rows
-
-IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-
 
 def rows(m) -> tuple:
     """A (3,3) array (or nested sequence) as a tuple of row tuples."""
