@@ -113,10 +113,9 @@ def test_busy_port(scene, sess):
         os.close(slave)
 
 
-def test_device_not_answering(scene, sess):
+def test_device_not_answering(scene, sess, monkeypatch):
     master, slave = os.openpty()  # a port with nothing on the other end
-    old = sess.CONNECT_TIMEOUT_DEVICE_S
-    sess.CONNECT_TIMEOUT_DEVICE_S = 2.0  # (30 s by default, room for a real unit's ^Y self-test)
+    monkeypatch.setattr(sess.device, "CONNECT_TIMEOUT_DEVICE_S", 2.0)  # (30 s by default: a real unit's ^Y self-test)
     try:
         assert bpy.ops.armnet.connect(port=os.ttyname(slave)) == {'FINISHED'}
         _tick_for(sess, 5.0)
@@ -124,6 +123,5 @@ def test_device_not_answering(scene, sess):
         level, text = sess.STATE.status
         assert level == "ERROR" and "not answering" in text, text
     finally:
-        sess.CONNECT_TIMEOUT_DEVICE_S = old
         os.close(master)
         os.close(slave)
