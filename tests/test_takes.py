@@ -574,10 +574,10 @@ def test_task_events_torn_tail_dropped_corrupt_line_named(tmp_path):
     write_take(p, 8)
     (p / "end.json").unlink()  # as after a crash: only an unclosed take can have a torn line
     event = {"t": 1.5, "kind": "vanish", "object": "s"}
-    good = takes._event_line(event, p, seq=0)
+    good = takes.writer._event_line(event, p, seq=0)
     (p / takes.EVENTS_FILE).write_text(good + '{"t": 2.0, "ki')  # killed mid-write
     assert open_take(p).events == [event]
-    (p / takes.EVENTS_FILE).write_text(good + '{"t": "soon", "kind": "x"}\n' + takes._event_line(event, p, seq=1))
+    (p / takes.EVENTS_FILE).write_text(good + '{"t": "soon", "kind": "x"}\n' + takes.writer._event_line(event, p, seq=1))
     with pytest.raises(TakeError, match=r"events\.jsonl: line 2 is not a task event"):
         open_take(p).events
     (p / takes.EVENTS_FILE).write_bytes(b"\xff\xfe garbage\n")
