@@ -533,7 +533,8 @@ LIVE_PARTS_REQUIRED = ("torso", "right_hand", "left_hand")
 class BodySolve:
     """Everything one solve produced, N frames: ``parts`` (transmitter frame), ``torso_frame`` (every part
     relative to the torso), ``arms`` (:func:`armnet.arms.solve_arms`, torso frame, user metres), ``torso`` and
-    ``head`` (stage frame of ``anchor``), ``rig`` (the bone rotations) and ``t`` (N,) seconds or None."""
+    ``head`` (stage frame of ``anchor``), ``rig`` (the bone rotations; None without a rig) and ``t`` (N,) seconds
+    or None."""
 
     anchor: Poses
     parts: dict[str, Poses]
@@ -541,11 +542,11 @@ class BodySolve:
     arms: dict[str, ArmPoses]
     torso: Poses
     head: Poses | None
-    rig: RigPose
+    rig: RigPose | None
     t: np.ndarray | None
 
 
-def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, predictor,
+def solve_body(solver: RigSolver | None, sensor_poses: dict[int, Poses], calibration, predictor,
                anchor: Poses | None = None, t: np.ndarray | None = None,
                passive: np.ndarray | None = None) -> BodySolve:
     """Sensor poses by station (transmitter frame, metres, N frames) -> bone rotations of ``solver``'s rig:
@@ -553,7 +554,8 @@ def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, p
     ``predictor``; ``t`` (N,) seconds for temporal models, non-finite times are dropped) ->
     :meth:`RigSolver.solve` (``passive``: the in-between bones' local transforms, N or 1 frames, see
     :meth:`RigSolver.passive_locals`). ``anchor``: the stage frame (None: from the first frame's torso). The live
-    session calls it once per frame, the bake once per take."""
+    session calls it once per frame, the bake once per take; ``armnet predict`` without a rig (``solver`` None:
+    ``rig`` None)."""
     parts = part_poses(sensor_poses, calibration)
     missing = [p for p in LIVE_PARTS_REQUIRED if p not in parts]
     if missing:
@@ -568,4 +570,5 @@ def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, p
     arms = solve_arms(tf, calibration.measurements, predictor, t=t)
     torso = to_stage(anchor, parts["torso"])
     head = to_stage(anchor, parts["head"]) if "head" in parts else None
-    return BodySolve(anchor, parts, tf, arms, torso, head, solver.solve(torso, head, arms, passive), t)
+    rig = solver.solve(torso, head, arms, passive) if solver is not None else None
+    return BodySolve(anchor, parts, tf, arms, torso, head, rig, t)

@@ -105,9 +105,33 @@ def frames_from_rows(rows: np.ndarray, units: str, stations: Sequence[int], acti
                   buttons, clock)
 
 
+def frames_from_track(track) -> Frames:
+    """A ``armnet.poses.SensorTrack`` (virtual sensors over BVH or procedural motion: every station at every
+    sample) as its N complete frames, frame i at the track's time ``t[i]`` (seconds): the frames ``armnet predict``
+    solves, and the frames a take written from the track (``armnet convert-bvh``) reads back."""
+    t = np.asarray(track.t, float)
+    n = len(t)
+    dt = float(np.median(np.diff(t))) if n > 1 else 1.0 / 120.0
+    clock = DeviceTimes(np.arange(n, dtype=np.int64), t, dt, 0.0, 1.0)
+    return Frames(clock.index, t, t, np.zeros((n, 0), np.int64), dict(track.stations), dict(track.buttons), clock)
+
+
+def frames_anchor(frames: Frames, calibration) -> Poses:
+    """The stage anchor of ``frames``: their first frame's torso (:func:`armnet.rig_pose.stage_anchor`), what
+    :func:`solve_frames` takes when given none; what ``armnet convert-bvh`` writes in its takes' headers."""
+    from armnet.body import part_poses
+    from armnet.rig_pose import stage_anchor
+
+    parts = part_poses({s: p[:1] for s, p in frames.sensors.items()}, calibration)
+    if "torso" not in parts:
+        raise ValueError(f"no torso sensor in the frames (stations {sorted(frames.sensors)})")
+    return stage_anchor(parts["torso"])
+
+
 def solve_frames(solver, frames: Frames, calibration, predictor, anchor: Poses | None = None, passive=None):
     """Frames (N >= 1) -> :class:`armnet.rig_pose.BodySolve` on the device's clock (the one call live, bake and
-    predict make); ``passive``: the rig's in-between bones per frame (:meth:`armnet.rig_pose.RigSolver.solve`)."""
+    predict make; ``solver`` None: no rig, as ``predict``); ``passive``: the rig's in-between bones per frame
+    (:meth:`armnet.rig_pose.RigSolver.solve`)."""
     from armnet.rig_pose import solve_body
 
     return solve_body(solver, frames.sensors, calibration, predictor, anchor=anchor, t=frames.device_s,

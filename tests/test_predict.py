@@ -117,6 +117,32 @@ def test_convert_bvh_writes_a_take_that_decodes_back_to_the_sensors(tmp_path):
     np.testing.assert_allclose(world, motion.wrist["right"], atol=1e-9)
 
 
+def test_predict_is_the_spine_over_the_frames_of_the_converted_take(tmp_path):
+    """One path: predict's elbows are what the spine's one solve (live's and the bake's) gives over the complete
+    frames of the take convert-bvh writes from the same BVH, in that take's stage frame."""
+    from armnet.commands.convert_bvh import convert
+    from armnet.spine import solve_frames
+
+    motion = load_bvh_body_motion(FIXTURE)
+    predictor = load_default_predictor(None)
+    want = predict_elbows(motion, predictor)
+    take = open_take(convert(FIXTURE, tmp_path, imperfect=False))
+    calibration = take.calibration()
+    frames = take.frames([s for s, part in take.stations.items() if part in ("torso", "right_hand", "left_hand")])
+    assert len(frames) == len(motion)
+    predictor.reset()
+    body = solve_frames(None, frames, calibration, predictor)
+    assert body.rig is None
+    # the take carries the stage anchor the spine takes from its first frame
+    np.testing.assert_allclose(take.stage_anchor().pos, body.anchor.pos, atol=1e-12)
+    np.testing.assert_allclose(take.stage_anchor().rot, body.anchor.rot, atol=1e-12)
+    tx = take.header["extra"]["transmitter_in_bvh_world_m"]
+    torso = body.parts["torso"]
+    for side in ("left", "right"):
+        got = apply(np.array(tx["rot"]), apply(torso.rot, body.arms[side].elbow) + torso.pos) + np.array(tx["pos"])
+        np.testing.assert_allclose(got, want[side], atol=1e-6)
+
+
 def test_convert_bvh_cli_with_imperfections(tmp_path, capsys):
     assert cli.main(["convert-bvh", str(FIXTURE), "--out", str(tmp_path / "x.take"), "--seed", "3"]) == 0
     take = open_take(tmp_path / "x.take")

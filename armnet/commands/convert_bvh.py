@@ -14,6 +14,7 @@ from pathlib import Path
 from armnet import takes
 from armnet.mocap import labels_from_name, load_bvh_body_motion
 from armnet.progress import progress
+from armnet.spine import frames_anchor, frames_from_track
 from armnet.virtual_sensors import Imperfections, VirtualCapture, sensor_track
 
 ARMS = {
@@ -31,9 +32,11 @@ def take_labels(path: str | Path) -> takes.TakeLabels:
 
 
 def write_take(path: Path, cap: VirtualCapture, labels: takes.TakeLabels, extra: dict) -> Path:
-    """Write ``cap`` as a take (``armnet.takes.write_take_from_track``: cm, degrees, quaternions)."""
+    """Write ``cap`` as a take (``armnet.takes.write_take_from_track``: cm, degrees, quaternions) with the stage
+    anchor of its frames (``armnet.spine.frames_anchor``: the first frame's torso), as a recorded take has."""
+    anchor = frames_anchor(frames_from_track(cap.track), cap.calibration)
     return Path(takes.write_take_from_track(path, cap.track, cap.calibration, labels, source="armnet convert-bvh",
-                                            extra=extra))
+                                            extra=extra, stage_anchor=anchor))
 
 
 def convert(bvh: str | Path, out: str | Path, *, arm: str = "both", imperfect: bool = True, seed: int = 0,

@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from armnet.arms import solve_arms
-from armnet.body import part_poses, torso_frame
 from armnet.metrics import elbow_distances, error_summary
 from armnet.mocap import load_bvh_body_motion
 from armnet.poses import BodyMotion
+from armnet.rig_pose import BodySolve
 from armnet.rotations import apply
-from armnet.virtual_sensors import sensor_track
+from armnet.spine import frames_from_track, solve_frames
+from armnet.virtual_sensors import VirtualCapture, sensor_track
 
 HEADER = ("frame", "left_x", "left_y", "left_z", "right_x", "right_y", "right_z")
 SENSOR_PARTS = ("torso", "right_hand", "left_hand")
@@ -42,13 +42,19 @@ def load_default_predictor(model: str | None):
 
 
 def predict_elbows(motion: BodyMotion, predictor) -> dict[str, np.ndarray]:
-    """Predicted elbows (N,3) per side in the motion's world frame, through perfect virtual sensors."""
+    """Predicted elbows (N,3) per side in the motion's world frame, through perfect virtual sensors: the BVH's
+    frames (``armnet.spine.frames_from_track``) through the spine's one solve (``armnet.spine.solve_frames``, as
+    live and the bake, without a rig)."""
     cap = sensor_track(motion, parts=SENSOR_PARTS)
-    parts = part_poses(cap.track.stations, cap.calibration)
     predictor.reset()
-    arms = solve_arms(torso_frame(parts), cap.calibration.measurements, predictor, t=cap.track.t)
-    torso = parts["torso"]
-    return {side: cap.points_to_world(apply(torso.rot, arm.elbow) + torso.pos) for side, arm in arms.items()}
+    body = solve_frames(None, frames_from_track(cap.track), cap.calibration, predictor)
+    return elbows_in_world(body, cap)
+
+
+def elbows_in_world(body: BodySolve, cap: VirtualCapture) -> dict[str, np.ndarray]:
+    """A solve's elbows (N,3) per side in the capture's world frame (the BVH's), metres."""
+    torso = body.parts["torso"]
+    return {side: cap.points_to_world(apply(torso.rot, arm.elbow) + torso.pos) for side, arm in body.arms.items()}
 
 
 def write_csv(path: str | Path, frames: np.ndarray, elbows: dict[str, np.ndarray]) -> None:

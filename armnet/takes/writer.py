@@ -357,11 +357,11 @@ def _event_line(event: Mapping, path: Path, seq: int) -> str:
 
 def write_take_from_track(path, track, calibration, labels: TakeLabels | Mapping, *, units: str = "cm",
                           stations: Mapping[int, str] | None = None, source: str = "", extra: Mapping | None = None,
-                          codes=(2, 4, 11)) -> Path:
+                          codes=(2, 4, 11), stage_anchor=None) -> Path:
     """Write a ``SensorTrack`` (BVH through virtual sensors, procedural motion) as a take: one record per sample
     and station, stamped with ``track.t``, with the values ``armnet.fastrak.sensor_poses.track_to_record_values``
     gives (what a device would report: ``units``, degrees, quaternions). Buttons become item 16 where the track has
-    them. ``stations`` defaults to the calibration's."""
+    them. ``stations`` defaults to the calibration's; ``stage_anchor`` as for :class:`TakeWriter`."""
     from armnet.fastrak.sensor_poses import track_to_record_values
 
     units = take_units(units)
@@ -383,7 +383,8 @@ def write_take_from_track(path, track, calibration, labels: TakeLabels | Mapping
     values = track_to_record_values(track, DEVICE_UNITS[units], codes)
     dt = float(np.median(np.diff(track.t))) if len(track.t) > 1 else 1.0 / 120.0
     with TakeWriter(path, labels=labels, stations=stations, units=units, output_list=output,
-                    calibration=calibration, source=source, extra=extra, cycle_s=dt / len(track.stations)) as w:
+                    calibration=calibration, source=source, extra=extra, cycle_s=dt / len(track.stations),
+                    stage_anchor=stage_anchor) as w:
         w._append(lambda seq: _rows_from_values(values, track, codes, seq))
     return Path(path)
 
