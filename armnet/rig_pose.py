@@ -535,7 +535,8 @@ LIVE_PARTS_REQUIRED = ("torso", "right_hand", "left_hand")
 class BodySolve:
     """Everything one solve produced, N frames: ``parts`` (transmitter frame), ``torso_frame`` (every part
     relative to the torso), ``arms`` (:func:`armnet.arms.solve_arms`, torso frame, user metres), ``torso`` and
-    ``head`` (stage frame of ``anchor``), ``rig`` (the bone rotations) and ``t`` (N,) seconds or None."""
+    ``head`` (stage frame of ``anchor``), ``rig`` (the bone rotations; None without a rig) and ``t`` (N,) seconds
+    or None."""
 
     anchor: Poses
     parts: dict[str, Poses]
@@ -543,11 +544,11 @@ class BodySolve:
     arms: dict[str, ArmPoses]
     torso: Poses
     head: Poses | None
-    rig: RigPose
+    rig: RigPose | None
     t: np.ndarray | None
 
 
-def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, predictor,
+def solve_body(solver: RigSolver | None, sensor_poses: dict[int, Poses], calibration, predictor,
                anchor: Poses | None = None, t: np.ndarray | None = None,
                passive: np.ndarray | None = None) -> BodySolve:
     """Sensor poses by station (transmitter frame, metres, N frames) -> bone rotations of ``solver``'s rig:
@@ -555,8 +556,9 @@ def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, p
     ``predictor``; ``t`` (N,) seconds for temporal models, non-finite times are dropped) ->
     :meth:`RigSolver.solve` (``passive``: the in-between bones' local transforms, N or 1 frames, see
     :meth:`RigSolver.passive_locals`). ``anchor``: the stage frame (None: from the first frame's torso). The live
-    session calls it once per frame, the bake once per take."""
-    if all(len(p) == 1 for p in sensor_poses.values()):  # a live frame: plain floats, the batch's row
+    session calls it once per frame, the bake once per take; ``armnet predict`` without a rig (``solver`` None:
+    ``rig`` None)."""
+    if solver is not None and all(len(p) == 1 for p in sensor_poses.values()):  # a live frame: plain floats
         return solve_one(solver, {s: (tuple(p.pos[0].tolist()), tuple(map(tuple, p.rot[0].tolist())))
                                   for s, p in sensor_poses.items()}, calibration, predictor, anchor, t, passive)
     parts = part_poses(sensor_poses, calibration)
@@ -573,7 +575,8 @@ def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, p
     arms = solve_arms(tf, calibration.measurements, predictor, t=t)
     torso = to_stage(anchor, parts["torso"])
     head = to_stage(anchor, parts["head"]) if "head" in parts else None
-    return BodySolve(anchor, parts, tf, arms, torso, head, solver.solve(torso, head, arms, passive), t)
+    rig = solver.solve(torso, head, arms, passive) if solver is not None else None
+    return BodySolve(anchor, parts, tf, arms, torso, head, rig, t)
 
 
 def solve_one(solver: RigSolver, sensors: dict, calibration, predictor, anchor: Poses | None = None, t=None,
