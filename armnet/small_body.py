@@ -26,6 +26,7 @@ from armnet.body import SIDES
 from armnet.poses import Poses
 from armnet.rotations import _quaternion_from_rows
 
+
 def rows(m) -> tuple:
     """A (3,3) array (or nested sequence) as a tuple of row tuples."""
     return tuple(tuple(float(v) for v in r) for r in np.asarray(m, float).reshape(3, 3).tolist())

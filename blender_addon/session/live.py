@@ -13,10 +13,11 @@ import bpy
 import numpy as np
 
 from armnet.body import Measurements
-from armnet.rig_pose import BodySolve, RigError, RigSolver, solve_body
+from armnet.rig_pose import BodySolve, RigError, RigSolver
+from armnet.spine import solve_frame_records
 
 from .. import rig as rigmod
-from .calibration import calibration_from_settings, ensure_anchor, frame_poses
+from .calibration import calibration_from_settings, ensure_anchor
 from .state import GIL_SWITCH_S, STATE, UPPER_ARMS, Device, Live, SessionError, notify, prefs
 
 
@@ -209,14 +210,15 @@ class SolveThread(threading.Thread):
 
 
 def solve_frame(dev: Device, live: Live, frame, t: float | None = None) -> BodySolve:
-    """One complete frame through armnet's path (:func:`armnet.rig_pose.solve_body`, N=1); the first frame
-    without a stage anchor sets it. ``t``: the frame's device time (the solver thread's device clock; default its
-    last record's arrival)."""
+    """One complete frame through armnet's path (:func:`armnet.spine.solve_frame_records`: the bake's
+    :func:`armnet.rig_pose.solve_body` for N=1, from the records on in plain floats); the first frame without a
+    stage anchor sets it. ``t``: the frame's device time (the solver thread's device clock; default its last
+    record's arrival)."""
     if t is None:
         t = frame[max(frame)].arrival_s
     try:
-        body = solve_body(live.solver, frame_poses(frame, dev.units), dev.calibration, live.predictor,
-                          anchor=live.anchor or dev.anchor, t=np.array([t], float), passive=live.passive)
+        body = solve_frame_records(live.solver, frame, dev.units, dev.calibration, live.predictor,
+                                   anchor=live.anchor or dev.anchor, t=t, passive=live.passive)
     except ValueError as exc:
         raise SessionError(str(exc)) from None
     if live.anchor is None:
