@@ -1,7 +1,8 @@
 """One path from records to bones, for every N: a take's (or a live stream's) complete frames, each with its
 sample index and device time (:mod:`armnet.device_clock`), as sensor poses by station; those through
-:func:`armnet.rig_pose.solve_body` (live N = 1, the bake and ``predict`` N frames); and rig poses resampled onto
-any times (scene frames) from the device samples: root location linear, bone rotations by slerp.
+:func:`armnet.rig_pose.solve_body` (the bake and ``predict`` N frames; a live frame, N = 1, from its records in
+plain floats: :func:`solve_frame_records`, equal to the batch's row); and rig poses resampled onto any times
+(scene frames) from the device samples: root location linear, bone rotations by slerp.
 
 The complete-frame rule (:mod:`armnet.fastrak.frames`): a record whose station is not above the previous record's
 starts a new output cycle; a frame is the cycle's records when every wanted station reported in it. Here it is

@@ -1,5 +1,6 @@
 """Live: the model, the rig solver and the solver thread that solves every complete frame through armnet
-(:func:`armnet.rig_pose.solve_body`, N=1), and the main thread's writes of the newest solve onto the rig.
+(:func:`armnet.spine.solve_frame_records`: :func:`armnet.rig_pose.solve_body` for N=1), and the main thread's
+writes of the newest solve onto the rig.
 """
 
 from __future__ import annotations
@@ -140,8 +141,8 @@ def swap_model(path: str) -> str:
 
 class SolveThread(threading.Thread):
     """While live: drains every record from the reader (appending them to the take when recording), groups them
-    into complete frames exactly as the reader does, and solves EVERY frame through armnet's vectorised path
-    for one frame (:func:`armnet.rig_pose.solve_body`, the bake's path for N frames), so a temporal network
+    into complete frames exactly as the reader does, and solves EVERY frame through armnet's one-frame path
+    (:func:`solve_frame`: the bake's :func:`armnet.rig_pose.solve_body` row, in plain floats), so a temporal network
     sees all frames whatever the UI's rate. Touches no Blender data; the main thread's
     live_tick only writes the newest result onto the bones. A failure is kept in ``error`` for live_tick."""
 
