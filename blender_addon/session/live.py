@@ -262,15 +262,17 @@ def write_result(live: Live, frame, body: BodySolve, t: float, index: int | None
     live.last = {"t": float(t), "index": index, "arrival_s": float(frame[max(frame)].arrival_s),
                  "frame": frame, "solve": body, "quats": rp.quats[0],
                  "root_location": rp.root_location[0], "bones": live.writer.names}
-    if any(p in body.torso_frame for p in UPPER_ARMS):  # a training session: the network vs the worn sensor
+    dev = STATE.device
+    cal = dev.calibration if dev is not None else None
+    # a training session (the network vs the worn sensor) decided by the station map, so that the solve's other
+    # arrays (armnet.small_body: built on first read) are built only then
+    if cal is not None and any(p in cal.stations.values() for p in UPPER_ARMS):
         from armnet.arms import upper_arm_elbow_errors
 
-        dev = STATE.device
-        if dev is not None and dev.calibration is not None:
-            for side, d in upper_arm_elbow_errors(body.torso_frame, body.arms, dev.calibration.measurements).items():
-                errs = live.elbow_error_cm.setdefault(side, [])
-                errs.append(float(d[0]) * 100.0)
-                del errs[:-300]  # the last ~10 s
+        for side, d in upper_arm_elbow_errors(body.torso_frame, body.arms, cal.measurements).items():
+            errs = live.elbow_error_cm.setdefault(side, [])
+            errs.append(float(d[0]) * 100.0)
+            del errs[:-300]  # the last ~10 s
     if live.camera is not None:
         _place_camera(live, rp)
     if STATE.task_runtime is not None:
