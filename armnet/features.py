@@ -139,14 +139,13 @@ def window_row_one(t: list, base: list, lags_s) -> list:
     for lag in lags_s:
         tq = min(max(now - lag, t0), t1)
         if len(t) == 1:
-            past = base[0][:9]
-        else:
-            i = min(max(bisect_right(t, tq) - 1, 0), hi)
-            dt = t[i + 1] - t[i]
-            w = (tq - t[i]) / dt if dt > 0 else 0.0
-            a, b = base[i], base[i + 1]
-            past = [a[j] * (1 - w) + b[j] * w for j in range(9)]
-        out.extend([(moving[j] - past[j]) / lag for j in range(9)])
+            out += [(m - p) / lag for m, p in zip(moving, base[0])]
+            continue
+        i = min(max(bisect_right(t, tq) - 1, 0), hi)
+        dt = t[i + 1] - t[i]
+        w = (tq - t[i]) / dt if dt > 0 else 0.0
+        v = 1 - w
+        out += [(m - (a * v + b * w)) / lag for m, a, b in zip(moving, base[i], base[i + 1])]
     return out
 
 

@@ -170,6 +170,21 @@ def test_window_rows_equal_the_training_features():
         np.testing.assert_allclose(window_rows(t, base, lags, n), full[-n:], rtol=0, atol=1e-12)
 
 
+def test_window_row_one_equals_the_last_row_of_the_batch():
+    """The plain-float live row (features.window_row_one) equals the last row of window_features for every history
+    length, with repeated times (a zero interval) and lags reaching before the first frame."""
+    from armnet.features import window_features, window_row_one
+
+    rng = np.random.default_rng(6)
+    t = np.cumsum(rng.uniform(0.02, 0.05, 30))
+    t[7] = t[6]
+    base = rng.normal(size=(30, 10))
+    lags = [0.03, 0.1, 0.5]
+    for n in (1, 2, 8, 30):
+        row = window_row_one(t[:n].tolist(), base[:n].tolist(), lags)
+        np.testing.assert_allclose(row, window_features(t[:n], base[:n], lags)[-1], rtol=0, atol=1e-12)
+
+
 def _rig_of(user):
     """A plain rig of ``user``'s proportions (shoulders at +-l_s, the measured segment lengths), T-pose."""
     from armnet.rig_names import detect
