@@ -589,7 +589,7 @@ def solve_one(solver: RigSolver, sensors: dict, calibration, predictor, anchor: 
     if fs is None or fs.calibration is not calibration:
         fs = solver.frame_solver = FrameSolver(solver, calibration)
     if t is not None:
-        t = float(np.asarray(t, float).reshape(-1)[0])
+        t = float(t) if isinstance(t, (int, float)) else float(np.asarray(t, float).reshape(-1)[0])
         if not math.isfinite(t):
             t = None
     return fs.solve(sensors, predictor, anchor, t, passive)
