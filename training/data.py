@@ -234,11 +234,24 @@ def resample(arm: Arm, rng: np.random.Generator, rate_hz: tuple[float, float] = 
                    labels=dict(arm.labels, rate_hz=round(rate, 1)))
 
 
+def calibrate_mount(arm: Arm, seconds: float | None = None) -> Arm:
+    """The arm with its hand sensor's mounting measured from its own frames (all, or the first ``seconds``) and
+    removed (:mod:`armnet.mount_calibration`): what a session's self-calibration gives the network."""
+    from armnet import mount_calibration
+
+    m = arm.measurements
+    mount = mount_calibration.estimate_mount(arm.hand_pos, arm.hand_rot, m.shoulder, m.upper_arm_m, m.forearm_m,
+                                             arm.t, seconds)
+    return replace(arm, hand_rot=mount_calibration.calibrate_rotations(arm.hand_rot, mount),
+                   labels=dict(arm.labels, mount_calibrated=True))
+
+
 def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
     """Augmented copies of ``arms`` for ``spec`` (training.pipeline's ``augment`` dict): ``proportions`` and
     ``noise`` copies as before; ``sensors`` copies, each remounted (:func:`remount`), with room error
     (:func:`room_error`), at another frame rate with dropped samples (:func:`resample`) and with other bone
-    proportions: the parts of that chain named in ``sensors_parts`` (default all of them)."""
+    proportions: the parts of that chain named in ``sensors_parts`` (default all of them). ``calibrate``: every
+    copy then goes through :func:`calibrate_mount` (a model trained on self-calibrated arms)."""
     out = []
     if spec.get("proportions"):
         out += augment_proportions(arms, int(spec["proportions"]), rng)
@@ -257,6 +270,8 @@ def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
             if "rate" in parts:
                 a = resample(a, rng)
             out.append(a)
+    if spec.get("calibrate"):
+        out = [calibrate_mount(a) for a in out]
     return out
 
 
