@@ -105,3 +105,18 @@ def test_training_arms_are_calibrated_the_same_way():
     copies = data.augment([arm], {"sensors": 1, "sensors_parts": ["mount"], "calibrate": True},
                           np.random.default_rng(0))
     assert copies[0].labels["mount_calibrated"] and copies[0].labels["remounted"]
+
+
+def test_session_arms_remount_then_calibrate():
+    from training import data
+
+    t, s, e, w, rot = rigid_arm()
+    arm = data.Arm(t, w, rot, e, s, Measurements(HALF, UA, LA, tuple(s)), {"side": "right"})
+    moved = data.session_arms([arm], {"remount": {"hand_rot_sd_deg": 10.0, "torso_rot_sd_deg": 0.0,
+                                                  "hand_offset_sd_m": 0.0, "torso_offset_sd_m": 0.0}},
+                              np.random.default_rng(1))[0]
+    assert moved.labels["remounted"] and np.median(angle_deg(moved.hand_rot[:, :, 1], e - w)) > 2
+    fixed = data.session_arms([arm], {"remount": {"hand_rot_sd_deg": 10.0, "torso_rot_sd_deg": 0.0,
+                                                  "hand_offset_sd_m": 0.0, "torso_offset_sd_m": 0.0},
+                                      "calibrate": True}, np.random.default_rng(1))[0]
+    assert np.max(angle_deg(fixed.hand_rot[:, :, 1], e - w)) < 0.5

@@ -246,6 +246,20 @@ def calibrate_mount(arm: Arm, seconds: float | None = None) -> Arm:
                    labels=dict(arm.labels, mount_calibrated=True))
 
 
+def session_arms(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
+    """Every arm as one recording session would give it, for evaluation (held-out takes) and training alike:
+    ``spec["remount"]`` (a dict of :func:`remount` arguments, ``{}`` its defaults) re-attaches the sensors, one
+    draw per take; ``spec["calibrate"]`` (True: the whole take; a number: its first seconds) then measures and
+    removes the hand sensor's mounting (:func:`calibrate_mount`)."""
+    out = list(arms)
+    if spec.get("remount") is not None:
+        out = [remount(a, rng, **spec["remount"]) for a in out]
+    cal = spec.get("calibrate")
+    if cal:
+        out = [calibrate_mount(a, None if cal is True else float(cal)) for a in out]
+    return out
+
+
 def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
     """Augmented copies of ``arms`` for ``spec`` (training.pipeline's ``augment`` dict): ``proportions`` and
     ``noise`` copies as before; ``sensors`` copies, each remounted (:func:`remount`), with room error
