@@ -3,7 +3,10 @@
 Each variant is the default recipe (``training.default_model.train_recipe``) with one choice changed, trained on the
 same folds (``training.crossval``: whole performers or whole sources held out) at the same reduced size (one seed,
 ``epochs``, ``max_frames`` training patterns: an augmented variant with one copy per arm trains on half as many
-real frames plus their copies, so every variant costs the same, unless it says otherwise), and measured on the held-out arms through its exported ONNX file. Writes
+real frames plus their copies, so every variant costs the same, unless it says otherwise), and measured on the
+held-out arms through its exported ONNX file. A variant's ``sessions`` (a :func:`training.data.session_arms` spec)
+turns every take, held-out ones included, into what one recording session gives (re-attached sensors,
+self-calibration) before the folds. Writes
 ``<out>/ablation.json`` and ``<out>/ablation.md`` (the table) and prints the table.
 """
 
@@ -14,7 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-from training import crossval
+import numpy as np
+
+from training import crossval, data
 
 LONG_LAGS_S = (1 / 30, 2 / 30, 4 / 30, 8 / 30, 16 / 30, 1.0)
 
@@ -51,7 +56,9 @@ def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6,
         print(f"variant: {name}", file=log)
         recipe = dict(recipe)
         copies = 0 if recipe.pop("full_frames", False) else int(recipe.get("augment", {}).get("sensors", 0))
-        results = crossval.run_folds(arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=epochs, **recipe),
+        sessions = recipe.pop("sessions", None)  # training.data.session_arms: remounted / self-calibrated takes
+        fold_arms = data.session_arms(arms, sessions, np.random.default_rng(0)) if sessions else arms
+        results = crossval.run_folds(fold_arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=epochs, **recipe),
                                      max_train_frames=max_frames // (1 + copies), out_dir=out / "models", log=log)
         report["variants"][name] = {"recipe": {k: (list(v) if isinstance(v, tuple) else v)
                                                for k, v in (variants or VARIANTS)[name].items()},
