@@ -111,8 +111,7 @@ class FrameSolver:
         root = s.role_index["root"]
         rp = g.parents[root]
         self.root_basis = (None, rows(g.rest[root, :3, :3])) if rp < 0 else (s.chain_pos[rp], self.rel_R[s.root_k])
-        self.rig_m = {side: (tuple(float(v) for v in np.asarray(rm.shoulder, float).tolist()), float(rm.upper_arm_m),
-                             float(rm.forearm_m)) for side, rm in s.rig_measurements.items()}
+        self.rig_m = {side: (float(rm.upper_arm_m), float(rm.forearm_m)) for side, rm in s.rig_measurements.items()}
         self._chain: tuple = (b"", [])   # (passive key, chain constants) of the last passive pose seen
         self._anchor: tuple = (None,)
 
@@ -184,7 +183,7 @@ class FrameSolver:
         for side in SIDES:
             sh, e, h = arms[side][0], arms[side][1], arms[side][2]
             want = shoulders[side]
-            _, ua, fa = self.rig_m[side]
+            ua, fa = self.rig_m[side]
             if max(abs(sh[0] - want[0]), abs(sh[1] - want[1]), abs(sh[2] - want[2])) > SAME_ARM_TOL_M or \
                     abs(small_arm.norm(small_arm.sub(e, sh)) - ua) > SAME_ARM_TOL_M or \
                     abs(small_arm.norm(small_arm.sub(h, e)) - fa) > SAME_ARM_TOL_M:
@@ -197,7 +196,7 @@ class FrameSolver:
         for side in SIDES:  # solve again on the rig (the left as a right arm, mirrored there and back)
             a = arms[side] if side == "right" else _mirror_arm(arms[side])
             sh = shoulders[side] if side == "right" else mirror_point(shoulders[side])
-            _, ua, fa = self.rig_m[side]
+            ua, fa = self.rig_m[side]
             e, hand, upper, fore, reach = small_arm.solve_arm(a[2], a[6], sh, ua, fa, a[1])
             arm = (sh, e, hand, a[1], upper, fore, a[6], reach)
             out[side] = arm if side == "right" else _mirror_arm(arm)
