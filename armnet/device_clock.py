@@ -29,6 +29,7 @@ take's clock, with its look-ahead, counts them.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -184,16 +185,22 @@ class LiveClock:
 
     def add(self, stations: Sequence[int], arrival_s: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         """Indices (int64) and device times (s) of a batch of records in arrival order (a record of a station
-        that is not active gets its predecessor's index)."""
-        n_b = len(stations)
-        out = np.empty(n_b, dtype=np.int64)
-        if n_b == 0:
-            return out, out.astype(float)
-        cyc, n = self.cycle_s, self.n
-        ks = []
+        that is not active gets its predecessor's index): :meth:`add_records`' rule as arrays."""
+        k, t = self.add_floats(stations, arrival_s)
+        return np.array(k, dtype=np.int64), np.array(t, dtype=float)
+
+    def add_records(self, records) -> tuple[list[int], list[float]]:
+        """:meth:`add_floats` of a batch of :class:`armnet.fastrak.codec.Record` (``station``, ``arrival_s``)."""
+        return self.add_floats([r.station for r in records], [r.arrival_s for r in records])
+
+    def add_floats(self, stations: Sequence[int], arrival_s: Sequence[float]) -> tuple[list[int], list[float]]:
+        """The clock's one rule in plain Python numbers (a live batch is a few records: no numpy per call):
+        indices and device times (s) as lists, in arrival order."""
+        cyc, n, lut = self.cycle_s, self.n, self._lut
         k, pos = self._k, self._pos
+        ks: list[int] = []
         for s in stations:
-            p = self._lut.get(int(s))
+            p = lut.get(int(s))
             if p is None:  # not an active station (a damaged stream): it takes no cycle of its own
                 ks.append(max(k, 0))
                 continue
@@ -204,17 +211,19 @@ class LiveClock:
                 k += step if step else n
             pos = p
             ks.append(k)
-        out[:] = ks
-        a = np.asarray(arrival_s, float)
+        if not ks:
+            return ks, []
+        a = [float(v) for v in arrival_s]
         first = self._k < 0
         if not first:
-            late = a[-1] - out[-1] * cyc - self._env   # the batch's last record is its most promptly read
+            late = a[-1] - ks[-1] * cyc - self._env   # the batch's last record is its most promptly read
             if late >= self.restart_gap_s:  # a silence: count it (shorter lateness is the host's, see above)
-                out += max(0, int(np.floor(late / cyc + 0.5)))
-        r = float(np.min(a - out * cyc))
+                extra = max(0, math.floor(late / cyc + 0.5))
+                ks = [v + extra for v in ks]
+        r = min(av - kv * cyc for av, kv in zip(a, ks))
         if first or r < self._env:
             self._env = r
         else:  # follow a device slower than the host slowly upward
-            self._env = min(r, self._env + self.drift_per_s * max(0.0, float(a[-1] - self._last_a)))
-        self._k, self._pos, self._last_a = int(out[-1]), pos, float(a[-1])
-        return out, out * cyc
+            self._env = min(r, self._env + self.drift_per_s * max(0.0, a[-1] - self._last_a))
+        self._k, self._pos, self._last_a = ks[-1], pos, a[-1]
+        return ks, [v * cyc for v in ks]

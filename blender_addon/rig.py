@@ -89,15 +89,10 @@ class PoseWriter:
 
 
 # ------------------------------------------------------------------------------------ the character's own pose
-def _matrices(collection, prop: str, n: int) -> np.ndarray:
-    flat = np.empty(n * 16, dtype=np.float32)
-    collection.foreach_get(prop, flat)
-    return flat.reshape(n, 4, 4).transpose(0, 2, 1).astype(float)   # column-major in memory
-
-
 class PassiveState:
     """Reads the in-between bones' local transforms for :meth:`armnet.rig_pose.RigSolver.solve` (``passive``):
-    every bone's ``matrix_basis``, and for bones with active constraints their evaluated ``matrix``."""
+    every bone's ``matrix_basis``, and for bones with active constraints their evaluated ``matrix``. A read whose
+    matrices equal the last read's returns the last result (no math: a tick of a rig nobody moves is cheap)."""
 
     def __init__(self, arm_obj, solver):
         pbs = arm_obj.pose.bones
@@ -109,17 +104,29 @@ class PassiveState:
                                      for n in names])
         passive = [solver.geometry.index[n] for n in solver.passive_names]
         self.needs_evaluated = bool(self.constrained[passive].any()) if passive else False
+        self._buf = np.empty(self.n * 16 * (2 if self.needs_evaluated else 1), dtype=np.float32)
+        self._last: tuple = (b"", None)   # (the matrices read, as bytes; their result)
 
     def read(self, arm_obj) -> np.ndarray:
         """(1,P,4,4) for the rig's current (evaluated) state."""
         pbs = arm_obj.pose.bones
-        basis = _matrices(pbs, "matrix_basis", self.n)
-        evaluated = _matrices(pbs, "matrix", self.n) if self.needs_evaluated else None
+        m = self.n * 16
+        buf = self._buf
+        pbs.foreach_get("matrix_basis", buf[:m])
+        if self.needs_evaluated:
+            pbs.foreach_get("matrix", buf[m:])
+        key = buf.tobytes()
+        if key == self._last[0]:
+            return self._last[1]
+        mats = buf.reshape(-1, 4, 4).transpose(0, 2, 1).astype(float)   # column-major in memory
+        basis, evaluated = mats[:self.n], (mats[self.n:] if self.needs_evaluated else None)
         if self.order is not None:
             basis = basis[self.order]
             evaluated = evaluated[self.order] if evaluated is not None else None
-        return self.solver.passive_locals(basis[None], None if evaluated is None else evaluated[None],
-                                          self.constrained)
+        out = self.solver.passive_locals(basis[None], None if evaluated is None else evaluated[None],
+                                         self.constrained)
+        self._last = (key, out)
+        return out
 
     def over_frames(self, scene, arm_obj, frames: np.ndarray) -> np.ndarray:
         """(N,P,4,4) at each scene frame (fractional frames as subframes); read once when nothing animates the

@@ -145,3 +145,27 @@ def test_live_clock_ignores_a_station_that_is_not_active():
     clock = LiveClock([1, 2])
     k, t = clock.add([1, 2, 3, 1, 2], [0.0, 0.01, 0.01, 0.02, 0.03])
     assert k.tolist() == [0, 1, 1, 2, 3] and np.allclose(t, k * CYCLE_S)
+
+
+def test_live_clock_per_frame_batches_equal_the_array_form_and_the_take_clock():
+    # the solver thread's hand-off: one batch per complete frame (the reader wakes it once per frame), through
+    # the plain-float path; the array form (add) of the same batches and the take's clock agree exactly
+    stream = _device_stream(6.0, skip={41, 200})
+    recs = _host_read(stream, 64)
+    floats, arrays = LiveClock([1, 2, 3, 4]), LiveClock([1, 2, 3, 4])
+    ends = [i + 1 for i, r in enumerate(recs) if r.station == 4] + [len(recs)]
+    k_f, t_f, k_a, t_a = [], [], [], []
+    start = 0
+    for end in ends:
+        batch = recs[start:end]
+        k, t = floats.add_records(batch)
+        assert isinstance(k, list) and all(isinstance(v, int) for v in k)
+        k_f += k
+        t_f += t
+        k, t = arrays.add([r.station for r in batch], [r.arrival_s for r in batch])
+        k_a += k.tolist()
+        t_a += t.tolist()
+        start = end
+    take = device_times([r.station for r in recs], [r.arrival_s for r in recs])
+    assert k_f == k_a == take.index.tolist()
+    assert t_f == t_a == take.device_s.tolist()

@@ -118,7 +118,8 @@ class FastrakReader:
         self.fatal_error: str | None = None  # set when the thread gave up on a host-side configuration error
         self._reset_first = reset_first
         self._records: collections.deque[Record] = collections.deque()
-        #: set whenever records were queued: a consumer waits on it instead of polling (clear, then drain)
+        #: set after a read that completed a frame (and at close): a consumer waits on it instead of polling
+        #: (clear, then drain), woken once per frame, not per record; records of an incomplete frame wait there
         self.records_ready = threading.Event()
         self._latest: dict[int, Record] | None = None
         self._stop = threading.Event()
@@ -343,7 +344,7 @@ class FastrakReader:
         assert self._setup is not None  # set by _configure (or kept from it for _resume)
         stations = tuple(self._setup.stations)
         frames = FrameAssembler(stations)
-        got_frame = False
+        got_frame = completed = False
         last_frame_at = self.clock.monotonic()
         if first_frame_s is not None:
             last_frame_at += first_frame_s - self.watchdog_s
@@ -364,7 +365,7 @@ class FastrakReader:
                 frame = frames.add(rec)
                 if frame is not None:
                     self._latest = frame
-                    got_frame = True
+                    got_frame = completed = True
                     last_frame_at = self.clock.monotonic()
                     with self._lock:
                         self._connected = True
@@ -373,8 +374,9 @@ class FastrakReader:
                             self._reconnects += 1
                             count_reconnect = False
                         self._frame_times.append(last_frame_at)
-            if items:
-                self.records_ready.set()  # once per read: the consumer takes the whole read at once
+            if completed:
+                self.records_ready.set()  # once per read that completed a frame: the consumer takes it at once
+                completed = False
             counts = parser.counts
             with self._lock:
                 self._record_count += sum(isinstance(r, Record) for r in items)

@@ -168,12 +168,14 @@ class SolveThread(threading.Thread):
         # the solver holds the GIL for most of a frame: hand it to Blender's main thread within 0.5 ms, not 5 ms
         sys.setswitchinterval(min(switch, GIL_SWITCH_S))
         try:
-            ready = getattr(self.dev.reader, "records_ready", None)
+            reader = self.dev.reader
+            ready = getattr(reader, "records_ready", None)
+            add = frames.add
             while not self.stop_event.is_set():
-                if ready is not None:  # event-driven: woken by the reader as records arrive
+                if ready is not None:  # event-driven: woken by the reader once per complete frame
                     ready.wait(0.05)
                     ready.clear()
-                records = self.dev.reader.drain_records()
+                records = reader.drain_records()
                 if not records:
                     if ready is None:
                         self.stop_event.wait(0.002)
@@ -182,9 +184,9 @@ class SolveThread(threading.Thread):
                     rec = STATE.recording
                     if rec is not None:
                         rec.append(records)
-                index, device_s = self.clock.add([r.station for r in records], [r.arrival_s for r in records])
-                for r, k, t in zip(records, index.tolist(), device_s.tolist()):
-                    done = frames.add(r)
+                index, device_s = self.clock.add_records(records)
+                for r, k, t in zip(records, index, device_s):
+                    done = add(r)
                     if done is not None:
                         self._solve(done, t, k)
         except BaseException as exc:  # reported by live_tick on the main thread
