@@ -256,6 +256,27 @@ def test_inbetween_bones_keep_their_pose_and_hands_land(scene, which, mode):
     check_no_jumps(rots, f"{which} {mode}")
 
 
+def test_passive_read_of_an_unchanged_rig_is_the_last_result(scene):
+    """PassiveState.read returns its last result while no bone's matrices changed (a tick of a still rig does no
+    math), and a fresh result as soon as one in-between bone moves."""
+    user = THESIS_USERS["B"]
+    rig = mixamo_rig(user)
+    rigmod = ext.submodule("rig")
+    geom = rigmod.geometry(rig)
+    solver = RigSolver(geom, detect(geom.names).mapping, user)
+    state = rigmod.PassiveState(rig, solver)
+    first = state.read(rig)
+    assert state.read(rig) is first
+    name = next(n for n in solver.passive_names if n != solver.mapping["root"])
+    pb = rig.pose.bones[name]
+    pb.rotation_mode = 'QUATERNION'
+    pb.rotation_quaternion = (0.96, 0.2, 0.1, 0.16)
+    bpy.context.view_layer.update()
+    moved = state.read(rig)
+    assert moved is not first and not np.allclose(moved, first)
+    np.testing.assert_array_equal(moved, rigmod.PassiveState(rig, solver).read(rig))
+
+
 def _live_on(scene, sess, rig):
     from conftest import wait_frames
 
