@@ -24,6 +24,7 @@ from armnet import small_arm
 from armnet.arms import SAME_ARM_TOL_M, ArmPoses
 from armnet.body import SIDES
 from armnet.poses import Poses
+from armnet.rig_pose import LIVE_PARTS_REQUIRED, BodySolve, RigPose, stage_anchor
 from armnet.rotations import _quaternion_from_rows
 
 
@@ -206,8 +207,6 @@ class FrameSolver:
     def solve(self, sensors: dict, predictor, anchor: Poses | None, t: float | None, passive=None):
         """Sensor poses by station (pos 3-tuple metres, rot rows; transmitter frame) -> the
         :class:`armnet.rig_pose.BodySolve` of :func:`armnet.rig_pose.solve_body` for this one frame."""
-        from armnet.rig_pose import LIVE_PARTS_REQUIRED, stage_anchor
-
         parts = {}
         for station, (pos, rot) in sensors.items():
             spec = self.parts.get(station)
@@ -388,12 +387,6 @@ def _lazy(base, prefix: str):
     return Lazy
 
 
-def _lazy_classes():
-    from armnet.rig_pose import BodySolve, RigPose
-
-    return _lazy(BodySolve, ""), _lazy(RigPose, "rig.")
-
-
 def _no_translation(m: np.ndarray) -> np.ndarray:
     out = np.array(m, dtype=float, copy=True)
     out[:3, 3] = 0.0
@@ -443,4 +436,4 @@ def predict_elbows_one(predictor, hands: list, measurements, t: float | None) ->
 
 
 
-_LazyBodySolve, _LazyRigPose = _lazy_classes()
+_LazyBodySolve, _LazyRigPose = _lazy(BodySolve, ""), _lazy(RigPose, "rig.")

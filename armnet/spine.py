@@ -19,6 +19,8 @@ import numpy as np
 
 from armnet.device_clock import DeviceTimes, device_times
 from armnet.poses import Poses
+from armnet.rig_pose import solve_one
+from armnet.small_body import record_poses
 
 HAS_POS, HAS_EULER, HAS_QUAT = 1, 2, 4  # armnet.takes row presence bits (one place: armnet.takes)
 
@@ -144,9 +146,6 @@ def solve_frame_records(solver, frame: dict, units: str, calibration, predictor,
     """One complete live frame (station -> Record, device units) -> :class:`armnet.rig_pose.BodySolve` at device
     time ``t`` (s): :func:`solve_frames`' path for N = 1 in plain floats from the records on
     (:func:`armnet.small_body.record_poses`, :func:`armnet.rig_pose.solve_one`), equal to the batch's row."""
-    from armnet.rig_pose import solve_one
-    from armnet.small_body import record_poses
-
     return solve_one(solver, record_poses(frame, units), calibration, predictor, anchor=anchor, t=t, passive=passive)
 
 
