@@ -160,26 +160,36 @@ def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.where(w <= 0, q0, np.where(w >= 1, q1_given, out))
 
 
+ON_SAMPLE = 1e-6  # a query within this fraction of a sample interval of a sample is that sample
+
+
 def resample_times(t_samples: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For query times ``t``: the sample before (index i, clamped to the ends) and the weight of sample i+1
-    (0 at or before the first sample, 1 at or after the last)."""
+    (0 at or before the first sample, 1 at or after the last; exactly 0 or 1 within ``ON_SAMPLE`` of a sample, so
+    scene frames on the device's samples, e.g. 30 fps over 30 frames/s, take the samples themselves)."""
     ts = np.asarray(t_samples, float)
     t = np.asarray(t, float)
     if len(ts) == 1:
         return np.zeros(len(t), dtype=np.int64), np.zeros(len(t))
     i = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 2)
     w = np.clip((t - ts[i]) / (ts[i + 1] - ts[i]), 0.0, 1.0)
-    exact = ts[i + 1] == t  # a query on a sample is that sample
-    w[exact] = 1.0
+    w[w <= ON_SAMPLE] = 0.0
+    w[(w >= 1.0 - ON_SAMPLE) | (ts[i + 1] == t)] = 1.0
     return i, w
 
 
 def resample_pose(t_samples: np.ndarray, quats: np.ndarray, root: np.ndarray, t: np.ndarray):
-    """Rig poses at device-sample times -> at times ``t``: quats (N,B,4) by slerp, root (N,3) linearly."""
+    """Rig poses at device-sample times -> at times ``t``: quats (N,B,4) by slerp, root (N,3) linearly; a time on
+    a sample takes it as it is (only the others are interpolated)."""
     i, w = resample_times(t_samples, t)
     j = np.minimum(i + 1, len(t_samples) - 1)
-    q = slerp(quats[i], quats[j], np.broadcast_to(w[:, None], quats[i].shape[:-1]))
-    r = root[i] * (1.0 - w[:, None]) + root[j] * w[:, None]
+    k = np.where(w >= 1.0, j, i)
+    q, r = quats[k], root[k]
+    f = np.flatnonzero((w > 0.0) & (w < 1.0))
+    if len(f):
+        i, j, w = i[f], j[f], w[f]
+        q[f] = slerp(quats[i], quats[j], np.broadcast_to(w[:, None], quats[i].shape[:-1]))
+        r[f] = root[i] * (1.0 - w[:, None]) + root[j] * w[:, None]
     return q, r
 
 

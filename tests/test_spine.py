@@ -102,6 +102,24 @@ def test_slerp_and_resampling():
     np.testing.assert_array_equal(rr[5], root[4])
 
 
+def test_keys_on_samples_take_them_and_only_the_others_are_interpolated():
+    """Scene frames on the device's samples (within ON_SAMPLE of an interval, as a drifting cycle leaves them)
+    take the samples as they are; a key between two samples is their slerp."""
+    from armnet.spine import ON_SAMPLE
+
+    rng = np.random.default_rng(4)
+    q = rng.normal(size=(4, 3, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    root = rng.normal(size=(4, 3))
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    near = ON_SAMPLE / 2
+    qq, rr = resample_pose(t, q, root, np.array([1.0 + near, 2.0 - near, 2.25, 3.0 - 0.1]))
+    np.testing.assert_array_equal(qq[:2], q[[1, 2]])
+    np.testing.assert_array_equal(rr[:2], root[[1, 2]])
+    np.testing.assert_allclose(qq[2], slerp(q[2], q[3], np.full(3, 0.25)), atol=1e-15)
+    np.testing.assert_allclose(rr[3], 0.1 * root[2] + 0.9 * root[3], atol=1e-15)
+
+
 def _plain_rig():
     from armnet.body import THESIS_USERS
     from armnet.rig_names import detect

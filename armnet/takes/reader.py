@@ -551,7 +551,6 @@ def open_take(path, on_corrupt: str = "raise") -> Take:
     n, tail = divmod(len(data) - fh, row_bytes)
     raw = np.frombuffer(data, dtype=np.uint8, count=n * row_bytes, offset=fh).reshape(n, row_bytes)
     ok = _row_problems(raw)
-    rows = raw.copy().view(RECORD_DTYPE).reshape(n)
     good = np.flatnonzero(ok)
     last_good = int(good[-1]) if len(good) else -1
     inner = np.flatnonzero(~ok[:last_good + 1])
@@ -573,8 +572,9 @@ def open_take(path, on_corrupt: str = "raise") -> Take:
                    f"(row {last_good + 1}, {tail} stray bytes)")
     elif complete and end.get("rows") != n:
         problem = f"{n} rows, but {END_FILE} says {end.get('rows')}"
-    if problem is None:
-        return Take(path, header, rows[ok], complete, dropped_tail_rows=torn or 0, dropped_tail_bytes=tail, end=end)
+    if problem is None:  # every row up to the last good one is intact: those, copied once
+        rows = raw[:last_good + 1].copy().view(RECORD_DTYPE).reshape(last_good + 1)
+        return Take(path, header, rows, complete, dropped_tail_rows=torn or 0, dropped_tail_bytes=tail, end=end)
     if on_corrupt == "raise":
         raise TakeError(f"{rpath}: {problem}; open_take(..., on_corrupt='skip') recovers the intact rows before "
                         f"and after it")
