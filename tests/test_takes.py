@@ -462,10 +462,7 @@ def test_timer_flushes_without_further_appends(tmp_path):
     w = TakeWriter(p, labels=TakeLabels("A", "rot", 1), stations=STATIONS, flush_interval_s=0.1)
     try:
         w.append([make_record(i) for i in range(5)])
-        deadline = time.monotonic() + 2.0
-        while w.rows_flushed < 5 and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert w.rows_flushed == 5
+        assert w.wait_flushed(timeout_s=2.0) and w.rows_flushed == 5
         take = open_take(p)  # another reader, while the writer is still open
         assert len(take) == 5 and not take.complete
     finally:
@@ -577,7 +574,8 @@ def test_task_events_torn_tail_dropped_corrupt_line_named(tmp_path):
     good = takes.writer._event_line(event, p, seq=0)
     (p / takes.EVENTS_FILE).write_text(good + '{"t": 2.0, "ki')  # killed mid-write
     assert open_take(p).events == [event]
-    (p / takes.EVENTS_FILE).write_text(good + '{"t": "soon", "kind": "x"}\n' + takes.writer._event_line(event, p, seq=1))
+    second = takes.writer._event_line(event, p, seq=1)
+    (p / takes.EVENTS_FILE).write_text(good + '{"t": "soon", "kind": "x"}\n' + second)
     with pytest.raises(TakeError, match=r"events\.jsonl: line 2 is not a task event"):
         open_take(p).events
     (p / takes.EVENTS_FILE).write_bytes(b"\xff\xfe garbage\n")
@@ -591,9 +589,9 @@ def test_events_are_flushed_with_the_rows(tmp_path):
                    flush_interval_s=0.1)
     try:
         w.append([make_record(0)])
-        time.sleep(0.3)
+        assert w.wait_flushed(timeout_s=2.0)
         w.add_event({"t": 1000.0, "kind": "vanish", "object": "s", "hand": "left"})  # no rows after it
-        time.sleep(0.4)  # the background flush, no close: what a killed recorder leaves
+        assert w.wait_flushed(timeout_s=2.0)  # the background flush, no close: what a killed recorder leaves
         assert open_take(p).events == [{"t": 1000.0, "kind": "vanish", "object": "s", "hand": "left"}]
     finally:
         w.close()

@@ -219,12 +219,14 @@ class TakeWriter:
         self._events_pending = False
         self._event_count = 0
         self._lock = threading.Lock()
+        self._on_disk = threading.Condition(self._lock)  # notified by every flush (wait_flushed)
         self._error: OSError | None = None  # a failed background flush, reported by the next call
         self._rows = 0
         self._flushed_rows = 0
         self._flush_interval = float(flush_interval_s)
         self._last_flush = time.monotonic()
-        self._flush_locked()
+        with self._lock:
+            self._flush_locked()
         self._closed = False
         self._stop = threading.Event()
         self._timer = threading.Thread(target=self._flush_loop, name=f"take-flush:{self.path.name}", daemon=True)
@@ -299,6 +301,14 @@ class TakeWriter:
         self._events_pending = False
         self._flushed_rows = self._rows
         self._last_flush = time.monotonic()
+        self._on_disk.notify_all()
+
+    def wait_flushed(self, timeout_s: float) -> bool:
+        """Wait until every row and event appended so far is on disk (the background flush, at most
+        ``flush_interval_s`` after the last append); False if that took longer than ``timeout_s`` seconds."""
+        with self._lock:
+            return self._on_disk.wait_for(lambda: self._closed or (self._flushed_rows == self._rows
+                                                                    and not self._events_pending), timeout_s)
 
     def _raise_background_error(self) -> None:
         if self._error is not None:
