@@ -27,6 +27,23 @@ def _guard(op, fn, *args):
     return False, None
 
 
+def _run(op, done, fn, *args) -> set:
+    """``fn(*args)`` through :func:`_guard`: on success the INFO report ``done(result)`` (None: no report) and
+    FINISHED, else CANCELLED (the failure already reported)."""
+    ok, result = _guard(op, fn, *args)
+    if not ok:
+        return {'CANCELLED'}
+    if done is not None:
+        op.report({'INFO'}, done(result))
+    return {'FINISHED'}
+
+
+def _warn(op, msg: str) -> None:
+    """A warning on the operator and the panel's status line."""
+    STATE.status = ("WARNING", msg)
+    op.report({'WARNING'}, msg)
+
+
 class ARMNET_OT_report(bpy.types.Operator):
     """Show a message in the status bar (used by the timer, which cannot report itself)"""
     bl_idname = "armnet.report"
@@ -50,11 +67,7 @@ class ARMNET_OT_connect(bpy.types.Operator):
     port: StringProperty(name="Port", default="", description="Override the preferences' port")
 
     def execute(self, context):
-        ok, dev = _guard(self, session.connect, context, self.port or None)
-        if not ok:
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Connecting to {dev.port}")
-        return {'FINISHED'}
+        return _run(self, lambda dev: f"Connecting to {dev.port}", session.connect, context, self.port or None)
 
 
 class ARMNET_OT_disconnect(bpy.types.Operator):
@@ -74,11 +87,7 @@ class ARMNET_OT_calibrate_upright(bpy.types.Operator):
     bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     def execute(self, context):
-        ok, _ = _guard(self, session.upright_from_device, context.scene.armnet)
-        if not ok:
-            return {'CANCELLED'}
-        self.report({'INFO'}, "Upright orientation taken")
-        return {'FINISHED'}
+        return _run(self, lambda _: "Upright orientation taken", session.upright_from_device, context.scene.armnet)
 
 
 class ARMNET_OT_save_user(bpy.types.Operator):
@@ -87,11 +96,7 @@ class ARMNET_OT_save_user(bpy.types.Operator):
     bl_label = "Save User"
 
     def execute(self, context):
-        ok, path = _guard(self, session.save_user, context.scene.armnet)
-        if not ok:
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Saved {path.name}")
-        return {'FINISHED'}
+        return _run(self, lambda path: f"Saved {path.name}", session.save_user, context.scene.armnet)
 
 
 class ARMNET_OT_load_user(bpy.types.Operator):
@@ -101,11 +106,7 @@ class ARMNET_OT_load_user(bpy.types.Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     def execute(self, context):
-        ok, path = _guard(self, session.load_user, context.scene.armnet)
-        if not ok:
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Loaded {path.name}")
-        return {'FINISHED'}
+        return _run(self, lambda path: f"Loaded {path.name}", session.load_user, context.scene.armnet)
 
 
 class ARMNET_OT_detect_bones(bpy.types.Operator):
@@ -123,9 +124,7 @@ class ARMNET_OT_detect_bones(bpy.types.Operator):
             return {'CANCELLED'}
         det = rig.detect_into_settings(arm, s)
         if det.missing:
-            msg = f"{det.label}: rig bones missing for {', '.join(det.missing)}"
-            STATE.status = ("WARNING", msg)
-            self.report({'WARNING'}, msg)
+            _warn(self, f"{det.label}: rig bones missing for {', '.join(det.missing)}")
         else:
             self.report({'INFO'}, f"Mapped as {det.label}")
         return {'FINISHED'}
@@ -144,9 +143,7 @@ class ARMNET_OT_scale_to_user(bpy.types.Operator):
             arm, solver = session.build_solver(s, session.measurements_from_settings(s))
             k = arm.scale[0] / solver.motion_scale if arm.scale[0] else 1.0
             arm.scale = (k, k, k)
-            return k
-        ok, k = _guard(self, run)
-        return {'FINISHED'} if ok else {'CANCELLED'}
+        return _run(self, None, run)
 
 
 class ARMNET_OT_check_model(bpy.types.Operator):
@@ -155,12 +152,7 @@ class ARMNET_OT_check_model(bpy.types.Operator):
     bl_label = "Check Model"
 
     def execute(self, context):
-        s = context.scene.armnet
-        ok, label = _guard(self, session.swap_model, s.model_path)
-        if not ok:
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Model OK: {label}")
-        return {'FINISHED'}
+        return _run(self, lambda label: f"Model OK: {label}", session.swap_model, context.scene.armnet.model_path)
 
 
 class ARMNET_OT_live_start(bpy.types.Operator):
@@ -234,11 +226,7 @@ class ARMNET_OT_build_task(bpy.types.Operator):
             info = tasks.build_scene(context, s.take_task, meas, solver, arm)
             STATE.task_runtime = tasks.TaskRuntime(context.scene, STATE)
             return info
-        ok, info = _guard(self, run)
-        if not ok:
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"{info['task']}: {info['objects']} objects")
-        return {'FINISHED'}
+        return _run(self, lambda info: f"{info['task']}: {info['objects']} objects", run)
 
 
 class ARMNET_OT_record_start(bpy.types.Operator):
@@ -248,11 +236,7 @@ class ARMNET_OT_record_start(bpy.types.Operator):
     bl_options = {'UNDO'}  # an undo step; no redo panel (it acts on the device)
 
     def execute(self, context):
-        ok, rec = _guard(self, session.start_recording, context)
-        if not ok:
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Recording {rec.path.name}")
-        return {'FINISHED'}
+        return _run(self, lambda rec: f"Recording {rec.path.name}", session.start_recording, context)
 
 
 class ARMNET_OT_record_stop(bpy.types.Operator):
@@ -298,11 +282,7 @@ class ARMNET_OT_bake(bpy.types.Operator):
             predictor, _ = session.load_model(s.model_path)
             return bake.bake(context, path, solver, predictor, arm, s.bake_action,
                              sample_keys=bool(getattr(s, "bake_sample_keys", False)), calibration=cal)
-        ok, out = _guard(self, run)
-        if not ok:
-            return {'CANCELLED'}
-        self.report({'INFO'}, out["report"])
-        return {'FINISHED'}
+        return _run(self, lambda out: out["report"], run)
 
 
 class ARMNET_OT_save_bone_map(bpy.types.Operator):
@@ -322,11 +302,8 @@ class ARMNET_OT_save_bone_map(bpy.types.Operator):
     def execute(self, context):
         from . import rig
 
-        ok, path = _guard(self, rig.save_bone_map, context.scene.armnet, bpy.path.abspath(self.filepath))
-        if not ok:
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Saved bone map {path}")
-        return {'FINISHED'}
+        return _run(self, lambda path: f"Saved bone map {path}", rig.save_bone_map, context.scene.armnet,
+                    bpy.path.abspath(self.filepath))
 
 
 class ARMNET_OT_load_bone_map(bpy.types.Operator):
@@ -349,9 +326,7 @@ class ARMNET_OT_load_bone_map(bpy.types.Operator):
         if not ok:
             return {'CANCELLED'}
         if missing:
-            msg = f"Loaded bone map; bones not in the rig: {', '.join(missing)}"
-            STATE.status = ("WARNING", msg)
-            self.report({'WARNING'}, msg)
+            _warn(self, f"Loaded bone map; bones not in the rig: {', '.join(missing)}")
         else:
             self.report({'INFO'}, "Loaded bone map")
         return {'FINISHED'}
@@ -371,12 +346,7 @@ class ARMNET_OT_reset_inbetween(bpy.types.Operator):
             s = context.scene.armnet
             arm, solver = session.build_solver(s, session.measurements_from_settings(s))
             return rig.reset_inbetween(arm, solver, context.scene.frame_current)
-
-        ok, names = _guard(self, run)
-        if not ok:
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"{len(names)} in-between bones at rest and keyed")
-        return {'FINISHED'}
+        return _run(self, lambda names: f"{len(names)} in-between bones at rest and keyed", run)
 
 
 class ARMNET_OT_move_old_data(bpy.types.Operator):
