@@ -150,6 +150,7 @@ class SolveThread(threading.Thread):
         self.stop_event = threading.Event()
         self.latest = None          # (seq, frame, result, device time s, device sample index)
         self.seq = 0
+        self.solved = threading.Event()  # set by every solve: a waiter (the tests' timer) wakes for the result
         self.error: BaseException | None = None
         self.solve_ms: list = []
         setup = dev.reader.setup
@@ -195,6 +196,7 @@ class SolveThread(threading.Thread):
         body = solve_frame(self.dev, self.live, frame, t)
         self.seq += 1
         self.latest = (self.seq, frame, body, t, index)
+        self.solved.set()
         self.solve_ms.append((time.perf_counter() - t0) * 1e3)
         if len(self.solve_ms) > 2000:
             del self.solve_ms[:1000]

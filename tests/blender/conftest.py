@@ -142,8 +142,23 @@ def wait_frames(sess, n_frames: int, timeout_s: float = 20.0, live: bool = True)
             return n_frames
         if sess.STATE.device is None:
             break
-        time.sleep(0.004)
+        tick_wait(sess)
     return applied
+
+
+def tick_wait(sess) -> None:
+    """Wait as the add-on's timer does between ticks, but on the session's own events: until the solver thread
+    solved a frame (live) or the reader has records (not live), at most one timer interval (a tick must also run
+    when nothing comes: that is how a lost device is noticed)."""
+    live, dev = sess.STATE.live, sess.STATE.device
+    if live is not None and live.worker is not None:
+        event = live.worker.solved
+    elif dev is not None:
+        event = dev.reader.records_ready
+    else:
+        return
+    event.wait(sess.TIMER_INTERVAL_S)
+    event.clear()
 
 
 def world(obj, v) -> np.ndarray:

@@ -10,7 +10,7 @@ import time
 import bpy
 import pytest
 import serial
-from conftest import mixamo_rig, wait_frames
+from conftest import mixamo_rig, tick_wait, wait_frames
 
 from armnet.body import THESIS_USERS
 from armnet.takes import open_take
@@ -31,7 +31,7 @@ def _tick_for(sess, seconds):
     end = time.monotonic() + seconds
     while time.monotonic() < end and sess.STATE.device is not None:
         sess.live_tick(bpy.context)
-        time.sleep(0.005)
+        tick_wait(sess)
 
 
 def test_pty_pulled_mid_session(scene, sess):

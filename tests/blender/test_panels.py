@@ -3,11 +3,9 @@ each operator must be registered. A typo in a panel fails here."""
 
 from __future__ import annotations
 
-import time
-
 import bpy
 import pytest
-from conftest import ext, mixamo_rig, wait_frames
+from conftest import ext, mixamo_rig, tick_wait, wait_frames
 
 PANELS = ("ARMNET_PT_device", "ARMNET_PT_calibration", "ARMNET_PT_rig", "ARMNET_PT_model", "ARMNET_PT_live",
           "ARMNET_PT_record", "ARMNET_PT_bake")
@@ -121,5 +119,5 @@ def test_every_panel_draws_in_every_state(scene, sess, tmp_path):
     assert any(e[0] == "label" and e[1].startswith("Rate ") for e in log)
     assert any(e[0] == "label" and "records" in e[1] for e in log)
     assert bpy.ops.armnet.record_stop() == {'FINISHED'}
-    time.sleep(0.01)
+    tick_wait(sess)
     draw_all(ctx)

@@ -8,7 +8,7 @@ import time
 import bpy
 import numpy as np
 import pytest
-from conftest import metarig, mixamo_rig, world
+from conftest import metarig, mixamo_rig, tick_wait, world
 
 from armnet.body import THESIS_USERS
 from armnet.takes import open_take
@@ -25,7 +25,7 @@ def _run_live(sess, seconds: float):
             last = live.last["frame"][max(live.last["frame"])]
             seen.append((live.last["t"], live.last["quats"].copy(), live.last["root_location"].copy(),
                          live.last["bones"], (last.arrival_s, tuple(last.values[2])), live.last["index"]))
-        time.sleep(0.003)
+        tick_wait(sess)
     return seen
 
 
@@ -266,7 +266,7 @@ def test_rot_task_cylinder_grasped_carried_and_touched_onto_the_sphere(scene, se
     while time.monotonic() < end and dev.emulator.elapsed_s < touch["t"] + 0.5:
         sess.live_tick(bpy.context)
         moved = max(moved, float(np.linalg.norm(np.array(held.matrix_world.translation) - start)))
-        time.sleep(0.003)
+        tick_wait(sess)
     kinds = [(e["kind"], e["object"]) for e in sess.STATE.task_runtime.events]
     assert ("grasp", held.name) in kinds, kinds
     assert moved > 0.05, "the cylinder did not move"

@@ -30,7 +30,8 @@ take = sess.STATE.recording.path
 end = time.monotonic() + 20
 while time.monotonic() < end and sess.STATE.device.frames_seen < 60:
     sess.live_tick(bpy.context)
-    time.sleep(0.005)
+    sess.STATE.device.reader.records_ready.wait(0.05)  # records: the take grows (not live: the tick drains them)
+    sess.STATE.device.reader.records_ready.clear()
 assert bpy.ops.armnet.record_stop() == {'FINISHED'}
 assert bpy.ops.armnet.save_user() == {'FINISHED'}
 assert bpy.ops.armnet.disconnect() == {'FINISHED'}
