@@ -246,9 +246,9 @@ def make_continuous(q: np.ndarray) -> np.ndarray:
     """Flip quaternion signs in place along axis 0 (time) so consecutive ones share a hemisphere (as
     :func:`armnet.rig_pose.continuous_quaternions`, without a copy of a whole take); returns ``q``."""
     if len(q) > 1:
-        flip = np.sum(q[1:] * q[:-1], axis=-1) < 0
-        flips = (np.cumsum(flip, axis=0) % 2).astype(bool)
-        q[1:][flips] *= -1
+        flip = np.einsum("i...k,i...k->i...", q[1:], q[:-1]) < 0   # each against its predecessor as given
+        flips = np.logical_xor.accumulate(flip, axis=0)            # an odd number of flips before it
+        np.negative(q[1:], out=q[1:], where=flips[..., None])
     return q
 
 

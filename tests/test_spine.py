@@ -120,6 +120,18 @@ def test_keys_on_samples_take_them_and_only_the_others_are_interpolated():
     np.testing.assert_allclose(rr[3], 0.1 * root[2] + 0.9 * root[3], atol=1e-15)
 
 
+def test_make_continuous_keeps_one_hemisphere_in_place_as_the_rig_rule():
+    from armnet.rig_pose import continuous_quaternions
+    from armnet.spine import make_continuous
+
+    q = np.random.default_rng(5).normal(size=(200, 3, 4))
+    want = continuous_quaternions(q)
+    got = make_continuous(q)
+    assert got is q
+    np.testing.assert_array_equal(got, want)
+    assert np.all(np.sum(got[1:] * got[:-1], axis=-1) >= 0)
+
+
 def _plain_rig():
     from armnet.body import THESIS_USERS
     from armnet.rig_names import detect
