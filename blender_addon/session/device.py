@@ -9,17 +9,14 @@ import time
 import traceback
 
 import bpy
-import numpy as np
 
-from armnet.arms import sensor_elbows
-from armnet.body import Calibration, part_poses, torso_frame
+from armnet.body import Calibration
 from armnet.poses import Poses
-from armnet.rig_pose import BodySolve
 
 from .calibration import calibration_to_settings, measurements_from_settings
 from .live import rig_alive, rig_gone, stop_live, write_result
 from .recording import stop_recording
-from .state import (CONNECT_TIMEOUT_DEVICE_S, CONNECT_TIMEOUT_S, DEFAULT_STATIONS, EMULATOR, LOST_TIMEOUT_S, STATE,
+from .state import (CONNECT_TIMEOUT_DEVICE_S, CONNECT_TIMEOUT_S, EMULATOR, LOST_TIMEOUT_S, STATE,
                     STATION_PARTS, Device, SessionError, notify, prefs)
 
 
@@ -248,27 +245,3 @@ def shutdown(reason: str = "") -> None:
         pass
     STATE.timer_running = False
     STATE.task_runtime = None
-
-
-def ground_truth_elbows(dev: Device, body: BodySolve) -> dict[str, np.ndarray] | None:
-    """Emulator only: the elbows (torso frame) of the emulated upper-arm sensors at the frame nearest in the
-    track to the frame just solved (matched on the live sensors' positions)."""
-    cap = dev.capture
-    if cap is None:
-        return None
-    tr = cap.track
-    parts = body.parts
-    key = []
-    ref = []
-    for station, part in DEFAULT_STATIONS.items():
-        if part in parts and station in tr.stations:
-            cal = cap.calibration
-            key.append(part_poses({station: tr.stations[station]}, cal)[part].pos)
-            ref.append(parts[part].pos[0])
-    if not key:
-        return None
-    d = sum(np.sum((k - r) ** 2, axis=1) for k, r in zip(key, ref))
-    i = int(np.argmin(d))
-    sensors = {s: tr.stations[s][i:i + 1] for s in tr.stations}
-    tf = torso_frame(part_poses(sensors, cap.calibration))
-    return sensor_elbows(tf, cap.calibration.measurements)

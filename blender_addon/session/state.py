@@ -24,7 +24,6 @@ EMULATOR = "EMULATOR"
 LIVE_PARTS = ("torso", "head", "right_hand", "left_hand")
 UPPER_ARMS = ("right_upper_arm", "left_upper_arm")
 STATION_PARTS = LIVE_PARTS + UPPER_ARMS  # the station map: a training session wears an upper-arm sensor
-DEFAULT_STATIONS = {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"}
 TAKE_UNITS = {"inches": "in", "cm": "cm"}
 CONNECT_TIMEOUT_S = 8.0     # emulator: no first frame within this is "device not answering"
 CONNECT_TIMEOUT_DEVICE_S = 30.0  # a real FASTRAK may need the reader's ^Y reset (about 10 s self-test) first
