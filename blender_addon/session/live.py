@@ -1,5 +1,6 @@
 """Live: the model, the rig solver and the solver thread that solves every complete frame through armnet
-(:func:`armnet.rig_pose.solve_body`, N=1), and the main thread's writes of the newest solve onto the rig.
+(:func:`armnet.spine.solve_frame_records`: :func:`armnet.rig_pose.solve_body` for N=1), and the main thread's
+writes of the newest solve onto the rig.
 """
 
 from __future__ import annotations
@@ -13,10 +14,11 @@ import bpy
 import numpy as np
 
 from armnet.body import Measurements
-from armnet.rig_pose import BodySolve, RigError, RigSolver, solve_body
+from armnet.rig_pose import BodySolve, RigError, RigSolver
+from armnet.spine import solve_frame_records
 
 from .. import rig as rigmod
-from .calibration import calibration_from_settings, ensure_anchor, frame_poses
+from .calibration import calibration_from_settings, ensure_anchor
 from .state import GIL_SWITCH_S, STATE, UPPER_ARMS, Device, Live, SessionError, notify, prefs
 
 
@@ -139,8 +141,8 @@ def swap_model(path: str) -> str:
 
 class SolveThread(threading.Thread):
     """While live: drains every record from the reader (appending them to the take when recording), groups them
-    into complete frames exactly as the reader does, and solves EVERY frame through armnet's vectorised path
-    for one frame (:func:`armnet.rig_pose.solve_body`, the bake's path for N frames), so a temporal network
+    into complete frames exactly as the reader does, and solves EVERY frame through armnet's one-frame path
+    (:func:`solve_frame`: the bake's :func:`armnet.rig_pose.solve_body` row, in plain floats), so a temporal network
     sees all frames whatever the UI's rate. Touches no Blender data; the main thread's
     live_tick only writes the newest result onto the bones. A failure is kept in ``error`` for live_tick."""
 
@@ -211,14 +213,15 @@ class SolveThread(threading.Thread):
 
 
 def solve_frame(dev: Device, live: Live, frame, t: float | None = None) -> BodySolve:
-    """One complete frame through armnet's path (:func:`armnet.rig_pose.solve_body`, N=1); the first frame
-    without a stage anchor sets it. ``t``: the frame's device time (the solver thread's device clock; default its
-    last record's arrival)."""
+    """One complete frame through armnet's path (:func:`armnet.spine.solve_frame_records`: the bake's
+    :func:`armnet.rig_pose.solve_body` for N=1, from the records on in plain floats); the first frame without a
+    stage anchor sets it. ``t``: the frame's device time (the solver thread's device clock; default its last
+    record's arrival)."""
     if t is None:
         t = frame[max(frame)].arrival_s
     try:
-        body = solve_body(live.solver, frame_poses(frame, dev.units), dev.calibration, live.predictor,
-                          anchor=live.anchor or dev.anchor, t=np.array([t], float), passive=live.passive)
+        body = solve_frame_records(live.solver, frame, dev.units, dev.calibration, live.predictor,
+                                   anchor=live.anchor or dev.anchor, t=t, passive=live.passive)
     except ValueError as exc:
         raise SessionError(str(exc)) from None
     if live.anchor is None:
@@ -261,15 +264,17 @@ def write_result(live: Live, frame, body: BodySolve, t: float, index: int | None
     live.last = {"t": float(t), "index": index, "arrival_s": float(frame[max(frame)].arrival_s),
                  "frame": frame, "solve": body, "quats": rp.quats[0],
                  "root_location": rp.root_location[0], "bones": live.writer.names}
-    if any(p in body.torso_frame for p in UPPER_ARMS):  # a training session: the network vs the worn sensor
+    dev = STATE.device
+    cal = dev.calibration if dev is not None else None
+    # a training session (the network vs the worn sensor) decided by the station map, so that the solve's other
+    # arrays (armnet.small_body: built on first read) are built only then
+    if cal is not None and any(p in cal.stations.values() for p in UPPER_ARMS):
         from armnet.arms import upper_arm_elbow_errors
 
-        dev = STATE.device
-        if dev is not None and dev.calibration is not None:
-            for side, d in upper_arm_elbow_errors(body.torso_frame, body.arms, dev.calibration.measurements).items():
-                errs = live.elbow_error_cm.setdefault(side, [])
-                errs.append(float(d[0]) * 100.0)
-                del errs[:-300]  # the last ~10 s
+        for side, d in upper_arm_elbow_errors(body.torso_frame, body.arms, cal.measurements).items():
+            errs = live.elbow_error_cm.setdefault(side, [])
+            errs.append(float(d[0]) * 100.0)
+            del errs[:-300]  # the last ~10 s
     if live.camera is not None:
         _place_camera(live, rp)
     if STATE.task_runtime is not None:
