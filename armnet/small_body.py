@@ -25,7 +25,7 @@ from armnet.arms import SAME_ARM_TOL_M, ArmPoses
 from armnet.body import SIDES
 from armnet.poses import Poses
 from armnet.rig_pose import LIVE_PARTS_REQUIRED, BodySolve, RigPose, stage_anchor
-from armnet.rotations import _quaternion_from_rows
+from armnet.rotations import _matrix_from_quaternion_row, _quaternion_from_rows
 
 
 def rows(m) -> tuple:
@@ -404,8 +404,7 @@ def record_poses(frame: dict, units: str) -> dict:
     """One frame's records (station -> :class:`armnet.fastrak.codec.Record`) as sensor poses in plain floats,
     station -> (pos 3-tuple metres, rot rows): :func:`armnet.fastrak.sensor_poses.records_to_poses` of one
     record per station (the quaternion, else direction cosines, else Euler angles, else identity)."""
-    from armnet.fastrak.sensor_poses import metres_per_unit, values_to_poses
-    from armnet.rotations import _matrix_from_quaternion_row
+    from armnet.fastrak.sensor_poses import metres_per_unit, values_to_poses  # (not at import: armnet.fastrak)
 
     k = metres_per_unit(units)
     out = {}
