@@ -7,7 +7,8 @@ Mixamo-named rig. Prints ``name=value`` lines:
 - ``live_frame_cpu_ms_back_to_back``: the same frames solved again one after another on the main thread after
   the session (warm caches): what the code costs, beside what a frame costs on a thread that sleeps ~33 ms
   between frames while the rest of the machine runs (the median above, larger by the caches' refill; on a loaded
-  machine several times larger: ``load_average_1min`` is printed last).
+  machine several times larger: ``load_average_1min`` is printed last). ``live_solver_wakes_per_frame``: how
+  often the solver thread woke per frame it solved (the reader wakes it once per complete frame: about 1).
 - ``live_frame_vs_model_call_ratio``: that median / one warm onnxruntime call of the same model on one frame,
   timed in the same run; target <= 8.  ``live_frame_cpu_ms_heuristic``: the same with armnet's heuristic.
 - ``record_to_result_ms_p50``: the device side's write of a frame's last record -> its solved pose ready for the
@@ -23,9 +24,9 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 from pathlib import Path
-
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from in_bpy import ensure_bpy  # noqa: E402
@@ -74,6 +75,21 @@ def _device_writes(emu):
     return log
 
 
+def _count_wakes(reader) -> list:
+    """Count the solver thread's waits on the reader's event (one per wake): [count]."""
+    ev = reader.records_ready
+    wait = ev.wait
+    n = [0]
+
+    def counted(timeout=None):
+        if threading.current_thread().name == "armnet-solve":
+            n[0] += 1
+        return wait(timeout)
+
+    ev.wait = counted
+    return n
+
+
 def _run_ticks(sess, seconds: float) -> list[float]:
     """Ticks at 120 Hz on this (main) thread, each calling live_tick; returns each tick's lateness (ms)."""
     late = []
@@ -89,19 +105,21 @@ def _run_ticks(sess, seconds: float) -> list[float]:
     return late
 
 
-def _session(sess, model: str, seconds: float):
+def _session(sess, model: str, seconds: float, wakes: list):
     s = bpy.context.scene.armnet
     s.model_path = model
     assert bpy.ops.armnet.live_start() == {'FINISHED'}, sess.STATE.status
     log = _instrument(sess)
     worker = sess.STATE.live.worker
     clk = time.pthread_getcpuclockid(worker.ident)
-    c0, n0 = time.clock_gettime(clk), len(log)
+    c0, n0, w0 = time.clock_gettime(clk), len(log), wakes[0]
     late = _run_ticks(sess, seconds)
-    cpu_all = (time.clock_gettime(clk) - c0) / max(1, len(log) - n0)
+    frames = max(1, len(log) - n0)
+    cpu_all = (time.clock_gettime(clk) - c0) / frames
+    wakes_per_frame = (wakes[0] - w0) / frames
     live = sess.STATE.live
     bpy.ops.armnet.live_stop()
-    return log, late, cpu_all, live
+    return log, late, cpu_all, live, wakes_per_frame
 
 
 def _back_to_back(sess, dev, live, log) -> float:
@@ -139,7 +157,8 @@ def main() -> int:
         time.sleep(0.05)
         sess.live_tick(bpy.context)
 
-    log, late_on, cpu_all, live = _session(sess, "", 8.0)
+    wakes = _count_wakes(dev.reader)
+    log, late_on, cpu_all, live, wakes_per_frame = _session(sess, "", 8.0, wakes)
     predictor = live.predictor
     # alternate blocks: live on (solver thread running) / off (device connected, reader running)
     on, off = [], []
@@ -148,7 +167,7 @@ def main() -> int:
         assert bpy.ops.armnet.live_start() == {'FINISHED'}
         on += _run_ticks(sess, 2.0)
         bpy.ops.armnet.live_stop()
-    log_h, _, _, _ = _session(sess, "heuristic", 4.0)
+    log_h, *_ = _session(sess, "heuristic", 4.0, wakes)
     setup = dev.reader.setup
     warm = _back_to_back(sess, dev, live, log)
     sess.shutdown()
@@ -180,6 +199,7 @@ def main() -> int:
     print(f"live_frame_cpu_ms_median={np.median(cpu):.3f}")
     print(f"live_frame_cpu_ms_mean_all={cpu_all * 1e3:.3f}")
     print(f"live_frame_cpu_ms_back_to_back={warm:.3f}")
+    print(f"live_solver_wakes_per_frame={wakes_per_frame:.2f}")
     print(f"live_model_call_ms_median={call_ms:.3f}")
     print(f"live_frame_vs_model_call_ratio={np.median(cpu) / call_ms:.1f}")
     print(f"live_frame_cpu_ms_heuristic={np.median(cpu_h):.3f}")
