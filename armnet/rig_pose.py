@@ -43,6 +43,7 @@ Frames and decisions (written here, tested in tests/blender/test_rig_pose.py):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -340,6 +341,7 @@ class RigSolver:
         root = idx["root"]
         self.moves_with_root = np.array([b == root or root in g.ancestors(b) for b in self.chain])
         self.origin_in_chest = np.linalg.inv(g.rest[chest]) @ np.append(self.origin_rest, 1.0)
+        self.frame_solver = None   # armnet.small_body.FrameSolver of the last calibration (solve_one)
 
     # ------------------------------------------------------------------------------------------- rest frames
     def _hand_rest(self, side, hand_dir, canon, to_torso) -> np.ndarray:
@@ -533,7 +535,8 @@ LIVE_PARTS_REQUIRED = ("torso", "right_hand", "left_hand")
 class BodySolve:
     """Everything one solve produced, N frames: ``parts`` (transmitter frame), ``torso_frame`` (every part
     relative to the torso), ``arms`` (:func:`armnet.arms.solve_arms`, torso frame, user metres), ``torso`` and
-    ``head`` (stage frame of ``anchor``), ``rig`` (the bone rotations) and ``t`` (N,) seconds or None."""
+    ``head`` (stage frame of ``anchor``), ``rig`` (the bone rotations; None without a rig) and ``t`` (N,) seconds
+    or None."""
 
     anchor: Poses
     parts: dict[str, Poses]
@@ -541,11 +544,11 @@ class BodySolve:
     arms: dict[str, ArmPoses]
     torso: Poses
     head: Poses | None
-    rig: RigPose
+    rig: RigPose | None
     t: np.ndarray | None
 
 
-def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, predictor,
+def solve_body(solver: RigSolver | None, sensor_poses: dict[int, Poses], calibration, predictor,
                anchor: Poses | None = None, t: np.ndarray | None = None,
                passive: np.ndarray | None = None) -> BodySolve:
     """Sensor poses by station (transmitter frame, metres, N frames) -> bone rotations of ``solver``'s rig:
@@ -553,7 +556,11 @@ def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, p
     ``predictor``; ``t`` (N,) seconds for temporal models, non-finite times are dropped) ->
     :meth:`RigSolver.solve` (``passive``: the in-between bones' local transforms, N or 1 frames, see
     :meth:`RigSolver.passive_locals`). ``anchor``: the stage frame (None: from the first frame's torso). The live
-    session calls it once per frame, the bake once per take."""
+    session calls it once per frame, the bake once per take; ``armnet predict`` without a rig (``solver`` None:
+    ``rig`` None)."""
+    if solver is not None and all(len(p) == 1 for p in sensor_poses.values()):  # a live frame: plain floats
+        return solve_one(solver, {s: (tuple(p.pos[0].tolist()), tuple(map(tuple, p.rot[0].tolist())))
+                                  for s, p in sensor_poses.items()}, calibration, predictor, anchor, t, passive)
     parts = part_poses(sensor_poses, calibration)
     missing = [p for p in LIVE_PARTS_REQUIRED if p not in parts]
     if missing:
@@ -568,4 +575,21 @@ def solve_body(solver: RigSolver, sensor_poses: dict[int, Poses], calibration, p
     arms = solve_arms(tf, calibration.measurements, predictor, t=t)
     torso = to_stage(anchor, parts["torso"])
     head = to_stage(anchor, parts["head"]) if "head" in parts else None
-    return BodySolve(anchor, parts, tf, arms, torso, head, solver.solve(torso, head, arms, passive), t)
+    rig = solver.solve(torso, head, arms, passive) if solver is not None else None
+    return BodySolve(anchor, parts, tf, arms, torso, head, rig, t)
+
+
+def solve_one(solver: RigSolver, sensors: dict, calibration, predictor, anchor: Poses | None = None, t=None,
+              passive: np.ndarray | None = None) -> BodySolve:
+    """:func:`solve_body` of one frame given as plain floats (station -> (pos 3-tuple metres, rot rows),
+    transmitter frame): :class:`armnet.small_body.FrameSolver`, kept on the solver per calibration."""
+    from armnet.small_body import FrameSolver
+
+    fs = solver.frame_solver
+    if fs is None or fs.calibration is not calibration:
+        fs = solver.frame_solver = FrameSolver(solver, calibration)
+    if t is not None:
+        t = float(t) if isinstance(t, (int, float)) else float(np.asarray(t, float).reshape(-1)[0])
+        if not math.isfinite(t):
+            t = None
+    return fs.solve(sensors, predictor, anchor, t, passive)

@@ -1,7 +1,8 @@
 """One path from records to bones, for every N: a take's (or a live stream's) complete frames, each with its
 sample index and device time (:mod:`armnet.device_clock`), as sensor poses by station; those through
-:func:`armnet.rig_pose.solve_body` (live N = 1, the bake and ``predict`` N frames); and rig poses resampled onto
-any times (scene frames) from the device samples: root location linear, bone rotations by slerp.
+:func:`armnet.rig_pose.solve_body` (the bake and ``predict`` N frames; a live frame, N = 1, from its records in
+plain floats: :func:`solve_frame_records`, equal to the batch's row); and rig poses resampled onto any times
+(scene frames) from the device samples: root location linear, bone rotations by slerp.
 
 The complete-frame rule (:mod:`armnet.fastrak.frames`): a record whose station is not above the previous record's
 starts a new output cycle; a frame is the cycle's records when every wanted station reported in it. Here it is
@@ -18,6 +19,8 @@ import numpy as np
 
 from armnet.device_clock import DeviceTimes, device_times
 from armnet.poses import Poses
+from armnet.rig_pose import solve_one
+from armnet.small_body import record_poses
 
 HAS_POS, HAS_EULER, HAS_QUAT = 1, 2, 4  # armnet.takes row presence bits (one place: armnet.takes)
 
@@ -105,13 +108,45 @@ def frames_from_rows(rows: np.ndarray, units: str, stations: Sequence[int], acti
                   buttons, clock)
 
 
+def frames_from_track(track) -> Frames:
+    """A ``armnet.poses.SensorTrack`` (virtual sensors over BVH or procedural motion: every station at every
+    sample) as its N complete frames, frame i at the track's time ``t[i]`` (seconds): the frames ``armnet predict``
+    solves, and the frames a take written from the track (``armnet convert-bvh``) reads back."""
+    t = np.asarray(track.t, float)
+    n = len(t)
+    dt = float(np.median(np.diff(t))) if n > 1 else 1.0 / 120.0
+    clock = DeviceTimes(np.arange(n, dtype=np.int64), t, dt, 0.0, 1.0)
+    return Frames(clock.index, t, t, np.zeros((n, 0), np.int64), dict(track.stations), dict(track.buttons), clock)
+
+
+def frames_anchor(frames: Frames, calibration) -> Poses:
+    """The stage anchor of ``frames``: their first frame's torso (:func:`armnet.rig_pose.stage_anchor`), what
+    :func:`solve_frames` takes when given none; what ``armnet convert-bvh`` writes in its takes' headers."""
+    from armnet.body import part_poses
+    from armnet.rig_pose import stage_anchor
+
+    parts = part_poses({s: p[:1] for s, p in frames.sensors.items()}, calibration)
+    if "torso" not in parts:
+        raise ValueError(f"no torso sensor in the frames (stations {sorted(frames.sensors)})")
+    return stage_anchor(parts["torso"])
+
+
 def solve_frames(solver, frames: Frames, calibration, predictor, anchor: Poses | None = None, passive=None):
     """Frames (N >= 1) -> :class:`armnet.rig_pose.BodySolve` on the device's clock (the one call live, bake and
-    predict make); ``passive``: the rig's in-between bones per frame (:meth:`armnet.rig_pose.RigSolver.solve`)."""
+    predict make; ``solver`` None: no rig, as ``predict``); ``passive``: the rig's in-between bones per frame
+    (:meth:`armnet.rig_pose.RigSolver.solve`)."""
     from armnet.rig_pose import solve_body
 
     return solve_body(solver, frames.sensors, calibration, predictor, anchor=anchor, t=frames.device_s,
                       passive=passive)
+
+
+def solve_frame_records(solver, frame: dict, units: str, calibration, predictor, anchor: Poses | None = None,
+                        t: float | None = None, passive=None):
+    """One complete live frame (station -> Record, device units) -> :class:`armnet.rig_pose.BodySolve` at device
+    time ``t`` (s): :func:`solve_frames`' path for N = 1 in plain floats from the records on
+    (:func:`armnet.small_body.record_poses`, :func:`armnet.rig_pose.solve_one`), equal to the batch's row."""
+    return solve_one(solver, record_poses(frame, units), calibration, predictor, anchor=anchor, t=t, passive=passive)
 
 
 # ------------------------------------------------------------------------------------------------ resampling
@@ -136,26 +171,36 @@ def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.where(w <= 0, q0, np.where(w >= 1, q1_given, out))
 
 
+ON_SAMPLE = 1e-6  # a query within this fraction of a sample interval of a sample is that sample
+
+
 def resample_times(t_samples: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For query times ``t``: the sample before (index i, clamped to the ends) and the weight of sample i+1
-    (0 at or before the first sample, 1 at or after the last)."""
+    (0 at or before the first sample, 1 at or after the last; exactly 0 or 1 within ``ON_SAMPLE`` of a sample, so
+    scene frames on the device's samples, e.g. 30 fps over 30 frames/s, take the samples themselves)."""
     ts = np.asarray(t_samples, float)
     t = np.asarray(t, float)
     if len(ts) == 1:
         return np.zeros(len(t), dtype=np.int64), np.zeros(len(t))
     i = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 2)
     w = np.clip((t - ts[i]) / (ts[i + 1] - ts[i]), 0.0, 1.0)
-    exact = ts[i + 1] == t  # a query on a sample is that sample
-    w[exact] = 1.0
+    w[w <= ON_SAMPLE] = 0.0
+    w[(w >= 1.0 - ON_SAMPLE) | (ts[i + 1] == t)] = 1.0
     return i, w
 
 
 def resample_pose(t_samples: np.ndarray, quats: np.ndarray, root: np.ndarray, t: np.ndarray):
-    """Rig poses at device-sample times -> at times ``t``: quats (N,B,4) by slerp, root (N,3) linearly."""
+    """Rig poses at device-sample times -> at times ``t``: quats (N,B,4) by slerp, root (N,3) linearly; a time on
+    a sample takes it as it is (only the others are interpolated)."""
     i, w = resample_times(t_samples, t)
     j = np.minimum(i + 1, len(t_samples) - 1)
-    q = slerp(quats[i], quats[j], np.broadcast_to(w[:, None], quats[i].shape[:-1]))
-    r = root[i] * (1.0 - w[:, None]) + root[j] * w[:, None]
+    k = np.where(w >= 1.0, j, i)
+    q, r = quats[k], root[k]
+    f = np.flatnonzero((w > 0.0) & (w < 1.0))
+    if len(f):
+        i, j, w = i[f], j[f], w[f]
+        q[f] = slerp(quats[i], quats[j], np.broadcast_to(w[:, None], quats[i].shape[:-1]))
+        r[f] = root[i] * (1.0 - w[:, None]) + root[j] * w[:, None]
     return q, r
 
 
@@ -212,9 +257,9 @@ def make_continuous(q: np.ndarray) -> np.ndarray:
     """Flip quaternion signs in place along axis 0 (time) so consecutive ones share a hemisphere (as
     :func:`armnet.rig_pose.continuous_quaternions`, without a copy of a whole take); returns ``q``."""
     if len(q) > 1:
-        flip = np.sum(q[1:] * q[:-1], axis=-1) < 0
-        flips = (np.cumsum(flip, axis=0) % 2).astype(bool)
-        q[1:][flips] *= -1
+        flip = np.einsum("i...k,i...k->i...", q[1:], q[:-1]) < 0   # each against its predecessor as given
+        flips = np.logical_xor.accumulate(flip, axis=0)            # an odd number of flips before it
+        np.negative(q[1:], out=q[1:], where=flips[..., None])
     return q
 
 
