@@ -25,9 +25,8 @@ import numpy as np
 from armnet.rotations import axis_angle_matrix, cross, normalize
 
 Y = np.array([0.0, 1.0, 0.0])
-PRIOR_SD_M = 0.3
+PRIOR_SD_M = 0.3       # a weak prior: only a take whose hand hardly turns stays near a forearm along +Y
 RESIDUAL_SD_M = 0.02   # spread of |elbow - shoulder| - l_ua from wrist bend, clavicle motion and sensor error
-DEFAULT_SECONDS = 10.0  # a session's self-calibration uses its first 10 s
 
 
 def elbow_in_hand(hand_pos: np.ndarray, hand_rot: np.ndarray, shoulder: np.ndarray, upper_arm_m: float,
@@ -85,8 +84,8 @@ def calibrate_rotations(hand_rot: np.ndarray, mount: np.ndarray) -> np.ndarray:
 
 def calibrate_hand_axes(sensor_poses, calibration):
     """A :class:`armnet.body.Calibration` whose hand axes [A] also remove each hand sensor's mounting, measured
-    from ``sensor_poses`` (station -> transmitter-frame poses on one time base, e.g. a take's first
-    :data:`DEFAULT_SECONDS` of frames). The offset O turns with the axes (``M^T O``), so the wrist stays where it
+    from ``sensor_poses`` (station -> transmitter-frame poses on one time base, e.g. a session's first
+    seconds of frames). The offset O turns with the axes (``M^T O``), so the wrist stays where it
     was. A left hand is measured mirrored and its ``M`` mirrored back (``A_left @ D M D``, D the YZ mirror)."""
     from armnet.body import Calibration, SensorOffset, body_in_torso_frame
     from armnet.ik import MIRROR, mirror_points, mirror_rotations

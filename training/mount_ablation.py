@@ -1,0 +1,52 @@
+"""The calibration rows of docs/training.md: ``python -m training.mount_ablation --mocap DIR --mocap-extra DIR``.
+
+The ablation protocol (:mod:`training.ablation`: one seed, ``epochs``, ``max_frames`` patterns per fold, measured
+through the exported file) on the default folds plus the third source (``loso:cmu_asf``), with every take turned
+into one recording session (:func:`training.data.session_arms`): sensors re-attached per take as a person
+strapping them on again would (:func:`training.data.remount`), the hand sensor's mounting self-calibrated from the
+take (:mod:`armnet.mount_calibration`), or only the residual error a known-pose calibration would leave.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from training import ablation
+
+FOLDS = ablation.FOLDS + ("loso:cmu_asf",)
+AUG = {"sensors": 1}
+AUG_CAL = {"sensors": 1, "calibrate": True}       # the augmented copies self-calibrated too
+HAND_ONLY = {"torso_rot_sd_deg": 0.0, "torso_offset_sd_m": 0.0}
+VARIANTS: dict[str, dict] = {
+    "v2 recipe, takes as captured": {"augment": AUG},
+    "+ hand mounting self-calibrated per take": {"augment": AUG_CAL, "sessions": {"calibrate": True}},
+    "sensors re-attached per take (hand 8 deg / 1.5 cm, torso 5 deg / 2 cm)": {"augment": AUG,
+                                                                              "sessions": {"remount": {}}},
+    "re-attached + hand self-calibration": {"augment": AUG_CAL, "sessions": {"remount": {}, "calibrate": True}},
+    "hand sensor re-attached only": {"augment": AUG, "sessions": {"remount": HAND_ONLY}},
+    "hand re-attached only + hand self-calibration": {"augment": AUG_CAL,
+                                                      "sessions": {"remount": HAND_ONLY, "calibrate": True}},
+    "known-pose calibration (left: hand 3 deg, torso 2 deg, offsets)": {
+        "augment": AUG, "sessions": {"remount": {"hand_rot_sd_deg": 3.0, "torso_rot_sd_deg": 2.0}}},
+}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
+    p.add_argument("--mocap-extra", default=os.environ.get("ARMNET_MOCAP_EXTRA_DIR"))
+    p.add_argument("--epochs", type=int, default=6)
+    p.add_argument("--max-frames", type=int, default=20000)
+    p.add_argument("--out", default="out/mount_ablation")
+    args = p.parse_args(argv)
+    if not args.mocap:
+        p.error("--mocap (or ARMNET_MOCAP_DIR) is needed")
+    ablation.run([args.mocap, args.mocap_extra], Path(args.out), variants=VARIANTS, fold_names=FOLDS,
+                 epochs=args.epochs, max_frames=args.max_frames)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
