@@ -25,11 +25,11 @@ VARIANTS: dict[str, dict] = {
     "sensors re-attached per take (hand 8 deg / 1.5 cm, torso 5 deg / 2 cm)": {"augment": AUG,
                                                                               "sessions": {"remount": {}}},
     "re-attached + hand self-calibration": {"augment": AUG_CAL, "sessions": {"remount": {}, "calibrate": True}},
+    "known-pose calibration (left: hand 3 deg, torso 2 deg, offsets)": {
+        "augment": AUG, "sessions": {"remount": {"hand_rot_sd_deg": 3.0, "torso_rot_sd_deg": 2.0}}},
     "hand sensor re-attached only": {"augment": AUG, "sessions": {"remount": HAND_ONLY}},
     "hand re-attached only + hand self-calibration": {"augment": AUG_CAL,
                                                       "sessions": {"remount": HAND_ONLY, "calibrate": True}},
-    "known-pose calibration (left: hand 3 deg, torso 2 deg, offsets)": {
-        "augment": AUG, "sessions": {"remount": {"hand_rot_sd_deg": 3.0, "torso_rot_sd_deg": 2.0}}},
 }
 
 
