@@ -19,6 +19,8 @@ FOLDS = ablation.FOLDS + ("loso:cmu_asf",)
 AUG = {"sensors": 1}
 AUG_CAL = {"sensors": 1, "calibrate": True}       # the augmented copies self-calibrated too
 HAND_ONLY = {"torso_rot_sd_deg": 0.0, "torso_offset_sd_m": 0.0}
+OFFSETS_ONLY = {"hand_rot_sd_deg": 0.0, "torso_rot_sd_deg": 0.0}
+TURNS_ONLY = {"hand_offset_sd_m": 0.0, "torso_offset_sd_m": 0.0}
 VARIANTS: dict[str, dict] = {
     "v2 recipe, takes as captured": {"augment": AUG},
     "+ hand mounting self-calibrated per take": {"augment": AUG_CAL, "sessions": {"calibrate": True}},
@@ -30,6 +32,9 @@ VARIANTS: dict[str, dict] = {
     "hand sensor re-attached only": {"augment": AUG, "sessions": {"remount": HAND_ONLY}},
     "hand re-attached only + hand self-calibration": {"augment": AUG_CAL,
                                                       "sessions": {"remount": HAND_ONLY, "calibrate": True}},
+    "sensors re-attached, offsets only (no turns)": {"augment": AUG, "sessions": {"remount": OFFSETS_ONLY}},
+    "sensors re-attached, turns only (no offsets)": {"augment": AUG, "sessions": {"remount": TURNS_ONLY}},
+    "turns only + hand self-calibration": {"augment": AUG_CAL, "sessions": {"remount": TURNS_ONLY, "calibrate": True}},
 }
 
 
