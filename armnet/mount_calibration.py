@@ -10,7 +10,7 @@ the calibrated shoulder::
 
 Least squares over ``v`` (Gauss-Newton, a prior pulling ``v`` to a forearm along the hand's +Y,
 :func:`elbow_in_hand`) gives the mean forearm direction in the hand frame; :func:`mount_rotation` is the smallest
-rotation ``M`` taking the hand's +Y there, and ``R_h @ M`` (:func:`calibrate_rotations`) is a hand frame whose +Y
+rotation ``M`` taking the hand's +Y there (and ``|v| - l_la`` how far the wrist estimate is off along it), and ``R_h @ M`` (:func:`calibrate_rotations`) is a hand frame whose +Y
 is the take's mean forearm direction, whatever the mounting or the rig's hand bone. The roll about the forearm is
 not observable this way and is left as it is.
 
@@ -66,15 +66,24 @@ def mount_rotation(v: np.ndarray) -> np.ndarray:
     return axis_angle_matrix(axis, np.arctan2(s, c))
 
 
+def wrist_shift_m(v: np.ndarray, forearm_m: float) -> float:
+    """How far (metres) the true wrist lies from the sensor's wrist estimate along the fitted forearm ``v``: the
+    elbow point is ``|v|`` from the estimate and ``forearm_m`` from the wrist. The offset across the forearm looks
+    like a turn of the mounting and is not observable this way."""
+    return float(np.linalg.norm(v)) - float(forearm_m)
+
+
 def estimate_mount(hand_pos, hand_rot, shoulder, upper_arm_m: float, forearm_m: float, t=None,
-                   seconds: float | None = None) -> np.ndarray:
-    """``M`` (3,3) of one arm from its frames, or only those of its first ``seconds`` (needs ``t``, seconds)."""
+                   seconds: float | None = None) -> tuple[np.ndarray, float]:
+    """``(M, wrist shift)`` of one arm from its frames, or only those of its first ``seconds`` (needs ``t``):
+    the mounting (3,3) and :func:`wrist_shift_m`, the wrist along the calibrated hand's +Y (metres)."""
     hand_pos, hand_rot = np.asarray(hand_pos, float), np.asarray(hand_rot, float)
     if seconds is not None and t is not None:
         t = np.asarray(t, float)
         first = t <= t[0] + seconds
         hand_pos, hand_rot = hand_pos[first], hand_rot[first]
-    return mount_rotation(elbow_in_hand(hand_pos, hand_rot, shoulder, upper_arm_m, forearm_m))
+    v = elbow_in_hand(hand_pos, hand_rot, shoulder, upper_arm_m, forearm_m)
+    return mount_rotation(v), wrist_shift_m(v, forearm_m)
 
 
 def calibrate_rotations(hand_rot: np.ndarray, mount: np.ndarray) -> np.ndarray:
@@ -82,11 +91,11 @@ def calibrate_rotations(hand_rot: np.ndarray, mount: np.ndarray) -> np.ndarray:
     return np.asarray(hand_rot, float) @ np.asarray(mount, float)
 
 
-def calibrate_hand_axes(sensor_poses, calibration):
+def calibrate_hand_axes(sensor_poses, calibration, wrist: bool = False):
     """A :class:`armnet.body.Calibration` whose hand axes [A] also remove each hand sensor's mounting, measured
     from ``sensor_poses`` (station -> transmitter-frame poses on one time base, e.g. a session's first
     seconds of frames). The offset O turns with the axes (``M^T O``), so the wrist stays where it
-    was. A left hand is measured mirrored and its ``M`` mirrored back (``A_left @ D M D``, D the YZ mirror)."""
+    was (``wrist``: moved by :func:`wrist_shift_m` along the calibrated +Y). A left hand is measured mirrored and its ``M`` mirrored back (``A_left @ D M D``, D the YZ mirror)."""
     from armnet.body import Calibration, SensorOffset, body_in_torso_frame
     from armnet.ik import MIRROR, mirror_points, mirror_rotations
 
@@ -100,9 +109,11 @@ def calibrate_hand_axes(sensor_poses, calibration):
         pos, rot = parts[part].pos, parts[part].rot
         if side == "left":
             pos, rot = mirror_points(pos), mirror_rotations(rot)
-        mount = mount_rotation(elbow_in_hand(pos, rot, m.shoulder, m.upper_arm_m, m.forearm_m))
+        v = elbow_in_hand(pos, rot, m.shoulder, m.upper_arm_m, m.forearm_m)
+        mount = mount_rotation(v)
         if side == "left":
             mount = MIRROR @ mount @ MIRROR
         off = calibration.offset(part)
-        offsets[part] = SensorOffset(off.axes @ mount, mount.T @ off.offset_m)
+        shift = wrist_shift_m(v, m.forearm_m) * Y if wrist else np.zeros(3)
+        offsets[part] = SensorOffset(off.axes @ mount, mount.T @ off.offset_m + shift)
     return Calibration(m, calibration.stations, offsets, calibration.torso_correction)

@@ -39,11 +39,22 @@ def test_a_mounting_is_recovered_on_a_rigid_wrist():
     mount = axis_angle_matrix(np.array([0.3, 0.2, 0.9]), np.radians(15.0))
     seen = rot @ mount.T                      # the sensor turned by 15 degrees
     assert np.median(angle_deg(seen[:, :, 1], e - w)) > 10
-    m = mc.estimate_mount(w, seen, s, UA, LA)
+    m, shift = mc.estimate_mount(w, seen, s, UA, LA)
     fixed = mc.calibrate_rotations(seen, m)
-    assert np.max(angle_deg(fixed[:, :, 1], e - w)) < 0.5
+    assert np.max(angle_deg(fixed[:, :, 1], e - w)) < 0.5 and abs(shift) < 1e-3
     # the prior alone (a well-mounted sensor) is left as it is
-    assert np.max(angle_deg(mc.estimate_mount(w, rot, s, UA, LA)[:, 1], [0, 1, 0])) < 0.5
+    assert np.max(angle_deg(mc.estimate_mount(w, rot, s, UA, LA)[0][:, 1], [0, 1, 0])) < 0.5
+
+
+def test_the_wrist_estimate_along_the_forearm_is_measured():
+    from training import data
+
+    t, s, e, w, rot = rigid_arm()
+    short = w + 0.02 * rot[:, :, 1]          # the sensor's wrist estimate 2 cm up the forearm
+    arm = data.Arm(t, short, rot, e, s, Measurements(HALF, UA, LA, tuple(s)), {"side": "right"})
+    assert abs(mc.estimate_mount(short, rot, s, UA, LA)[1] + 0.02) < 1e-3
+    np.testing.assert_allclose(data.calibrate_mount(arm, wrist=True).hand_pos, w, atol=1e-3)
+    np.testing.assert_allclose(data.calibrate_mount(arm).hand_pos, short)
 
 
 def test_only_the_first_seconds_are_used_when_asked():
@@ -51,13 +62,13 @@ def test_only_the_first_seconds_are_used_when_asked():
     late = t > 5.0
     seen = rot.copy()
     seen[late] = rot[late] @ axis_angle_matrix(np.array([1.0, 0, 0]), np.radians(20.0))   # remounted at 5 s
-    first = mc.estimate_mount(w, seen, s, UA, LA, t, seconds=4.0)
+    first, _ = mc.estimate_mount(w, seen, s, UA, LA, t, seconds=4.0)
     assert np.max(angle_deg(first[:, 1], [0, 1, 0])) < 0.5
-    assert np.max(angle_deg(mc.estimate_mount(w, seen, s, UA, LA)[:, 1], [0, 1, 0])) > 3
+    assert np.max(angle_deg(mc.estimate_mount(w, seen, s, UA, LA)[0][:, 1], [0, 1, 0])) > 3
 
 
 def test_no_usable_frame_gives_the_prior():
-    m = mc.estimate_mount(np.full((3, 3), np.nan), np.full((3, 3, 3), np.nan), np.zeros(3), UA, LA)
+    m, _ = mc.estimate_mount(np.full((3, 3), np.nan), np.full((3, 3, 3), np.nan), np.zeros(3), UA, LA)
     np.testing.assert_allclose(m, np.eye(3), atol=1e-12)
     np.testing.assert_allclose(mc.mount_rotation([0, -1.0, 0]), np.eye(3))
 
@@ -92,6 +103,9 @@ def test_calibrate_hand_axes_removes_each_hand_sensors_mounting():
         assert np.median(angle_deg(before[f"{side}_hand"].rot[:, :, 1], forearm)) > 5, side
         assert np.max(angle_deg(after[f"{side}_hand"].rot[:, :, 1], forearm)) < 0.5, side
         np.testing.assert_allclose(after[f"{side}_hand"].pos, motion.wrist[side], atol=1e-9)
+    with_wrist = body_in_torso_frame(cap.track.stations, mc.calibrate_hand_axes(cap.track.stations, cal, wrist=True))
+    for side in ("right", "left"):
+        np.testing.assert_allclose(with_wrist[f"{side}_hand"].pos, motion.wrist[side], atol=1e-3)
 
 
 def test_training_arms_are_calibrated_the_same_way():

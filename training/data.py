@@ -234,29 +234,33 @@ def resample(arm: Arm, rng: np.random.Generator, rate_hz: tuple[float, float] = 
                    labels=dict(arm.labels, rate_hz=round(rate, 1)))
 
 
-def calibrate_mount(arm: Arm, seconds: float | None = None) -> Arm:
+def calibrate_mount(arm: Arm, seconds: float | None = None, wrist: bool = False) -> Arm:
     """The arm with its hand sensor's mounting measured from its own frames (all, or the first ``seconds``) and
-    removed (:mod:`armnet.mount_calibration`): what a session's self-calibration gives the network."""
+    removed (:mod:`armnet.mount_calibration`): what a session's self-calibration gives the network. ``wrist``
+    also moves the wrist estimate along the calibrated forearm by the measured shift (the target elbow stays)."""
     from armnet import mount_calibration
 
     m = arm.measurements
-    mount = mount_calibration.estimate_mount(arm.hand_pos, arm.hand_rot, m.shoulder, m.upper_arm_m, m.forearm_m,
-                                             arm.t, seconds)
-    return replace(arm, hand_rot=mount_calibration.calibrate_rotations(arm.hand_rot, mount),
-                   labels=dict(arm.labels, mount_calibrated=True))
+    mount, shift = mount_calibration.estimate_mount(arm.hand_pos, arm.hand_rot, m.shoulder, m.upper_arm_m,
+                                                    m.forearm_m, arm.t, seconds)
+    rot = mount_calibration.calibrate_rotations(arm.hand_rot, mount)
+    pos = arm.hand_pos + shift * rot[:, :, 1] if wrist else arm.hand_pos
+    return replace(arm, hand_pos=pos, hand_rot=rot, labels=dict(arm.labels, mount_calibrated=True))
 
 
 def session_arms(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
     """Every arm as one recording session would give it, for evaluation (held-out takes) and training alike:
     ``spec["remount"]`` (a dict of :func:`remount` arguments, ``{}`` its defaults) re-attaches the sensors, one
     draw per take; ``spec["calibrate"]`` (True: the whole take; a number: its first seconds) then measures and
-    removes the hand sensor's mounting (:func:`calibrate_mount`)."""
+    removes the hand sensor's mounting (:func:`calibrate_mount`), with ``spec["calibrate_wrist"]`` also the
+    wrist estimate's shift along the forearm."""
     out = list(arms)
     if spec.get("remount") is not None:
         out = [remount(a, rng, **spec["remount"]) for a in out]
     cal = spec.get("calibrate")
     if cal:
-        out = [calibrate_mount(a, None if cal is True else float(cal)) for a in out]
+        out = [calibrate_mount(a, None if cal is True else float(cal), bool(spec.get("calibrate_wrist")))
+               for a in out]
     return out
 
 
@@ -265,7 +269,8 @@ def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
     ``noise`` copies as before; ``sensors`` copies, each remounted (:func:`remount`), with room error
     (:func:`room_error`), at another frame rate with dropped samples (:func:`resample`) and with other bone
     proportions: the parts of that chain named in ``sensors_parts`` (default all of them). ``calibrate``: every
-    copy then goes through :func:`calibrate_mount` (a model trained on self-calibrated arms)."""
+    copy then goes through :func:`calibrate_mount` (a model trained on self-calibrated arms; ``"wrist"``: the
+    wrist estimate too)."""
     out = []
     if spec.get("proportions"):
         out += augment_proportions(arms, int(spec["proportions"]), rng)
@@ -285,7 +290,7 @@ def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
                 a = resample(a, rng)
             out.append(a)
     if spec.get("calibrate"):
-        out = [calibrate_mount(a) for a in out]
+        out = [calibrate_mount(a, wrist=spec["calibrate"] == "wrist") for a in out]
     return out
 
 

@@ -35,6 +35,9 @@ VARIANTS: dict[str, dict] = {
     "sensors re-attached, offsets only (no turns)": {"augment": AUG, "sessions": {"remount": OFFSETS_ONLY}},
     "sensors re-attached, turns only (no offsets)": {"augment": AUG, "sessions": {"remount": TURNS_ONLY}},
     "turns only + hand self-calibration": {"augment": AUG_CAL, "sessions": {"remount": TURNS_ONLY, "calibrate": True}},
+    "re-attached + hand self-calibration, wrist estimate too": {
+        "augment": {"sensors": 1, "calibrate": "wrist"},
+        "sessions": {"remount": {}, "calibrate": True, "calibrate_wrist": True}},
 }
 
 
