@@ -24,7 +24,8 @@ from armnet import small_arm
 from armnet.arms import SAME_ARM_TOL_M, ArmPoses
 from armnet.body import SIDES
 from armnet.poses import Poses
-from armnet.rotations import _quaternion_from_rows
+from armnet.rig_pose import LIVE_PARTS_REQUIRED, BodySolve, RigPose, stage_anchor
+from armnet.rotations import _matrix_from_quaternion_row, _quaternion_from_rows
 
 
 def rows(m) -> tuple:
@@ -206,8 +207,6 @@ class FrameSolver:
     def solve(self, sensors: dict, predictor, anchor: Poses | None, t: float | None, passive=None):
         """Sensor poses by station (pos 3-tuple metres, rot rows; transmitter frame) -> the
         :class:`armnet.rig_pose.BodySolve` of :func:`armnet.rig_pose.solve_body` for this one frame."""
-        from armnet.rig_pose import LIVE_PARTS_REQUIRED, stage_anchor
-
         parts = {}
         for station, (pos, rot) in sensors.items():
             spec = self.parts.get(station)
@@ -388,12 +387,6 @@ def _lazy(base, prefix: str):
     return Lazy
 
 
-def _lazy_classes():
-    from armnet.rig_pose import BodySolve, RigPose
-
-    return _lazy(BodySolve, ""), _lazy(RigPose, "rig.")
-
-
 def _no_translation(m: np.ndarray) -> np.ndarray:
     out = np.array(m, dtype=float, copy=True)
     out[:3, 3] = 0.0
@@ -411,8 +404,7 @@ def record_poses(frame: dict, units: str) -> dict:
     """One frame's records (station -> :class:`armnet.fastrak.codec.Record`) as sensor poses in plain floats,
     station -> (pos 3-tuple metres, rot rows): :func:`armnet.fastrak.sensor_poses.records_to_poses` of one
     record per station (the quaternion, else direction cosines, else Euler angles, else identity)."""
-    from armnet.fastrak.sensor_poses import metres_per_unit, values_to_poses
-    from armnet.rotations import _matrix_from_quaternion_row
+    from armnet.fastrak.sensor_poses import metres_per_unit, values_to_poses  # (not at import: armnet.fastrak)
 
     k = metres_per_unit(units)
     out = {}
@@ -443,4 +435,4 @@ def predict_elbows_one(predictor, hands: list, measurements, t: float | None) ->
 
 
 
-_LazyBodySolve, _LazyRigPose = _lazy_classes()
+_LazyBodySolve, _LazyRigPose = _lazy(BodySolve, ""), _lazy(RigPose, "rig.")
