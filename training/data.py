@@ -117,7 +117,7 @@ def clean(arm: Arm) -> tuple[Arm, CleanReport]:
 
 
 def cleaned(arms, report: CleanReport | None = None) -> list[Arm]:
-    """Each arm :func:`clean`\ ed, its report added to ``report``; arms left with fewer than two frames dropped."""
+    """Each arm cleaned by :func:`clean`, its report added to ``report``; arms left with fewer than two frames dropped."""
     out = []
     for arm in arms:
         arm, rep = clean(arm)
