@@ -12,11 +12,14 @@ from pathlib import Path
 import bpy
 import numpy as np
 import pytest
-from conftest import ext
-from test_rig_pose import _pose_inbetween, _smooth_motion, check_no_jumps, check_rig_follows
+from conftest import ext, rigify_generated, wait_frames
+from test_rig_pose import _live_on, _pose_inbetween, _row, _smooth_motion, check_no_jumps, check_rig_follows
 
 from armnet.body import THESIS_USERS
+from armnet.model import HeuristicPredictor
+from armnet.rig_names import detect
 from armnet.rig_pose import RigSolver
+from armnet.spine import solve_frames
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import rig_matrix  # noqa: E402
@@ -65,13 +68,19 @@ def _drive_and_check(scene, rig, user, mode, label, frames=20):
     return solver
 
 
+def _matrix_rig(name, user):
+    """``name`` of tests/rig_matrix.py built in Blender (CC and Unreal in centimetres, VRoid in an A-pose) and
+    the role -> bone mapping it must be detected as."""
+    scale = 100.0 if name in ("character_creator", "unreal") else 1.0
+    bones, want = rig_matrix.build(name, user, "A" if name == "vroid" else "T", scale, seed=3)
+    return _armature(bones, name), want
+
+
 @pytest.mark.parametrize("mode", ["rest", "posed"])
 @pytest.mark.parametrize("name", sorted(rig_matrix.RIGS))
 def test_rig_matrix_in_blender(scene, name, mode):
     user = THESIS_USERS["B"]
-    scale = 100.0 if name in ("character_creator", "unreal") else 1.0
-    bones, want = rig_matrix.build(name, user, "A" if name == "vroid" else "T", scale, seed=3)
-    rig = _armature(bones, name)
+    rig, want = _matrix_rig(name, user)
     solver = _drive_and_check(scene, rig, user, mode, name)
     assert solver.mapping == {**solver.mapping, **want}
     assert scene.armnet.rig_convention.startswith(
@@ -88,17 +97,33 @@ def _families():
     return out
 
 
-@pytest.mark.parametrize("mode", ["rest", "animated"])
-@pytest.mark.parametrize("family", ["bandai", "cmu_daz", "cmu_asf"])
-def test_mocap_families_imported_with_blenders_bvh_importer(scene, family, mode):
-    """Blender's own BVH importer (its animation on every bone): at rest (animation cleared), or as imported,
-    at a frame deep in the clip where spine, clavicles and neck are animated."""
+#: the mocap families (folders of ../shared/mocap and ../shared/mocap-extra), and any other found there
+FAMILIES = sorted({"bandai", "cmu_daz", "cmu_asf"} | set(_families()))
+
+
+def _imported(family, mode):
+    """The first clip of ``family`` imported with Blender's own BVH importer (its animation on every bone);
+    at rest: its animation cleared."""
     fams = _families()
     if family not in fams:
         pytest.skip("ARMNET_MOCAP_DIR / ARMNET_MOCAP_EXTRA_DIR not set: real mocap tests skipped")
     bpy.ops.import_anim.bvh(filepath=str(fams[family]), frame_start=1, use_fps_scale=False)
     rig = bpy.context.object
     assert rig.type == 'ARMATURE'
+    if mode == "rest":
+        rig.animation_data_clear()
+        for pb in rig.pose.bones:
+            pb.matrix_basis.identity()
+    bpy.context.view_layer.update()
+    return rig
+
+
+@pytest.mark.parametrize("mode", ["rest", "animated"])
+@pytest.mark.parametrize("family", FAMILIES)
+def test_mocap_families_imported_with_blenders_bvh_importer(scene, family, mode):
+    """Blender's own BVH importer: at rest, or as imported, at a frame deep in the clip where spine, clavicles
+    and neck are animated."""
+    rig = _imported(family, mode)
     user = THESIS_USERS["B"]
     rigmod = ext.submodule("rig")
     s = scene.armnet
@@ -107,11 +132,6 @@ def test_mocap_families_imported_with_blenders_bvh_importer(scene, family, mode)
     assert "missing" not in s.rig_convention, s.rig_convention
     mapping = rigmod.mapping_from_settings(s)
     solver = RigSolver(rigmod.geometry(rig), mapping, user)
-    if mode == "rest":
-        rig.animation_data_clear()
-        for pb in rig.pose.bones:
-            pb.matrix_basis.identity()
-    bpy.context.view_layer.update()
     state = rigmod.PassiveState(rig, solver)
     writer = rigmod.PoseWriter(rig, solver.driven_names, mapping["root"])
     # the importer's keys on the driven bones are replaced by ours each frame, as live does
@@ -169,3 +189,71 @@ def test_reset_inbetween_bones_to_rest_and_key_them(scene):
     compat = ext.submodule("compat")
     paths = {fc.data_path for fc in compat.fcurves(rig.animation_data.action)}
     assert f'pose.bones["{names[0]}"].rotation_quaternion' in paths
+
+
+#: a generated Rigify rig's in-between controls (its other in-between bones are constraint-driven MCH/ORG bones)
+RIGIFY_INBETWEEN = ["spine_fk.001", "spine_fk.002", "shoulder.L", "shoulder.R"]
+
+
+@pytest.mark.parametrize("mode", ["rest", "animated"])
+@pytest.mark.parametrize("which", sorted(rig_matrix.RIGS) + ["rigify_generated"] + [f"bvh:{f}" for f in FAMILIES])
+def test_live_and_bake_on_every_convention(scene, sess, which, mode):
+    """Live, then the bake of the take recorded there, on every rig of the matrix, a generated Rigify rig and
+    every mocap family imported with Blender's BVH importer; at rest, and with spine, clavicles and neck animated
+    (by the user; on the imported clips by the clip itself). After live at every sampled scene frame and after
+    the bake at every baked frame, Blender's evaluated pose has the hands on their targets (1 mm at human
+    scale), no elbow inside the torso, the bone lengths kept; the bake also turns no solved bone by over 30
+    degrees between consecutive 30 Hz frames and keeps the in-between animation in the baked action."""
+    user = THESIS_USERS["B"]
+    if which.startswith("bvh:"):
+        rig = _imported(which[4:], mode)
+    elif which == "rigify_generated":
+        rig = rigify_generated()
+    else:
+        rig = _matrix_rig(which, user)[0]
+    geom = ext.submodule("rig").geometry(rig)
+    probe = RigSolver(geom, detect(geom.names, {b.name: b.parent.name if b.parent else None
+                                                for b in rig.data.bones}).mapping, user)
+    inbetween = [n for n in probe.passive_names if n != probe.mapping["root"]
+                 and not probe.arm_chain[probe.chain_pos[geom.index[n]]]]
+    if which == "rigify_generated":
+        inbetween = RIGIFY_INBETWEEN
+    assert len(inbetween) >= 3, inbetween   # spine segments, clavicles, neck
+    if mode == "animated" and not which.startswith("bvh:"):
+        _pose_inbetween(rig, inbetween, np.random.default_rng(9), animated=True, frames=(1, 40, 80))
+    live = _live_on(scene, sess, rig)
+    solver = live.solver
+    if which != "rigify_generated":   # there they move the chain through constraints (read as evaluated)
+        assert set(inbetween) <= set(solver.passive_names)
+    assert bpy.ops.armnet.record_start() == {'FINISHED'}
+    take_path = sess.STATE.recording.path
+    for f in range(1, 80, 7):
+        scene.frame_set(f)
+        assert wait_frames(sess, 3) == 3, sess.STATE.status
+        bpy.context.view_layer.update()
+        np.testing.assert_allclose(live.passive, live.passive_state.read(rig), atol=1e-6)
+        check_rig_follows(rig, solver, live.last["solve"].rig, f"{which} {mode} live frame {f}")
+    assert bpy.ops.armnet.record_stop() == {'FINISHED'}
+    sess.stop_live()
+    scene.armnet.bake_take = str(take_path)
+    scene.armnet.bake_sample_keys = True   # keys at the device's samples: playback there is the solve itself
+    assert bpy.ops.armnet.bake() == {'FINISHED'}, sess.STATE.status
+    if mode == "animated":   # the in-between animation is part of the baked action (and so is played back)
+        paths = {fc.data_path for fc in ext.submodule("compat").fcurves(rig.animation_data.action)}
+        for name in inbetween:
+            assert any(p.startswith(f'pose.bones["{name}"].rotation') for p in paths), name
+    bake = ext.submodule("bake")
+    out = bake.solve_take(take_path, solver, HeuristicPredictor())
+    frames = scene.frame_start + (out["t"] - out["t"][0]) * bake.scene_fps(scene)
+    body = solve_frames(solver, out["frames"], out["calibration"], HeuristicPredictor(), out["take"].stage_anchor(),
+                        live.passive_state.over_frames(scene, rig, frames))
+    rots = []
+    for i in range(len(frames)):
+        whole = int(np.floor(frames[i]))
+        scene.frame_set(whole, subframe=float(frames[i] - whole))
+        rots.append(check_rig_follows(rig, solver, _row(body.rig, i), f"{which} {mode} bake frame {frames[i]:.2f}"))
+    assert len(rots) > 30
+    assert np.all(np.diff(frames) < 1.5), np.diff(frames).max()   # about 30 Hz
+    # the head bone carries the head sensor's orientation as is, and the emulated task turns the head by up to
+    # 70 degrees between frames: only the bones ArmNet solves are held to the 30-degree limit here
+    check_no_jumps([{k: v for k, v in r.items() if k != solver.mapping["head"]} for r in rots], f"{which} bake")
