@@ -9,8 +9,9 @@ Roles (what the live solve drives or reads):
   joints of those fingers, read only to find which way the palm faces in the rest pose).
 
 A convention lists candidate names per role; ``{S}`` stands for the side token of that convention (e.g. ``L``/
-``R``, ``Left``/``Right``). This is the one naming table: the add-on's rig detection and the BVH importer
-(:mod:`armnet.skeletons`) both use it. Matching is case-insensitive; a prefix or suffix common to the rig's names
+``R``, ``Left``/``Right``), ``{s}`` for its first letter (MotionBuilder's ``LThumb``). This is the one naming
+table: the add-on's rig detection and the BVH importer (:mod:`armnet.skeletons`, which adds only what is not a
+name: file units, leading frames to skip, a palm axis for hands without fingers) both use it. Matching is case-insensitive; a prefix or suffix common to the rig's names
 (``mixamorig:``, ``Character1_``, ``_01``) is found and ignored, and the hierarchy decides what names alone cannot:
 the chest is the bone the shoulders and the head hang from, the neck the first bone from there to the head.
 :func:`detect` returns the best mapping with the convention, the affix and the missing roles; the add-on shows it
@@ -79,7 +80,8 @@ CONVENTIONS: tuple[Convention, ...] = (
         {"upper_arm_parent.{S}": {"IK_FK": 1.0}, "torso": {"neck_follow": 1.0, "head_follow": 1.0}},
     ),
     # Mixamo with any namespace prefix, and the unprefixed MotionBuilder / HumanIK names (Spine2 = upper chest;
-    # the CMU MotionBuilder conversion's Spine1 is found as the bone the shoulders hang from)
+    # the CMU MotionBuilder conversion's Spine1 is found as the bone the shoulders hang from; there LeftHand only
+    # twists and LeftFingerBase carries the wrist's flexion)
     Convention(
         "mixamo", "Mixamo / MotionBuilder HumanIK", {"left": "Left", "right": "Right"},
         {
@@ -92,7 +94,9 @@ CONVENTIONS: tuple[Convention, ...] = (
             "hand": ("{S}Hand",),
             "index": ("{S}HandIndex1",),
             "pinky": ("{S}HandPinky1",),
-            "finger": ("{S}HandMiddle1",),
+            "finger": ("{S}HandMiddle1", "{S}HandIndex1"),
+            "hand_bone": ("{S}FingerBase",),
+            "thumb": ("{s}Thumb",),
         },
     ),
     Convention(
@@ -122,6 +126,7 @@ CONVENTIONS: tuple[Convention, ...] = (
             "hand": ("CC_Base_{S}_Hand",),
             "index": ("CC_Base_{S}_Index1",),
             "pinky": ("CC_Base_{S}_Pinky1",),
+            "finger": ("CC_Base_{S}_Mid1",),
         },
     ),
     Convention(
@@ -245,8 +250,9 @@ def _targets(convention: Convention):
     for role, candidates in convention.roles.items():
         if role in SIDE_ROLES or role in BVH_SIDE_ROLES:
             for side in SIDES:
+                tok = convention.sides[side]
                 for cand in candidates:
-                    yield f"{side}_{role}", cand.replace("{S}", convention.sides[side]).casefold()
+                    yield f"{side}_{role}", cand.replace("{S}", tok).replace("{s}", tok[0]).casefold()
         else:
             for cand in candidates:
                 yield role, cand.casefold()
@@ -254,7 +260,9 @@ def _targets(convention: Convention):
 
 def match(convention: Convention, bone_names, affix: tuple[str, str] = ("", "")) -> dict[str, str]:
     """role -> bone name for every role of ``convention`` found among ``bone_names`` as ``prefix + name +
-    suffix`` (case-insensitive; with no affix a namespace such as ``mixamorig:`` is ignored too)."""
+    suffix`` (case-insensitive; with no affix a namespace such as ``mixamorig:`` is ignored too). A bone plays
+    one role, except that the BVH importer's roles may reuse one (a finger base is both ``index`` and
+    ``finger``)."""
     pre, suf = affix
     by_norm: dict[str, str] = {}
     for n in bone_names:
@@ -266,7 +274,7 @@ def match(convention: Convention, bone_names, affix: tuple[str, str] = ("", ""))
         if target in out:
             continue
         hit = by_norm.get(pre + cand + suf)
-        if hit is not None and hit not in out.values():
+        if hit is not None and (target.partition("_")[2] in BVH_SIDE_ROLES or hit not in out.values()):
             out[target] = hit
     return out
 
@@ -332,17 +340,17 @@ def _structure(mapping: dict[str, str], parents: dict[str, str | None] | None) -
     return m, ok
 
 
-def detect(bone_names, parents=None) -> Detection:
+def detect(bone_names, parents=None, only: str | None = None) -> Detection:
     """The convention that maps most required roles (then: the hierarchy agrees, no affix, most roles, table
     order). ``parents``: bone -> parent name (or None) for the structure checks (see :func:`_structure`); names
     may carry any prefix or suffix (``mixamorig1:``, ``Armature_``, ``_01``): every convention is also tried
-    with the affixes under which its names occur."""
+    with the affixes under which its names occur. ``only``: that convention's name (:func:`convention`)."""
     names = list(bone_names)
     parent_of = dict(parents) if parents is not None else None
     folded = [n.casefold() for n in names]
     best: Detection | None = None
     best_key = None
-    for order, conv in enumerate(CONVENTIONS):
+    for order, conv in enumerate(CONVENTIONS if only is None else (convention(only),)):
         for affix in [("", "")] + _affixes(conv, folded):
             named = match(conv, names, affix)
             m, ok = _structure(named, parent_of)

@@ -1,8 +1,9 @@
 """Skeleton conventions: which BVH joint plays which body role, and the anatomical frames of the bones.
 
-A :class:`RigMap` names, for one skeleton convention, the joints ArmNet needs (roles below), the file unit in
-metres and how many leading frames to skip. Presets cover the common conventions and are auto-detected by joint
-name; anything else is a user JSON file of the same shape as :meth:`RigMap.to_dict`.
+A :class:`RigMap` names, for one skeleton, the joints ArmNet needs (roles below), the file unit in metres and how
+many leading frames to skip. The joints of the common conventions are found through the one naming table
+(:mod:`armnet.rig_names`), with the few facts names cannot give (:data:`BVH_SPECIFICS`); anything else is a user
+JSON file of the same shape as :meth:`RigMap.to_dict`.
 
 Roles: ``chest`` (torso sensor site), ``neck``, ``head``; per side (``left_``/``right_`` prefix) ``shoulder`` (the
 upper-arm bone's joint), ``elbow``, ``wrist`` (joint at the wrist), optional ``hand`` (bone whose rotation is the
@@ -25,7 +26,7 @@ thumbs pointing away from the body (as ``armnet.ik.forearm_frame`` assumes).
 
 - chest/torso: Y from the chest joint toward the neck, X from the right shoulder toward the left (orthonormalised);
 - head: Y from the neck toward the head, X as the chest's (so the rest pose must hold the head in line with the
-  neck and chest: true when the neck and head bones share the chest's local axes, as in every preset);
+  neck and chest: true when the neck and head bones share the chest's local axes, as in every common skeleton);
 - hand: Y from the fingers toward the wrist (along the rest pose's hand, or forearm when there are no fingers),
   X toward the thumb edge of the palm on the left hand and away from it on the right (orthonormalised), Z = X x Y
   out of the palm.
@@ -37,7 +38,6 @@ identity): ``C = anatomical_rest``, and per frame ``anatomical = bone_global_rot
 from __future__ import annotations
 
 import json
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -139,76 +139,31 @@ class RigMap:
         return cls.from_dict(data, str(path))
 
 
-def _sided(core: dict[str, str], left: dict[str, str], right: dict[str, str]) -> dict[str, str]:
-    joints = dict(core)
-    joints.update({f"left_{k}": v for k, v in left.items()})
-    joints.update({f"right_{k}": v for k, v in right.items()})
-    return joints
-
-
-def _mirror_names(side_map: dict[str, str], a: str, b: str) -> dict[str, str]:
-    return {k: v.replace(a, b) for k, v in side_map.items()}
-
-
-_MB_LEFT = {"shoulder": "LeftArm", "elbow": "LeftForeArm", "wrist": "LeftHand", "hand": "LeftFingerBase",
-            "finger": "LeftHandIndex1", "thumb": "LThumb"}
-_MIXAMO_LEFT = {"shoulder": "mixamorig:LeftArm", "elbow": "mixamorig:LeftForeArm", "wrist": "mixamorig:LeftHand",
-                "finger": "mixamorig:LeftHandMiddle1", "index": "mixamorig:LeftHandIndex1",
-                "pinky": "mixamorig:LeftHandPinky1"}
-_CC_LEFT = {"shoulder": "CC_Base_L_Upperarm", "elbow": "CC_Base_L_Forearm", "wrist": "CC_Base_L_Hand",
-            "finger": "CC_Base_L_Mid1", "index": "CC_Base_L_Index1", "pinky": "CC_Base_L_Pinky1"}
-_DAZ_LEFT = {"shoulder": "lShldr", "elbow": "lForeArm", "wrist": "lHand", "finger": "lMid1", "index": "lIndex1",
-             "pinky": "lPinky1"}
-
-PRESETS: dict[str, RigMap] = {
-    # Bandai Namco Research Motion: no fingers; the thumb edge is along the hand bone's +Z (left) / -Z (right),
-    # checked on the relaxed standing frames (palms against the thighs) and the waves (palm forward).
-    "bandai": RigMap(
-        "bandai",
-        _sided({"chest": "Chest", "neck": "Neck", "head": "Head"},
-               {"shoulder": "UpperArm_L", "elbow": "LowerArm_L", "wrist": "Hand_L"},
-               {"shoulder": "UpperArm_R", "elbow": "LowerArm_R", "wrist": "Hand_R"}),
-        0.01, 0, {"left": [0.0, 0.0, 1.0], "right": [0.0, 0.0, -1.0]}),
-    # CMU Daz-friendly conversion: frame 0 is an added T-pose and frames 1-7 blend from it.
-    "cmu_daz": RigMap(
-        "cmu_daz",
-        _sided({"chest": "chest", "neck": "neck", "head": "head"}, _DAZ_LEFT,
-               {k: "r" + v[1:] for k, v in _DAZ_LEFT.items()}),
-        0.01, 8),
-    # CMU MotionBuilder-friendly: LeftHand twists only, LeftFingerBase carries wrist flexion; 1 unit = 1/0.45 inch
-    # there, but other MotionBuilder exports differ: the unit comes from the skeleton (as for Mixamo and CC).
-    "cmu_motionbuilder": RigMap(
-        "cmu_motionbuilder",
-        _sided({"chest": "Spine1", "neck": "Neck", "head": "Head"}, _MB_LEFT,
-               {**_mirror_names(_MB_LEFT, "Left", "Right"), "thumb": "RThumb"}),
-        None, 0),
-    "mixamo": RigMap(
-        "mixamo",
-        _sided({"chest": "mixamorig:Spine2", "neck": "mixamorig:Neck", "head": "mixamorig:Head"}, _MIXAMO_LEFT,
-               _mirror_names(_MIXAMO_LEFT, "Left", "Right")),
-        None, 0),
-    "character_creator": RigMap(
-        "character_creator",
-        _sided({"chest": "CC_Base_Spine02", "neck": "CC_Base_NeckTwist01", "head": "CC_Base_Head"}, _CC_LEFT,
-               _mirror_names(_CC_LEFT, "_L_", "_R_")),
-        None, 0),
+#: What the naming table (:mod:`armnet.rig_names`, the one place for joint names) cannot say about a BVH
+#: skeleton, per convention: the file unit in metres (otherwise from the skeleton's proportions), leading frames
+#: to skip, and for hands without fingers the thumb edge of the palm in the hand bone's frame.
+BVH_SPECIFICS: dict[str, dict] = {
+    # Bandai Namco Research Motion: centimetres; no fingers: the thumb edge is along the hand bone's +Z (left) /
+    # -Z (right), checked on the relaxed standing frames (palms against the thighs) and the waves (palm forward).
+    "bandai": {"unit_m": 0.01, "thumb_axis": {"left": [0.0, 0.0, 1.0], "right": [0.0, 0.0, -1.0]}},
+    # Daz (the CMU Daz-friendly conversion): centimetres; frame 0 is an added T-pose and frames 1-7 blend from it.
+    "daz": {"unit_m": 0.01, "skip_frames": 8},
 }
-
-_NAMESPACE = re.compile(r"^[^:]*:")
-
-
-def _canonical(name: str) -> str:
-    """Joint names compared without namespaces (``mixamorig1:LeftArm``, ``mixamorig:LeftArm`` and ``LeftArm``
-    are one joint); the presets' other joints tell the conventions apart."""
-    return _NAMESPACE.sub("", name)
 
 
 def resolve(rig: RigMap, motion: BvhMotion) -> RigMap:
-    """``rig`` with joint names as spelled in ``motion``; ValueError naming the file and the missing joints."""
-    by_canon = {_canonical(n): n for n, end in zip(motion.names, motion.is_end) if not end}
+    """``rig`` with joint names as spelled in ``motion`` (a namespace such as ``mixamorig1:`` ignored); ValueError
+    naming the file and the missing joints."""
+    from armnet.rig_names import normalise
+
+    by_norm = {}
+    for n, end in zip(motion.names, motion.is_end):
+        if not end:
+            by_norm.setdefault(n.casefold(), n)
+            by_norm.setdefault(normalise(n), n)
     joints, missing = {}, []
     for role, name in rig.joints.items():
-        actual = by_canon.get(_canonical(name))
+        actual = by_norm.get(name.casefold(), by_norm.get(normalise(name)))
         if actual is None:
             missing.append(f"{role}={name}")
         else:
@@ -228,19 +183,14 @@ def skeleton_unit(motion: BvhMotion, joints: dict[str, str]) -> float:
     return unit_from_skeleton(motion.path, 0.5 * np.linalg.norm(at("left_shoulder") - at("right_shoulder")), arm)
 
 
-def detect(motion: BvhMotion) -> RigMap:
-    """The preset whose joints are all in ``motion``, resolved to its spelling; else the naming table
-    (:func:`armnet.rig_names.detect`, by names, affixes and chain structure) with the unit from the skeleton's
-    proportions (:func:`unit_from_skeleton`); ValueError when nothing fits."""
-    for rig in PRESETS.values():
-        try:
-            return resolve(rig, motion)
-        except ValueError:
-            continue
-    rig, det = detect_by_table(motion)
+def detect(motion: BvhMotion, only: str | None = None) -> RigMap:
+    """The skeleton's convention from the one naming table (:func:`armnet.rig_names.detect`, by names, affixes
+    and chain structure; ``only``: that convention), its joints as spelled in ``motion``, with the convention's
+    :data:`BVH_SPECIFICS` and otherwise the unit from the skeleton's proportions (:func:`unit_from_skeleton`);
+    ValueError when nothing fits."""
+    rig, det = detect_by_table(motion, only)
     if rig is None:
-        raise ValueError(f"{motion.path}: no skeleton preset ({', '.join(PRESETS)}) matches its joints "
-                         f"(nearest naming convention: {det.describe()}); "
+        raise ValueError(f"{motion.path}: no naming convention fits its joints (nearest: {det.describe()}); "
                          "give a rig mapping JSON (see armnet.skeletons.RigMap)")
     return rig
 
@@ -269,7 +219,7 @@ def unit_from_skeleton(path, shoulder_half_width: float, arm: float) -> float:
     return unit
 
 
-def detect_by_table(motion: BvhMotion):
+def detect_by_table(motion: BvhMotion, only: str | None = None):
     """(RigMap or None, the detection) from the one naming table (:mod:`armnet.rig_names`) and the file's
     hierarchy."""
     from armnet import rig_names
@@ -277,7 +227,7 @@ def detect_by_table(motion: BvhMotion):
     joints_only = [n for n, end in zip(motion.names, motion.is_end) if not end]
     parents = {n: (motion.names[p] if p >= 0 else None) for n, p, end in
                zip(motion.names, motion.parents, motion.is_end) if not end}
-    det = rig_names.detect(joints_only, parents)
+    det = rig_names.detect(joints_only, parents, only)
     if det.missing or "neck" not in det.mapping:
         return None, det
     m = det.mapping
@@ -289,18 +239,23 @@ def detect_by_table(motion: BvhMotion):
                           ("thumb", "thumb")):
             if m.get(f"{side}_{role}"):
                 joints[f"{side}_{key}"] = m[f"{side}_{role}"]
-    unit = skeleton_unit(motion, joints)
-    return RigMap(det.convention, joints, unit, 0), det   # no fingers: the palm from the rest pose (_hand_rest_frame)
+    facts = BVH_SPECIFICS.get(det.convention, {})
+    unit = facts.get("unit_m") or skeleton_unit(motion, joints)
+    # no fingers and no thumb axis: the palm from the rest pose (_hand_rest_frame)
+    return RigMap(det.convention, joints, unit, facts.get("skip_frames", 0), facts.get("thumb_axis", {})), det
 
 
 def rig_for(motion: BvhMotion, rig: RigMap | str | Path | None = None) -> RigMap:
-    """The resolved rig map: auto-detected (None), a preset name, a JSON mapping path or a RigMap."""
+    """The resolved rig map: auto-detected (None), a naming convention's name (``daz``, ``mixamo``, ... of
+    :data:`armnet.rig_names.CONVENTIONS`), a JSON mapping path or a RigMap."""
+    from armnet.rig_names import CONVENTIONS
+
     if rig is None:
         return detect(motion)
     if isinstance(rig, RigMap):
         return resolve(rig, motion)
-    if str(rig) in PRESETS:
-        return resolve(PRESETS[str(rig)], motion)
+    if str(rig) in {c.name for c in CONVENTIONS}:
+        return detect(motion, str(rig))
     return resolve(RigMap.from_json(rig), motion)
 
 

@@ -1,4 +1,4 @@
-"""BVH import: strict parsing, forward kinematics, skeleton presets, anatomical frames, labelled mocap files."""
+"""BVH import: strict parsing, forward kinematics, skeletons through the naming table, anatomical frames, labelled mocap files."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ import pytest
 from armnet.bvh import BvhError, forward_kinematics, parse_bvh, read_bvh, rest_positions
 from armnet.mocap import body_motion_from_bvh, labels_from_name, load_bvh_body_motion, mocap_files
 from armnet.rotations import euler_zyx_from_matrix, matrix_from_euler_zyx, rot_x, rot_y, rot_z
-from armnet.skeletons import PRESETS, RigMap, detect, rig_for
+from armnet.rig_names import CONVENTIONS, convention
+from armnet.skeletons import BVH_SPECIFICS, RigMap, detect, rig_for
 
 FIXTURES = Path(__file__).parent / "fixtures" / "synthetic"
 
@@ -218,22 +219,57 @@ def test_anatomical_position_is_the_torso_frame():
         np.testing.assert_allclose(hand[:, 1], [-sign, 0, 0], atol=1e-9)
 
 
-@pytest.mark.parametrize("preset, namespace", [(p, None) for p in sorted(PRESETS)] +
-                         [("mixamo", "mixamorig7:"), ("mixamo", "")])
-def test_presets_are_detected_by_joint_names(preset, namespace):
-    rig = PRESETS[preset]
-    rename = {v: k for k, v in _ROLES.items()}  # synthetic bone -> role
-    names = {bone: rig.joint(role) for bone, role in rename.items() if rig.joint(role)}
-    if namespace is not None:  # numbered or stripped namespaces are the same skeleton
-        names = {k: v.replace("mixamorig:", namespace) for k, v in names.items()}
-    if preset == "cmu_motionbuilder":  # its hand bone and thumb, by name only
-        names.update({"L_Index": "LThumb", "L_Pinky": "LeftFingerBase", "R_Index": "RThumb",
-                      "R_Pinky": "RightFingerBase"})
+_TABLE_ROLE = {"Hips": "root", "Chest": "chest", "Neck": "neck", "Head": "head"}
+for _s, _p in (("left", "L"), ("right", "R")):
+    _TABLE_ROLE.update({f"{_p}_{b}": (_s, r) for b, r in (("Arm", "upper_arm"), ("Fore", "forearm"), ("Hand", "hand"),
+                                                          ("Mid", "finger"), ("Index", "index"), ("Pinky", "pinky"))})
+_BVH_CONVENTIONS = [c.name for c in CONVENTIONS if c.name != "rigify_generated"]
+
+
+def _named_like(conv_name: str, namespace: str = "") -> dict[str, str]:
+    """synthetic bone -> its role's first name in the naming table's ``conv_name`` (bones without one keep
+    theirs)."""
+    conv = convention(conv_name)
+    out = {}
+    for bone, role in _TABLE_ROLE.items():
+        side, role = role if isinstance(role, tuple) else (None, role)
+        cands = conv.roles.get(role)
+        if cands:
+            tok = conv.sides[side] if side else ""
+            out[bone] = namespace + cands[0].replace("{S}", tok).replace("{s}", tok[:1])
+    return out
+
+
+@pytest.mark.parametrize("conv, namespace", [(c, "") for c in _BVH_CONVENTIONS] +
+                         [("mixamo", "mixamorig7:"), ("mixamo", "mixamorig:")])
+def test_bvh_skeletons_are_detected_through_the_naming_table(conv, namespace):
+    """Every convention of the one naming table, spelled in a BVH file (any namespace), is detected with its
+    joints; the BVH specifics (units, skipped frames) come with it."""
+    names = _named_like(conv, namespace)
     offsets = {b[0]: np.array(b[2], float) for b in _BONES}
     local = {b[0]: np.eye(3)[None] for b in _BONES}
-    motion = parse_bvh(_bvh_text(offsets, local, np.array([[0, 90, 0.0]]), names), f"{preset}.bvh")
-    assert detect(motion).name == preset
-    assert rig_for(motion, preset).joints == detect(motion).joints
+    motion = parse_bvh(_bvh_text(offsets, local, np.array([[0, 90, 0.0]]), names), f"{conv}.bvh")
+    rig = detect(motion)
+    assert rig.name == conv
+    for role, bone in _ROLES.items():
+        if bone in names:
+            assert rig.joints[role] == names[bone], role
+    assert rig.unit_m == pytest.approx(0.01)   # 53 file units shoulder -> wrist: centimetres
+    assert rig.skip_frames == BVH_SPECIFICS.get(conv, {}).get("skip_frames", 0)
+    assert rig_for(motion, conv).joints == rig.joints
+
+
+def test_motionbuilder_hand_bone_and_thumb_by_name():
+    """The CMU MotionBuilder conversion: LeftHand only twists, LeftFingerBase carries the wrist's flexion (the
+    hand bone), LThumb gives the palm's thumb edge."""
+    names = dict(_named_like("mixamo"), L_Index="LThumb", L_Pinky="LeftFingerBase", R_Index="RThumb",
+                 R_Pinky="RightFingerBase")
+    offsets = {b[0]: np.array(b[2], float) for b in _BONES}
+    local = {b[0]: np.eye(3)[None] for b in _BONES}
+    rig = detect(parse_bvh(_bvh_text(offsets, local, np.array([[0, 90, 0.0]]), names), "mb.bvh"))
+    assert rig.joint("left_hand") == "LeftFingerBase" and rig.joints["left_thumb"] == "LThumb"
+    assert rig.joint("right_hand") == "RightFingerBase" and rig.joints["right_thumb"] == "RThumb"
+    assert rig.joints["left_wrist"] == "LeftHand"
 
 
 def test_user_mapping_json_and_its_errors(tmp_path):
@@ -245,7 +281,7 @@ def test_user_mapping_json_and_its_errors(tmp_path):
     m = body_motion_from_bvh(motion, path)
     assert m.meta["rig"] == "mine" and list(m.meta["frames"]) == [1, 2]
     np.testing.assert_allclose(np.linalg.norm(m.elbow["left"] - m.shoulder["left"], axis=1), 0.28 * 2.54)
-    with pytest.raises(ValueError, match="no skeleton preset"):
+    with pytest.raises(ValueError, match="no naming convention fits its joints"):
         rig_for(motion)
     bad = tmp_path / "bad.json"
     bad.write_text('{"joints": {"chest": "Chest"')
@@ -285,7 +321,7 @@ def test_every_mocap_file_imports_with_rigid_bones(all_motions):
     seen_rigs = set()
     for f, m in all_motions:
         seen_rigs.add(m.meta["rig"])
-        assert m.meta["rig"] == ("bandai" if f.labels.source == "bandai" else "cmu_daz"), f.path
+        assert m.meta["rig"] == ("bandai" if f.labels.source == "bandai" else "daz"), f.path
         for side in ("left", "right"):
             for a, b in ((m.shoulder, m.elbow), (m.elbow, m.wrist)):
                 length = np.linalg.norm(a[side] - b[side], axis=1)
@@ -301,7 +337,7 @@ def test_every_mocap_file_imports_with_rigid_bones(all_motions):
         assert np.min(across) > 0.95, f.path
         assert np.allclose(np.diff(m.t), m.meta["frame_time_s"])
         np.testing.assert_array_equal(m.meta["up"], [0, 1, 0])  # both families are Y up
-    assert seen_rigs == {"bandai", "cmu_daz"}
+    assert seen_rigs == {"bandai", "daz"}
 
 
 def test_cmu_daz_skips_its_t_pose_and_blend_frames():
@@ -350,7 +386,7 @@ def test_hanging_palms_face_the_body_on_both_skeleton_families(all_motions):
                 continue
             palm = np.einsum("nji,nj->ni", m.torso.rot[low], m.hand[side].rot[low][:, :, 2]).mean(axis=0)
             facing.setdefault(m.meta["rig"], []).append(medial * palm[0])
-    assert set(facing) == {"bandai", "cmu_daz"}
+    assert set(facing) == {"bandai", "daz"}
     for rig, values in facing.items():
         assert np.median(values) > 0.6, (rig, values)
         assert np.mean(np.array(values) > 0.3) > 0.8, (rig, values)

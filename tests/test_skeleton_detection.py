@@ -30,7 +30,7 @@ def _families():
     return out
 
 
-EXPECTED = {"bandai": ("bandai", 0.01), "cmu_daz": ("cmu_daz", 0.01), "cmu_asf": ("cmu_asf", 0.0254 / 0.45)}
+EXPECTED = {"bandai": ("bandai", 0.01), "cmu_daz": ("daz", 0.01), "cmu_asf": ("cmu_asf", 0.0254 / 0.45)}
 
 
 def test_every_shared_file_is_auto_detected():

@@ -69,7 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--perfect", action="store_true", help="no FASTRAK imperfections, the BVH's own frames")
     parser.add_argument("--seed", type=int, default=0, help="seed of the imperfections (default 0)")
     parser.add_argument("--rate-hz", type=float, default=None, help="sampling rate (default 120 Hz / stations)")
-    parser.add_argument("--rig", default=None, help="skeleton preset or rig mapping JSON (default: detected)")
+    parser.add_argument("--rig", default=None, help="naming convention (daz, mixamo, ...) or rig mapping JSON (default: detected)")
 
 
 def run(args: argparse.Namespace) -> int:
