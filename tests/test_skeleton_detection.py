@@ -33,14 +33,22 @@ def _families():
 EXPECTED = {"bandai": ("bandai", 0.01), "cmu_daz": ("daz", 0.01), "cmu_asf": ("cmu_asf", 0.0254 / 0.45)}
 
 
-def test_every_shared_file_is_auto_detected():
+def test_every_shared_file_is_auto_detected(tmp_path):
+    """Every file loads as ``armnet predict --bvh`` loads it (armnet.mocap.load_bvh_body_motion, detection
+    included), with its convention and unit; ``armnet predict --bvh`` itself runs on one file per family."""
     files = [f for d in _dirs() for f in sorted(d.rglob("*.bvh"))]
     if not files:
         pytest.skip("ARMNET_MOCAP_DIR / ARMNET_MOCAP_EXTRA_DIR not set: real mocap tests skipped")
+    from armnet import cli
+
+    assert len(files) >= 153
     for f in files:
-        rig = rig_for(read_bvh(f))
         name, unit = EXPECTED[f.parent.name]
-        assert rig.name == name and rig.unit_m == pytest.approx(unit), (f, rig.name, rig.unit_m)
+        meta = load_bvh_body_motion(f).meta
+        assert meta["rig"] == name and meta["unit_m"] == pytest.approx(unit), (f, meta["rig"], meta["unit_m"])
+    for fam, f in _families().items():
+        out = tmp_path / f"{fam.replace('/', '_')}.csv"
+        assert cli.main(["predict", "--bvh", str(f), "--out", str(out), "--model", "heuristic"]) == 0, f
 
 
 # HumanIK / MotionBuilder names for each family's joints

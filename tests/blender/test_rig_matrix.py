@@ -12,7 +12,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 import pytest
-from conftest import ext, rigify_generated, wait_frames
+from conftest import ext, metarig, rigify_generated, wait_frames
 from test_rig_pose import _live_on, _pose_inbetween, _row, _smooth_motion, check_no_jumps, check_rig_follows
 
 from armnet.body import THESIS_USERS
@@ -196,19 +196,23 @@ RIGIFY_INBETWEEN = ["spine_fk.001", "spine_fk.002", "shoulder.L", "shoulder.R"]
 
 
 @pytest.mark.parametrize("mode", ["rest", "animated"])
-@pytest.mark.parametrize("which", sorted(rig_matrix.RIGS) + ["rigify_generated"] + [f"bvh:{f}" for f in FAMILIES])
+@pytest.mark.parametrize("which", sorted(rig_matrix.RIGS) + ["blender_metarig", "rigify_generated"] +
+                         [f"bvh:{f}" for f in FAMILIES])
 def test_live_and_bake_on_every_convention(scene, sess, which, mode):
-    """Live, then the bake of the take recorded there, on every rig of the matrix, a generated Rigify rig and
-    every mocap family imported with Blender's BVH importer; at rest, and with spine, clavicles and neck animated
-    (by the user; on the imported clips by the clip itself). After live at every sampled scene frame and after
-    the bake at every baked frame, Blender's evaluated pose has the hands on their targets (1 mm at human
-    scale), no elbow inside the torso, the bone lengths kept; the bake also turns no solved bone by over 30
-    degrees between consecutive 30 Hz frames and keeps the in-between animation in the baked action."""
+    """Live, then the bake of the take recorded there, on every rig of the matrix, Blender's human metarig, a
+    generated Rigify rig and every mocap family imported with Blender's BVH importer; at rest, and with spine,
+    clavicles and neck animated (by the user; on the imported clips by the clip itself). After every live frame
+    (three consecutive 30 Hz device frames at each sampled scene frame) and after the bake at every baked frame,
+    Blender's evaluated pose has the hands on their targets (1 mm at human scale), no elbow inside the torso,
+    the bone lengths kept, and no solved bone turns by over 30 degrees between consecutive frames; the bake keeps
+    the in-between animation in the baked action."""
     user = THESIS_USERS["B"]
     if which.startswith("bvh:"):
         rig = _imported(which[4:], mode)
     elif which == "rigify_generated":
         rig = rigify_generated()
+    elif which == "blender_metarig":
+        rig = metarig()
     else:
         rig = _matrix_rig(which, user)[0]
     geom = ext.submodule("rig").geometry(rig)
@@ -229,10 +233,13 @@ def test_live_and_bake_on_every_convention(scene, sess, which, mode):
     take_path = sess.STATE.recording.path
     for f in range(1, 80, 7):
         scene.frame_set(f)
-        assert wait_frames(sess, 3) == 3, sess.STATE.status
-        bpy.context.view_layer.update()
-        np.testing.assert_allclose(live.passive, live.passive_state.read(rig), atol=1e-6)
-        check_rig_follows(rig, solver, live.last["solve"].rig, f"{which} {mode} live frame {f}")
+        rots = []
+        for k in range(3):
+            assert wait_frames(sess, 1) == 1, sess.STATE.status
+            bpy.context.view_layer.update()
+            np.testing.assert_allclose(live.passive, live.passive_state.read(rig), atol=1e-6)
+            rots.append(check_rig_follows(rig, solver, live.last["solve"].rig, f"{which} {mode} live {f}.{k}"))
+        check_no_jumps(_solved(rots, solver), f"{which} {mode} live frame {f}")
     assert bpy.ops.armnet.record_stop() == {'FINISHED'}
     sess.stop_live()
     scene.armnet.bake_take = str(take_path)
@@ -254,6 +261,10 @@ def test_live_and_bake_on_every_convention(scene, sess, which, mode):
         rots.append(check_rig_follows(rig, solver, _row(body.rig, i), f"{which} {mode} bake frame {frames[i]:.2f}"))
     assert len(rots) > 30
     assert np.all(np.diff(frames) < 1.5), np.diff(frames).max()   # about 30 Hz
-    # the head bone carries the head sensor's orientation as is, and the emulated task turns the head by up to
-    # 70 degrees between frames: only the bones ArmNet solves are held to the 30-degree limit here
-    check_no_jumps([{k: v for k, v in r.items() if k != solver.mapping["head"]} for r in rots], f"{which} bake")
+    check_no_jumps(_solved(rots, solver), f"{which} {mode} bake")
+
+
+def _solved(rots, solver):
+    """The bones ArmNet solves: the head bone carries the head sensor's orientation as is, and the emulated task
+    turns the head by up to 70 degrees between frames."""
+    return [{k: v for k, v in r.items() if k != solver.mapping["head"]} for r in rots]
