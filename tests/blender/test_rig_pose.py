@@ -187,13 +187,14 @@ def _elbow_inside_torso(elbow, ls):
     return abs(elbow[0]) < 0.6 * ls and abs(elbow[2]) < 0.1 and -0.6 < elbow[1] < 0.02
 
 
-def check_rig_follows(rig, solver, rp, label, tol_m=1e-3) -> dict:
+def check_rig_follows(rig, solver, rp, label, tol_m=1e-3, hands=True) -> dict:
     """Blender's evaluated pose (after ``bpy`` evaluated the frame) against the solve ``rp`` (one frame): hands
-    on their targets within ``tol_m`` at human scale (scaled with the rig) where reachable, bone lengths kept,
-    no elbow inside the torso. Returns the driven bones' armature-space rotations (for :func:`check_no_jumps`)."""
+    on their targets within ``tol_m`` at human scale (scaled with the rig) where reachable and no elbow inside
+    the torso (unless not ``hands``), bone lengths kept. Returns the driven bones' armature-space rotations (for
+    :func:`check_no_jumps`)."""
     pb = rig.pose.bones
     ms = solver.motion_scale
-    for side in ("left", "right"):
+    for side in (("left", "right") if hands else ()):
         hand = np.array(pb[solver.mapping[f"{side}_hand"]].head)
         m = solver.rig_measurements[side]
         reach = (m.upper_arm_m + m.forearm_m) * ms
