@@ -72,8 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", default=None,
                         help="model file (.onnx) or 'heuristic'; default the shipped default model")
     parser.add_argument("--rig", default=None,
-                        help="naming convention (daz, mixamo, bandai, ...), rig mapping JSON or a Rig panel bone-map preset; default: "
-                             "detected from joint names and structure (units from the skeleton)")
+                        help="naming convention (daz, mixamo, bandai, ...), rig mapping JSON or a Rig panel "
+                             "bone-map preset; default: detected from joint names and structure (units from the "
+                             "skeleton)")
     parser.add_argument("--skip-frames", type=int, default=None, help="leading frames to drop (default: rig's)")
 
 
