@@ -60,7 +60,7 @@ def _extract(zip_path, dest):
     site = dest / "site"
     with zipfile.ZipFile(zip_path) as zf:
         for name in zf.namelist():
-            if name.endswith(".py") and "/" not in name:
+            if name.endswith(".py") and not name.startswith("wheels/"):
                 (pkg / name).parent.mkdir(parents=True, exist_ok=True)
                 (pkg / name).write_bytes(zf.read(name))
             elif name.startswith("wheels/") and name.endswith("-none-any.whl"):

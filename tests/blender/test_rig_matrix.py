@@ -230,18 +230,23 @@ def test_live_and_bake_on_every_convention(scene, sess, which, mode):
         assert set(inbetween) <= set(solver.passive_names)
     assert bpy.ops.armnet.record_start() == {'FINISHED'}
     take_path = sess.STATE.recording.path
+    pairs = 0
     for f in range(1, 80, 7):
         scene.frame_set(f)
-        rots = []
+        rots, t_dev = [], []
         for k in range(3):
             assert wait_frames(sess, 1) == 1, sess.STATE.status
             bpy.context.view_layer.update()
             np.testing.assert_allclose(live.passive, live.passive_state.read(rig), atol=1e-6)
             # (a frame the solver thread solved before the tick read the new scene frame's in-between pose is
-            # applied on that pose: the hands are checked once the solves have seen it)
+            # applied on that pose: hands and jumps are checked once the solves have seen it)
             rots.append(check_rig_follows(rig, solver, live.last["solve"].rig, f"{which} {mode} live {f}.{k}",
                                           hands=k == 2))
-        check_no_jumps(_solved(rots, solver), f"{which} {mode} live frame {f}")
+            t_dev.append(live.last["t"])
+        if t_dev[2] - t_dev[1] < 1.5 / 30:   # consecutive 30 Hz device frames (the solver thread may skip some)
+            check_no_jumps(_solved(rots[1:], solver), f"{which} {mode} live frame {f}")
+            pairs += 1
+    assert pairs >= 2, pairs   # most ticks apply the next device frame
     assert bpy.ops.armnet.record_stop() == {'FINISHED'}
     sess.stop_live()
     scene.armnet.bake_take = str(take_path)
