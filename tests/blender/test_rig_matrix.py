@@ -201,10 +201,11 @@ RIGIFY_INBETWEEN = ["spine_fk.001", "spine_fk.002", "shoulder.L", "shoulder.R"]
 def test_live_and_bake_on_every_convention(scene, sess, which, mode):
     """Live, then the bake of the take recorded there, on every rig of the matrix, Blender's human metarig, a
     generated Rigify rig and every mocap family imported with Blender's BVH importer; at rest, and with spine,
-    clavicles and neck animated (by the user; on the imported clips by the clip itself). Live: three consecutive
-    30 Hz device frames at each sampled scene frame keep the bone lengths and turn no solved bone by over 30
-    degrees, and the third has the hands on their targets (1 mm at human scale) and no elbow inside the torso;
-    after the bake the same at every baked frame, and the baked action keeps the in-between animation."""
+    clavicles and neck animated (by the user; on the imported clips by the clip itself). Live: three frames at
+    each sampled scene frame keep the bone lengths, the last two (when consecutive 30 Hz device frames) turn no
+    solved bone by over 30 degrees, and the third has the hands on their targets (1 mm at human scale) and no
+    elbow inside the torso; after the bake all of that at every baked frame, and the baked action keeps the
+    in-between animation."""
     user = THESIS_USERS["B"]
     if which.startswith("bvh:"):
         rig = _imported(which[4:], mode)
