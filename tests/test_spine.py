@@ -102,6 +102,36 @@ def test_slerp_and_resampling():
     np.testing.assert_array_equal(rr[5], root[4])
 
 
+def test_keys_on_samples_take_them_and_only_the_others_are_interpolated():
+    """Scene frames on the device's samples (within ON_SAMPLE of an interval, as a drifting cycle leaves them)
+    take the samples as they are; a key between two samples is their slerp."""
+    from armnet.spine import ON_SAMPLE
+
+    rng = np.random.default_rng(4)
+    q = rng.normal(size=(4, 3, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    root = rng.normal(size=(4, 3))
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    near = ON_SAMPLE / 2
+    qq, rr = resample_pose(t, q, root, np.array([1.0 + near, 2.0 - near, 2.25, 3.0 - 0.1]))
+    np.testing.assert_array_equal(qq[:2], q[[1, 2]])
+    np.testing.assert_array_equal(rr[:2], root[[1, 2]])
+    np.testing.assert_allclose(qq[2], slerp(q[2], q[3], np.full(3, 0.25)), atol=1e-15)
+    np.testing.assert_allclose(rr[3], 0.1 * root[2] + 0.9 * root[3], atol=1e-15)
+
+
+def test_make_continuous_keeps_one_hemisphere_in_place_as_the_rig_rule():
+    from armnet.rig_pose import continuous_quaternions
+    from armnet.spine import make_continuous
+
+    q = np.random.default_rng(5).normal(size=(200, 3, 4))
+    want = continuous_quaternions(q)
+    got = make_continuous(q)
+    assert got is q
+    np.testing.assert_array_equal(got, want)
+    assert np.all(np.sum(got[1:] * got[:-1], axis=-1) >= 0)
+
+
 def _plain_rig():
     from armnet.body import THESIS_USERS
     from armnet.rig_names import detect
@@ -168,6 +198,21 @@ def test_window_rows_equal_the_training_features():
     full = window_features(t, base, lags)
     for n in (1, 3, 80):
         np.testing.assert_allclose(window_rows(t, base, lags, n), full[-n:], rtol=0, atol=1e-12)
+
+
+def test_window_row_one_equals_the_last_row_of_the_batch():
+    """The plain-float live row (features.window_row_one) equals the last row of window_features for every history
+    length, with repeated times (a zero interval) and lags reaching before the first frame."""
+    from armnet.features import window_features, window_row_one
+
+    rng = np.random.default_rng(6)
+    t = np.cumsum(rng.uniform(0.02, 0.05, 30))
+    t[7] = t[6]
+    base = rng.normal(size=(30, 10))
+    lags = [0.03, 0.1, 0.5]
+    for n in (1, 2, 8, 30):
+        row = window_row_one(t[:n].tolist(), base[:n].tolist(), lags)
+        np.testing.assert_allclose(row, window_features(t[:n], base[:n], lags)[-1], rtol=0, atol=1e-12)
 
 
 def _rig_of(user):
