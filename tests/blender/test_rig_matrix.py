@@ -202,8 +202,8 @@ def test_live_and_bake_on_every_convention(scene, sess, which, mode):
     """Live, then the bake of the take recorded there, on every rig of the matrix, Blender's human metarig, a
     generated Rigify rig and every mocap family imported with Blender's BVH importer; at rest, and with spine,
     clavicles and neck animated (by the user; on the imported clips by the clip itself). Live: three frames at
-    each sampled scene frame keep the bone lengths, the last two (when consecutive 30 Hz device frames) turn no
-    solved bone by over 30 degrees, and the third has the hands on their targets (1 mm at human scale) and no
+    each sampled scene frame keep the bone lengths, the last two turn no solved bone by over 30 degrees per 30 Hz
+    device frame between them, and the third has the hands on their targets (1 mm at human scale) and no
     elbow inside the torso; after the bake all of that at every baked frame, and the baked action keeps the
     in-between animation."""
     user = THESIS_USERS["B"]
@@ -231,7 +231,6 @@ def test_live_and_bake_on_every_convention(scene, sess, which, mode):
         assert set(inbetween) <= set(solver.passive_names)
     assert bpy.ops.armnet.record_start() == {'FINISHED'}
     take_path = sess.STATE.recording.path
-    pairs = 0
     for f in range(1, 80, 7):
         scene.frame_set(f)
         rots, t_dev = [], []
@@ -244,10 +243,9 @@ def test_live_and_bake_on_every_convention(scene, sess, which, mode):
             rots.append(check_rig_follows(rig, solver, live.last["solve"].rig, f"{which} {mode} live {f}.{k}",
                                           hands=k == 2))
             t_dev.append(live.last["t"])
-        if t_dev[2] - t_dev[1] < 1.5 / 30:   # consecutive 30 Hz device frames (the solver thread may skip some)
-            check_no_jumps(_solved(rots[1:], solver), f"{which} {mode} live frame {f}")
-            pairs += 1
-    assert pairs >= 2, pairs   # most ticks apply the next device frame
+        # 30 degrees per 30 Hz device frame: behind a slow tick (a generated Rigify rig) the solver thread skips
+        steps = max(1, round((t_dev[2] - t_dev[1]) * 30))
+        check_no_jumps(_solved(rots[1:], solver), f"{which} {mode} live frame {f}", limit_deg=30.0 * steps)
     assert bpy.ops.armnet.record_stop() == {'FINISHED'}
     sess.stop_live()
     scene.armnet.bake_take = str(take_path)
