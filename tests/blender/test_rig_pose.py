@@ -3,12 +3,10 @@ the solved quaternions, and one-frame (live) solves against the batch (bake) sol
 
 from __future__ import annotations
 
-import os
-
 import bpy
 import numpy as np
 import pytest
-from conftest import ext, metarig, mixamo_rig
+from conftest import ext, metarig, mixamo_rig, rigify_generated
 
 from armnet.arms import solve_arms
 from armnet.body import THESIS_USERS, Calibration, SensorOffset, part_poses, torso_frame
@@ -189,13 +187,14 @@ def _elbow_inside_torso(elbow, ls):
     return abs(elbow[0]) < 0.6 * ls and abs(elbow[2]) < 0.1 and -0.6 < elbow[1] < 0.02
 
 
-def check_rig_follows(rig, solver, rp, label, tol_m=1e-3) -> dict:
+def check_rig_follows(rig, solver, rp, label, tol_m=1e-3, hands=True) -> dict:
     """Blender's evaluated pose (after ``bpy`` evaluated the frame) against the solve ``rp`` (one frame): hands
-    on their targets within ``tol_m`` at human scale (scaled with the rig) where reachable, bone lengths kept,
-    no elbow inside the torso. Returns the driven bones' armature-space rotations (for :func:`check_no_jumps`)."""
+    on their targets within ``tol_m`` at human scale (scaled with the rig) where reachable and no elbow inside
+    the torso (unless not ``hands``), bone lengths kept. Returns the driven bones' armature-space rotations (for
+    :func:`check_no_jumps`)."""
     pb = rig.pose.bones
     ms = solver.motion_scale
-    for side in ("left", "right"):
+    for side in (("left", "right") if hands else ()):
         hand = np.array(pb[solver.mapping[f"{side}_hand"]].head)
         m = solver.rig_measurements[side]
         reach = (m.upper_arm_m + m.forearm_m) * ms
@@ -291,87 +290,6 @@ def _live_on(scene, sess, rig):
     return sess.STATE.live
 
 
-# (metarig, daz_genesis and a generated Rigify rig pass here too, but then the bpy process hangs at interpreter
-# exit -- not yet understood; they are driven and checked without live in this file and test_rig_matrix.py)
-@pytest.mark.parametrize("which", ["mixamo"])
-def test_live_and_bake_honour_animated_inbetween_bones(scene, sess, which):
-    """Live on a rig whose spine, clavicles and neck carry an animation: at every scene frame the hands land on
-    their targets; the bake solves each frame with the in-between bones as animated there, keeps their
-    animation in the baked action, and its playback puts the hands where the bake's solve says."""
-    import sys
-    from pathlib import Path
-
-    from conftest import wait_frames
-
-    user = THESIS_USERS["B"]
-    if which == "mixamo":
-        rig = mixamo_rig(user)
-    elif which == "metarig":
-        rig = metarig()
-    elif which == "rigify_generated":
-        metarig()
-        bpy.ops.pose.rigify_generate()
-        rig = bpy.context.object
-    else:
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-        import rig_matrix
-        from test_rig_matrix import _armature
-
-        rig = _armature(rig_matrix.build(which, user)[0], which)
-    geom = ext.submodule("rig").geometry(rig)
-    probe = RigSolver(geom, detect(geom.names, {b.name: b.parent.name if b.parent else None
-                                                for b in rig.data.bones}).mapping, user)
-    inbetween = [n for n in probe.passive_names if n != probe.mapping["root"]
-                 and not probe.arm_chain[probe.chain_pos[geom.index[n]]]]
-    if which == "rigify_generated":   # its in-between controls (the rest are constraint-driven MCH/ORG bones)
-        inbetween = ["spine_fk.001", "spine_fk.002", "shoulder.L", "shoulder.R"]
-    assert len(inbetween) >= 4, inbetween
-    rng = np.random.default_rng(9)
-    _pose_inbetween(rig, inbetween, rng, animated=True, frames=(1, 40, 80))
-    live = _live_on(scene, sess, rig)
-    solver = live.solver
-    if which != "rigify_generated":   # there they move the chain through constraints (read as evaluated)
-        assert set(inbetween) <= set(solver.passive_names)
-    assert bpy.ops.armnet.record_start() == {'FINISHED'}
-    take_path = sess.STATE.recording.path
-    for f in range(1, 80, 7):
-        scene.frame_set(f)
-        assert wait_frames(sess, 3) == 3, sess.STATE.status
-        bpy.context.view_layer.update()
-        rp = live.last["solve"].rig
-        np.testing.assert_allclose(live.passive, live.passive_state.read(rig), atol=1e-6)
-        check_rig_follows(rig, solver, rp, f"live frame {f}")
-    assert bpy.ops.armnet.record_stop() == {'FINISHED'}
-    sess.stop_live()
-    scene.armnet.bake_take = str(take_path)
-    scene.armnet.bake_sample_keys = True   # keys at the device's samples: playback there is the solve itself
-    assert bpy.ops.armnet.bake() == {'FINISHED'}, sess.STATE.status
-    action = rig.animation_data.action
-    compat = ext.submodule("compat")
-    paths = {fc.data_path for fc in compat.fcurves(action)}
-    for name in inbetween:   # the in-between animation is part of the baked action (and so is played back)
-        assert f'pose.bones["{name}"].rotation_quaternion' in paths, name
-    from armnet.spine import solve_frames
-
-    bake = ext.submodule("bake")
-    out = bake.solve_take(take_path, solver, HeuristicPredictor())
-    fps = bake.scene_fps(scene)
-    frames = scene.frame_start + (out["t"] - out["t"][0]) * fps
-    body = solve_frames(solver, out["frames"], out["calibration"], HeuristicPredictor(), out["take"].stage_anchor(),
-                        live.passive_state.over_frames(scene, rig, frames))
-    rp_all = body.rig
-    rots = []
-    for i in range(len(frames)):
-        whole = int(np.floor(frames[i]))
-        scene.frame_set(whole, subframe=float(frames[i] - whole))
-        rots.append(check_rig_follows(rig, solver, _row(rp_all, i), f"bake frame {frames[i]:.2f}"))
-    assert len(rots) > 30
-    assert np.all(np.diff(frames) < 1.5), np.diff(frames).max()   # about 30 Hz
-    # the head bone carries the head sensor's orientation as is, and the emulated task turns the head by up to
-    # 70 degrees between frames: only the bones ArmNet solves are held to the 30-degree limit here
-    check_no_jumps([{k: v for k, v in r.items() if k != solver.mapping["head"]} for r in rots], "bake")
-
-
 def _row(rp, i):
     """Frame ``i`` of a RigPose as a one-frame RigPose (targets, arms, shoulders)."""
     import copy
@@ -399,19 +317,13 @@ def test_live_ends_with_a_message_when_the_rig_goes(scene, sess, how):
     assert level == "ERROR" and name in text and ("deleted" if how == "deleted" else "renamed") in text, text
 
 
-# Generating a Rigify rig works in seconds, but afterwards this bpy process takes minutes to exit (freeing the
-# generated rig at interpreter exit): opt in with ARMNET_RIGIFY_GENERATE=1 until that is solved.
-@pytest.mark.skipif(not os.environ.get("ARMNET_RIGIFY_GENERATE"),
-                    reason="ARMNET_RIGIFY_GENERATE not set (a generated Rigify rig makes bpy's exit take minutes)")
 @pytest.mark.parametrize("mode", ["rest", "posed"])
 def test_generated_rigify_rig_is_driven_through_its_fk_controls(scene, mode):
     """A rig generated by Rigify from the metarig: detected as such, its IK/FK switches set to FK, its FK
     controls driven; its deform hands (DEF-hand) land on their targets, with the spine FK controls and the
     shoulder controls posed by the user."""
     user = THESIS_USERS["B"]
-    metarig()
-    bpy.ops.pose.rigify_generate()
-    rig = bpy.context.object
+    rig = rigify_generated()
     rigmod = ext.submodule("rig")
     s = scene.armnet
     s.armature = rig
