@@ -4,6 +4,7 @@ calibration of a virtual capture for both hands, and by training.data for arms."
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from armnet import mount_calibration as mc
 from armnet.body import Measurements, body_in_torso_frame
@@ -109,6 +110,7 @@ def test_calibrate_hand_axes_removes_each_hand_sensors_mounting():
 
 
 def test_training_arms_are_calibrated_the_same_way():
+    pytest.importorskip("torch")   # the training package (not in Blender's environments)
     from training import data
 
     t, s, e, w, rot = rigid_arm()
@@ -122,6 +124,7 @@ def test_training_arms_are_calibrated_the_same_way():
 
 
 def test_session_arms_remount_then_calibrate():
+    pytest.importorskip("torch")   # the training package (not in Blender's environments)
     from training import data
 
     t, s, e, w, rot = rigid_arm()
