@@ -48,6 +48,7 @@ def test_a_mounting_is_recovered_on_a_rigid_wrist():
 
 
 def test_the_wrist_estimate_along_the_forearm_is_measured():
+    pytest.importorskip("torch")   # the training package (not in Blender's environments)
     from training import data
 
     t, s, e, w, rot = rigid_arm()
