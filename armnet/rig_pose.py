@@ -44,7 +44,7 @@ Frames and decisions (written here, tested in tests/blender/test_rig_pose.py):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -577,6 +577,16 @@ def solve_body(solver: RigSolver | None, sensor_poses: dict[int, Poses], calibra
     head = to_stage(anchor, parts["head"]) if "head" in parts else None
     rig = solver.solve(torso, head, arms, passive) if solver is not None else None
     return BodySolve(anchor, parts, tf, arms, torso, head, rig, t)
+
+
+def rig_on_passive(solver: RigSolver, body: BodySolve, passive: np.ndarray | None) -> BodySolve:
+    """``body`` with only its rig stage solved again on the in-between bones' pose ``passive`` (see
+    :meth:`RigSolver.solve`); the arms, and so a temporal network's state, are kept. Live applies a frame that the
+    solver thread solved before the scene's in-between pose changed (a new scene frame of an animated rig)."""
+    fs = body.__dict__.get("_frame_solver")
+    if fs is not None:
+        return fs.with_passive(body, passive)
+    return replace(body, rig=solver.solve(body.torso, body.head, body.arms, passive))
 
 
 def solve_one(solver: RigSolver, sensors: dict, calibration, predictor, anchor: Poses | None = None, t=None,

@@ -232,13 +232,23 @@ class FrameSolver:
         if "head" in parts:
             hp, hr = parts["head"]
             head = (mtv(ar, small_arm.sub(hp, ap)), mtm(ar, hr))
+        return self._result((parts, tf, arms, torso, head, anchor, t), passive)
+
+    def with_passive(self, body, passive):
+        """``body`` (a solve of this FrameSolver) with only its rig stage solved again, on the in-between bones'
+        pose ``passive``: the arms (and so a temporal network's state) are not run again."""
+        return self._result(body.__dict__["_inputs"], passive)
+
+    def _result(self, inputs: tuple, passive):
+        parts, tf, arms, torso, head, anchor, t = inputs
         res = self._rig(torso, head, arms, passive)
         rest = _Deferred(lambda: self._arrays(parts, tf, arms, torso, head, *res))
         quats, root_loc = res[3], res[4]
         rp = _LazyRigPose.made(rest, bones=self.solver.driven_names, quats=np.array([quats], dtype=float),
                                root_location=np.array([root_loc], dtype=float), chain=self.solver.chain_names,
                                scale=self.ms)
-        return _LazyBodySolve.made(rest, anchor=anchor, rig=rp, t=None if t is None else np.array([t], dtype=float))
+        return _LazyBodySolve.made(rest, anchor=anchor, rig=rp, t=None if t is None else np.array([t], dtype=float),
+                                   _inputs=inputs, _frame_solver=self)
 
     def _arrays(self, parts, tf, arms, torso, head, rig_arms, reused, frames, quats, root_loc, R, P, want,
                 targets) -> dict:

@@ -15,7 +15,7 @@ from armnet.body import THESIS_USERS
 from armnet.model import HeuristicPredictor, load_predictor
 from armnet.motion import task_motion
 from armnet.rig_names import detect
-from armnet.rig_pose import RigSolver, solve_body
+from armnet.rig_pose import RigSolver, rig_on_passive, solve_body
 from armnet.rotations import axis_angle_matrix
 from armnet.virtual_sensors import sensor_track
 
@@ -87,6 +87,27 @@ def test_one_frame_equals_its_row_on_the_rig_matrix(rig, posed):
         one = solve_body(solver, {s: p[k:k + 1] for s, p in sensors.items()}, cal, HeuristicPredictor(),
                          anchor=batch.anchor, t=t[k:k + 1], passive=passive[k:k + 1])
         _assert_same(one, batch, k, 1e-9 * scale)
+
+
+@pytest.mark.parametrize("rig", ["mixamo", "daz_genesis", "unreal"])
+def test_the_rig_stage_again_on_a_new_in_between_pose_equals_solving_on_it(rig):
+    """Live applies a frame solved before the scene's in-between pose changed with its rig stage solved again on
+    the new pose (armnet.rig_pose.rig_on_passive): that equals the frame solved on the new pose from the start."""
+    scale = 100.0 if rig == "unreal" else 1.0
+    bones, _ = rig_matrix.build(rig, USER, "A", scale, seed=len(rig))
+    geom = rig_matrix.geometry(bones)
+    solver = RigSolver(geom, detect(geom.names, {b[0]: b[1] for b in bones}).mapping, USER)
+    sensors, cal, t = _capture(n=4)
+    p = len(solver.passive_names)
+    rng = np.random.default_rng(5)
+    old, new = (np.broadcast_to(np.eye(4), (1, p, 4, 4)).copy() for _ in range(2))
+    new[:, :, :3, :3] = axis_angle_matrix(rng.normal(size=(1, p, 3)), rng.uniform(0.1, 0.4, (1, p)))
+    batch = solve_body(solver, sensors, cal, HeuristicPredictor(), t=t, passive=new)
+    for k in range(len(t)):
+        frame = {s: q[k:k + 1] for s, q in sensors.items()}
+        stale = solve_body(solver, frame, cal, HeuristicPredictor(), anchor=batch.anchor, t=t[k:k + 1], passive=old)
+        assert np.abs(stale.rig.quats[0] - batch.rig.quats[k]).max() > 1e-3   # the old pose does differ
+        _assert_same(rig_on_passive(solver, stale, new), batch, k, 1e-9 * scale)
 
 
 @pytest.mark.parametrize("proportions", ["user", "other"])

@@ -12,6 +12,7 @@ import bpy
 
 from armnet.body import Calibration
 from armnet.poses import Poses
+from armnet.rig_pose import rig_on_passive
 
 from .calibration import calibration_to_settings, measurements_from_settings
 from .live import rig_alive, rig_gone, stop_live, write_result
@@ -193,8 +194,11 @@ def live_tick(context=None) -> bool:
         latest = live.worker.latest if live.worker is not None else None
         if latest is None or latest[0] == live.applied_seq:
             return False
-        live.applied_seq = latest[0]
-        write_result(live, latest[1], latest[2], latest[3], latest[4])
+        seq, solved, body, t, index, passive = latest
+        live.applied_seq = seq
+        if passive is not live.passive:   # solved before this tick read the in-between bones' new pose
+            body = rig_on_passive(live.solver, body, live.passive)
+        write_result(live, solved, body, t, index)
         live.frames_applied += 1
         live.tick_ms.append((time.perf_counter() - t0) * 1e3)
         if len(live.tick_ms) > 2000:

@@ -150,7 +150,8 @@ class SolveThread(threading.Thread):
         super().__init__(name="armnet-solve", daemon=True)
         self.dev, self.live = dev, live
         self.stop_event = threading.Event()
-        self.latest = None          # (seq, frame, result, device time s, device sample index)
+        # (seq, frame, result, device time s, device sample index, the in-between pose the solve read)
+        self.latest = None
         self.seq = 0
         self.solved = threading.Event()  # set by every solve: a waiter (the tests' timer) wakes for the result
         self.error: BaseException | None = None
@@ -197,9 +198,10 @@ class SolveThread(threading.Thread):
 
     def _solve(self, frame, t: float, index: int) -> None:
         t0 = time.perf_counter()
+        passive = self.live.passive   # read before the solve: a newer one read by the tick meanwhile is solved again
         body = solve_frame(self.dev, self.live, frame, t)
         self.seq += 1
-        self.latest = (self.seq, frame, body, t, index)
+        self.latest = (self.seq, frame, body, t, index, passive)
         self.solved.set()
         self.solve_ms.append((time.perf_counter() - t0) * 1e3)
         if len(self.solve_ms) > 2000:

@@ -202,9 +202,8 @@ def test_live_and_bake_on_every_convention(scene, sess, which, mode):
     """Live, then the bake of the take recorded there, on every rig of the matrix, Blender's human metarig, a
     generated Rigify rig and every mocap family imported with Blender's BVH importer; at rest, and with spine,
     clavicles and neck animated (by the user; on the imported clips by the clip itself). Live: three frames at
-    each sampled scene frame keep the bone lengths, the last two turn no solved bone by over 30 degrees per 30 Hz
-    device frame between them, and the third has the hands on their targets (1 mm at human scale) and no
-    elbow inside the torso; after the bake all of that at every baked frame, and the baked action keeps the
+    each sampled scene frame keep the bone lengths and have the hands on their targets (1 mm at human scale) and
+    no elbow inside the torso, and turn no solved bone by over 30 degrees per 30 Hz device frame between them; after the bake all of that at every baked frame, and the baked action keeps the
     in-between animation."""
     user = THESIS_USERS["B"]
     if which.startswith("bvh:"):
@@ -238,14 +237,13 @@ def test_live_and_bake_on_every_convention(scene, sess, which, mode):
             assert wait_frames(sess, 1) == 1, sess.STATE.status
             bpy.context.view_layer.update()
             np.testing.assert_allclose(live.passive, live.passive_state.read(rig), atol=1e-6)
-            # (a frame the solver thread solved before the tick read the new scene frame's in-between pose is
-            # applied on that pose: hands and jumps are checked once the solves have seen it)
-            rots.append(check_rig_follows(rig, solver, live.last["solve"].rig, f"{which} {mode} live {f}.{k}",
-                                          hands=k == 2))
+            # every applied frame, the first after the scene frame changed too (solved by the solver thread on the
+            # old in-between pose, its rig stage solved again on the new one: armnet.rig_pose.rig_on_passive)
+            rots.append(check_rig_follows(rig, solver, live.last["solve"].rig, f"{which} {mode} live {f}.{k}"))
             t_dev.append(live.last["t"])
         # 30 degrees per 30 Hz device frame: behind a slow tick (a generated Rigify rig) the solver thread skips
-        steps = max(1, round((t_dev[2] - t_dev[1]) * 30))
-        check_no_jumps(_solved(rots[1:], solver), f"{which} {mode} live frame {f}", limit_deg=30.0 * steps)
+        steps = max(1, round(max(np.diff(t_dev)) * 30))
+        check_no_jumps(_solved(rots, solver), f"{which} {mode} live frame {f}", limit_deg=30.0 * steps)
     assert bpy.ops.armnet.record_stop() == {'FINISHED'}
     sess.stop_live()
     scene.armnet.bake_take = str(take_path)
