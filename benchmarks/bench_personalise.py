@@ -2,7 +2,8 @@
 performer's takes, measure on the same performer's other clips.
 
 Data: the first Bandai performer group the generic model (``--generic``, default the shipped one) was not trained on
-(its metadata's ``training.performers``; a LOPO fold model of ``train-default`` for ``bandai2B``) of the mocap
+(its metadata's ``training.performers``; when the shipped model saw every performer, the generic model is its
+recipe retrained without the first Bandai LOPO group, at ``bench_accuracy``'s fold size, about a minute) of the mocap
 folder (``ARMNET_MOCAP_DIR`` or ``--mocap``). Its clips 1-6 of every content and style become takes through
 ``armnet convert-bvh``'s own function (virtual sensors with FASTRAK imperfections, torso, head, both hands, both
 upper arms); the budgets take whole takes in a seeded order, the last one cut to the budget. Clips 7-8 are the
@@ -64,6 +65,21 @@ def _calibrated(take):
     return calibrate_upper_arm_offsets(take.sensor_track(sorted(cal.stations)).stations, cal)
 
 
+def _fold_model(mocap: str, work: Path) -> tuple[str, Path]:
+    """The shipped model's recipe trained without the first Bandai LOPO group (whole performers; the fold
+    ``bench_accuracy`` measures, at its size): (that group's performer, the model file)."""
+    from training import crossval, default_model
+
+    arms = crossval.load_arms([mocap, os.environ.get("ARMNET_MOCAP_EXTRA_DIR")], log=sys.stderr)
+    fold = next(f for f in crossval.folds(arms, ("lopo",)) if f.held_out[0].startswith("bandai"))
+    train, _ = fold.split(arms)
+    train = crossval.cap_frames(train, default_model.FOLD_MAX_FRAMES, np.random.default_rng(0))
+    path = work / f"lopo_{fold.name}.onnx"
+    default_model.recipe_predictor(max_epochs=default_model.FOLD_EPOCHS)(train, path)
+    print(f"generic_model=recipe without {','.join(fold.held_out)} (LOPO fold, benchmark size)")
+    return fold.held_out[0], path
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
@@ -92,11 +108,9 @@ def main() -> None:
     every = mocap_files(args.mocap)
     group = next((g for g in sorted({f.labels.performer for f in every}) if g.startswith("bandai") and g not in seen),
                  None)
-    if group is None:
-        print(f"bench_personalise: skipped: {generic_path.name} saw every Bandai performer; pass --generic a model "
-              "that did not (python -m training train-default keeps its LOPO fold models: "
-              "<report-dir>/crossval/lopo_bandai2B.onnx)", file=sys.stderr)
-        return
+    work = tempfile.TemporaryDirectory(prefix="armnet-personalise-")
+    if group is None:   # the shipped model saw everyone: its recipe's LOPO fold model for the first Bandai group
+        group, generic_path = _fold_model(args.mocap, Path(work.name))
     files = [f for f in every if f.labels.performer == group]
     pool = [f for f in files if f.labels.take not in TEST_TAKES]
     test = [f for f in files if f.labels.take in TEST_TAKES]
@@ -143,6 +157,7 @@ def main() -> None:
             print(f"personalise_guard_seconds_{name}={report['seconds_guard']:.1f}")
             print(f"forgetting_guard_increase_cm_{name}={report['errors']['forgetting_guard']['increase_cm']:.3f}",
                   flush=True)
+    work.cleanup()
 
 
 if __name__ == "__main__":

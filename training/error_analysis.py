@@ -3,7 +3,9 @@ source, on performers the model never saw.
 
 ``python -m training error-analysis --mocap DIR --mocap-extra DIR [--model FILE] [--out docs/error_analysis]``
 writes one PNG per factor, ``by_source.png`` and ``README.md`` (the numbers behind the plots). Frames are the model's
-unseen performers (those not in its metadata's ``training.performers``); the heuristic fallback is drawn beside it.
+unseen performers (those not in its metadata's ``training.performers``); when the shipped model saw every performer,
+its recipe's leave-one-performer-out fold models, each on the group it never saw. The heuristic fallback is drawn
+beside it.
 """
 
 from __future__ import annotations
@@ -57,6 +59,23 @@ def binned(values, err, edges, min_n: int = 30):
     return np.array(rows)
 
 
+def _lopo_results(every, log) -> tuple[list, list]:
+    """Held-out ArmResults of the default recipe's LOPO folds (:func:`training.default_model.recipe_predictor`, the
+    folds and size ``bench_accuracy`` uses) and of the heuristic on the same frames."""
+    import tempfile
+
+    from armnet.model import HeuristicPredictor
+
+    from training import default_model
+
+    with tempfile.TemporaryDirectory() as tmp:
+        results = crossval.run_folds(every, crossval.folds(every, ("lopo",)),
+                                     default_model.recipe_predictor(max_epochs=default_model.FOLD_EPOCHS),
+                                     {"heuristic": HeuristicPredictor()}, max_train_frames=default_model.FOLD_MAX_FRAMES,
+                                     out_dir=Path(tmp), log=log)
+    return ([r for f in results for r in f.results["model"]], [r for f in results for r in f.results["heuristic"]])
+
+
 def run(mocap_dirs, out: Path, model=None, log=sys.stderr) -> Path:
     from armnet.model import HeuristicPredictor, load_predictor
 
@@ -67,14 +86,24 @@ def run(mocap_dirs, out: Path, model=None, log=sys.stderr) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     pred = load_predictor(model)
     seen = set(pred.meta.get("training", {}).get("performers", []))
-    arms = [a for a in crossval.load_arms(mocap_dirs, log=log) if a.labels["performer"] not in seen]
-    if not arms:
-        raise ValueError("no performers the model has not seen: nothing to analyse")
-    tabs = {"model": table(evaluate.run(pred, arms)), "heuristic": table(evaluate.run(HeuristicPredictor(), arms))}
-    sources = sorted(set(tabs["model"]["source"]))
+    every = crossval.load_arms(mocap_dirs, log=log)
+    arms = [a for a in every if a.labels["performer"] not in seen]
     name = pred.meta.get("name", "model")
+    if arms:
+        res_model, res_heur = evaluate.run(pred, arms), evaluate.run(HeuristicPredictor(), arms)
+        what = f"Model `{name}` on performers it never saw"
+    elif model is None:   # the shipped model saw everyone: its recipe's leave-one-performer-out fold models
+        res_model, res_heur = _lopo_results(every, log)
+        arms = [r.arm for r in res_model]
+        name = f"{name} recipe, LOPO folds"
+        what = (f"The shipped model's recipe (`{pred.meta.get('name', 'model')}`) retrained per leave-one-performer-out"
+                " fold at benchmark size, each performer group measured by the fold model that never saw it")
+    else:
+        raise ValueError(f"{model}: no performers the model has not seen: nothing to analyse")
+    tabs = {"model": table(res_model), "heuristic": table(res_heur)}
+    sources = sorted(set(tabs["model"]["source"]))
     lines = ["# Elbow error analysis", "",
-             f"Model `{name}` on performers it never saw ({', '.join(sorted({a.labels['performer'] for a in arms}))};"
+             f"{what} ({', '.join(sorted({a.labels['performer'] for a in arms}))};"
              f" {len(tabs['model']['err'])} frames, both arms), elbow error with IK in cm. Regenerate with",
              "`python -m training error-analysis --mocap <mocap dir> --mocap-extra <mocap-extra dir> "
              "--out docs/error_analysis`.", ""]
