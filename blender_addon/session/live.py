@@ -200,6 +200,8 @@ class SolveThread(threading.Thread):
         t0 = time.perf_counter()
         passive = self.live.passive   # read before the solve: a newer one read by the tick meanwhile is solved again
         body = solve_frame(self.dev, self.live, frame, t)
+        if wants_detail(self.dev, self.live):   # built here (armnet.small_body: on first read), not on the main thread
+            body.rig.targets
         self.seq += 1
         self.latest = (self.seq, frame, body, t, index, passive)
         self.solved.set()
@@ -260,6 +262,14 @@ def _apply_frame(context, dev: Device, live: Live, frame) -> None:
     write_result(live, frame, solve_frame(dev, live, frame), frame[max(frame)].arrival_s)
 
 
+def wants_detail(dev: Device, live: Live) -> bool:
+    """Whether write_result reads a solve's arrays beyond the bone rotations (task-scene contacts, the head camera,
+    a training session's elbow check against the upper-arm sensor)."""
+    cal = dev.calibration
+    return (STATE.task_runtime is not None or live.camera is not None
+            or (cal is not None and any(p in cal.stations.values() for p in UPPER_ARMS)))
+
+
 def write_result(live: Live, frame, body: BodySolve, t: float, index: int | None = None) -> None:
     """A solved frame onto the rig (main thread): bone writes, head camera, task-scene contacts. ``t``: the
     frame's device time (s), ``index`` its device sample index."""
@@ -270,8 +280,7 @@ def write_result(live: Live, frame, body: BodySolve, t: float, index: int | None
                  "root_location": rp.root_location[0], "bones": live.writer.names}
     dev = STATE.device
     cal = dev.calibration if dev is not None else None
-    # a training session (the network vs the worn sensor) decided by the station map, so that the solve's other
-    # arrays (armnet.small_body: built on first read) are built only then
+    # a training session (the network vs the worn sensor) decided by the station map (wants_detail)
     if cal is not None and any(p in cal.stations.values() for p in UPPER_ARMS):
         from armnet.arms import upper_arm_elbow_errors
 
