@@ -18,10 +18,26 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-if "BLENDER_USER_RESOURCES" not in os.environ:
-    os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="armnet-blender-user-")
-if "ARMNET_DATA_DIR" not in os.environ:  # the add-on's user-wide data folder (takes, users), also throwaway
-    os.environ["ARMNET_DATA_DIR"] = tempfile.mkdtemp(prefix="armnet-data-")
+_THROWAWAY: list[str] = []   # the folders made here, removed at exit (an installed extension is ~200 MB)
+
+
+def remove_throwaway() -> None:
+    """Remove the throwaway folders this module made (at exit; also before the 4.2 line's early exit)."""
+    import shutil
+
+    while _THROWAWAY:
+        shutil.rmtree(_THROWAWAY.pop(), ignore_errors=True)
+
+
+for _var, _prefix in (("BLENDER_USER_RESOURCES", "armnet-blender-user-"),
+                      ("ARMNET_DATA_DIR", "armnet-data-")):   # the add-on's user-wide data folder (takes, users)
+    if _var not in os.environ:
+        os.environ[_var] = tempfile.mkdtemp(prefix=_prefix)
+        _THROWAWAY.append(os.environ[_var])
+if _THROWAWAY:
+    import atexit
+
+    atexit.register(remove_throwaway)
 
 REPO = "user_default"
 EXT_ID = tomllib.loads((ROOT / "blender_manifest.toml").read_text())["id"]
@@ -127,6 +143,7 @@ def exit_cleanly_on_old_bpy() -> None:
     def _exit():
         sys.stdout.flush()
         sys.stderr.flush()
+        remove_throwaway()
         os._exit(EXIT_STATUS[0])
 
     atexit.register(_exit)
