@@ -94,11 +94,12 @@ def test_a_silent_device_is_probed_and_configured_again_without_a_reset(transpor
     (dict(hemisphere=(1, 0)), "hemisphere"),
 ])
 def test_host_side_configuration_errors_are_reported_at_once(config, match):
-    with running_emulator(small_track((1,))) as emu:
+    with running_emulator(small_track((1,)), transport="url") as emu:
         with pytest.raises(ConfigError, match=match):
             FastrakReader(emu.path, **config, **FAST)
-        time.sleep(0.1)
-        assert emu.stats.commands == 0  # nothing was sent: no ^Y, no reset wait
+        # nothing was sent (no ^Y, no reset wait): on the in-process port a write reaches the device before it
+        # returns, so the count is exact the moment the constructor has raised (a pty would need a wait)
+        assert emu.stats.commands == 0
 
 
 def test_record_with_a_bad_output_list_fails_at_once(tmp_path, capsys):

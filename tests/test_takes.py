@@ -8,7 +8,7 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -219,7 +219,7 @@ def test_take_without_calibration_says_so(tmp_path):
 # ------------------------------------------------------------------------------------------- crash safety
 
 RECORDER = textwrap.dedent("""
-    import sys, time
+    import sys
     from dataclasses import dataclass, field
     from armnet.takes import TakeWriter, TakeLabels
 
@@ -231,7 +231,7 @@ RECORDER = textwrap.dedent("""
         arrival_s: float = 0.0
 
     w = TakeWriter(sys.argv[1], labels=TakeLabels("C", "rand", 2), stations={1: "torso", 2: "right_hand"},
-                   output_list=[2, 11, 1], flush_interval_s=0.2)
+                   output_list=[2, 11, 1], flush_interval_s=0.05)
     i, reported = 0, 0
     while True:
         w.append([Rec(i % 2 + 1, " ", {2: (i * 0.5, -i * 0.25, 7.0), 11: (1.0, 0.0, 0.0, 0.0)}, float(i))
@@ -240,25 +240,27 @@ RECORDER = textwrap.dedent("""
         if w.rows_flushed != reported:
             reported = w.rows_flushed
             print(reported, flush=True)
-        time.sleep(0.002)
 """)
 
 
 def test_kill_minus_9_keeps_everything_flushed(tmp_path):
     p = tmp_path / "C-rand-2.take"
     proc = subprocess.Popen([sys.executable, "-c", RECORDER, str(p)], stdout=subprocess.PIPE, text=True)
-    flushed = 0
+    reports: list[int] = []
+    watchdog = threading.Timer(60.0, proc.kill)  # a recorder that never flushes ends the wait (and fails below)
+    watchdog.start()
     try:
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 2.0:
+        while len(reports) < 3:  # killed mid-write after its third flush: rows after it are unflushed
             line = proc.stdout.readline()
             if not line:
                 break
-            flushed = int(line)
+            reports.append(int(line))
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=5)
-    assert flushed > 100, "the recorder should have flushed several times in 2 s"
+        watchdog.cancel()
+    assert len(reports) == 3 and 0 < reports[0] < reports[1] < reports[2], reports
+    flushed = reports[-1]
     take = open_take(p)
     assert not take.complete
     assert len(take) >= flushed
@@ -471,7 +473,6 @@ def test_timer_flushes_without_further_appends(tmp_path):
 
 
 def test_appends_from_several_threads(tmp_path):
-    import threading
 
     p = tmp_path / "A-rand-1.take"
     with TakeWriter(p, labels=TakeLabels("A", "rand", 1), stations=STATIONS, flush_interval_s=0.05) as w:
