@@ -11,6 +11,9 @@ Mixamo-named rig. Prints ``name=value`` lines:
   often the solver thread woke per frame it solved (the reader wakes it once per complete frame: about 1).
 - ``live_frame_vs_model_call_ratio``: that median / one warm onnxruntime call of the same model on one frame,
   timed in the same run; target <= 8.  ``live_frame_cpu_ms_heuristic``: the same with armnet's heuristic.
+  ``live_model_call_ms_after_gap``: that call again, each after a 33 ms pause (one device frame), median: on a
+  shared virtual machine the caches the call needs are refilled after such a pause whatever this thread does
+  meanwhile (sleeping or spinning), so this, not the warm call, is the model's share of a live frame.
 - ``record_to_result_ms_p50``: the device side's write of a frame's last record -> its solved pose ready for the
   main thread; target <= 1.0.
 - ``main_tick_late_ms_p99``: lateness of 120 Hz main-thread ticks (each runs ``live_tick``) with the solver thread
@@ -182,6 +185,14 @@ def main() -> int:
         predictor.run(x)
         calls.append(time.thread_time() - c0)
     call_ms = float(np.median(calls)) * 1e3
+    # the same call after a pause of one device frame (4 stations at 120 Hz: 33 ms), as the solver thread makes it
+    gap = []
+    for _ in range(65):
+        time.sleep(1.0 / 30.0)
+        c0 = time.thread_time()
+        predictor.run(x)
+        gap.append(time.thread_time() - c0)
+    gap_ms = float(np.median(gap[5:])) * 1e3
 
     # device-side write time of each frame's last record, matched on its values
     parser = StreamParser(binary=setup.binary, layouts=setup.items)
@@ -202,6 +213,7 @@ def main() -> int:
     print(f"live_solver_wakes_per_frame={wakes_per_frame:.2f}")
     print(f"live_model_call_ms_median={call_ms:.3f}")
     print(f"live_frame_vs_model_call_ratio={np.median(cpu) / call_ms:.1f}")
+    print(f"live_model_call_ms_after_gap={gap_ms:.3f}")
     print(f"live_frame_cpu_ms_heuristic={np.median(cpu_h):.3f}")
     print(f"record_to_result_ms_p50={np.median(lat):.2f}" if lat else "record_to_result_ms_p50=nan")
     print(f"record_to_result_ms_p95={np.percentile(lat, 95):.2f}" if lat else "record_to_result_ms_p95=nan")
