@@ -74,8 +74,9 @@ def cmd_swivel_table(args) -> int:
 def cmd_ablation(args) -> int:
     from training import ablation
 
+    variants = {k: v for k, v in ablation.VARIANTS.items() if any(s in k for s in args.variants)} if args.variants else None
     ablation.run([_mocap(args), args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")], Path(args.out),
-                 epochs=args.epochs, max_frames=args.max_frames)
+                 variants, epochs=args.epochs, max_frames=args.max_frames)
     return 0
 
 
@@ -156,6 +157,8 @@ def main(argv=None) -> int:
     a.add_argument("--epochs", type=int, default=6)
     a.add_argument("--max-frames", type=int, default=20000)
     a.add_argument("--out", default="out/ablation")
+    a.add_argument("--variants", action="append", default=[], metavar="TEXT",
+                   help="run only the variants whose name contains TEXT (repeatable)")
     a.set_defaults(run=cmd_ablation)
 
     r = sub.add_parser("error-analysis", help="plots of elbow error by flexion, hand height, bend, speed, source "

@@ -34,6 +34,21 @@ VARIANTS: dict[str, dict] = {
     "+ 3 swivel hypotheses (winner-takes-all, most likely output)": {"augment": {"sensors": 1}, "mixture": 3},
     "+ flexion-weighted loss (SSE x radius^3 / 0.15 m)": {"augment": {"sensors": 1}, "loss": "flex"},
     "+ 12 epochs (the shipped model's)": {"augment": {"sensors": 1}, "epochs": 12},
+    # regularisation (docs/training.md "Regularisation"): each one change against v3 (sensor augmentation, flex loss)
+    "+ weight decay 1e-3 (AdamW; v3 1e-5)": {"augment": {"sensors": 1}, "train": {"weight_decay": 1e-3}},
+    "+ weight decay 1e-2 (AdamW; v3 1e-5)": {"augment": {"sensors": 1}, "train": {"weight_decay": 1e-2}},
+    "+ dropout 0.1 after every hidden layer": {"augment": {"sensors": 1}, "train": {"dropout": 0.1}},
+    "+ dropout 0.3 after every hidden layer": {"augment": {"sensors": 1}, "train": {"dropout": 0.3}},
+    "+ smaller members (window 64x64, per-frame 32x32)": {"augment": {"sensors": 1}, "hidden": (64, 64),
+                                                          "frame_hidden": (32, 32)},
+    "+ one hidden layer (window 256, per-frame 128)": {"augment": {"sensors": 1}, "hidden": (256,),
+                                                       "frame_hidden": (128,)},
+    "+ input noise 0.05 sd (normalised features, training only)": {"augment": {"sensors": 1},
+                                                                  "train": {"input_noise": 0.05}},
+    "+ input noise 0.1 sd (normalised features, training only)": {"augment": {"sensors": 1},
+                                                                 "train": {"input_noise": 0.1}},
+    "+ best epoch on whole held-out training performers (10 % of frames)": {"augment": {"sensors": 1},
+                                                                            "val_performers": 0.1},
 }
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 

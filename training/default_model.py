@@ -32,6 +32,7 @@ MAX_FRAMES = None                  # all training frames (an int caps them, ever
 LAGS_S = None                      # None: armnet.features.DEFAULT_LAGS_S
 MIXTURE = 0                        # > 0: that many swivel hypotheses per member (training.nets.SwivelMixture)
 LOSS = "flex"                      # training.train.TrainConfig.loss: flexed arms weigh more
+VAL_PERFORMERS = 0.0               # > 0: that share of frames, as whole performers, validates (picks the best epoch)
 NAME = "armnet-default-window-v3"
 FOLD_EPOCHS = 6                    # the recipe's LOPO/LOSO folds at benchmark size (crossval_figures, bench_accuracy)
 FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), plus the recipe's augmented copies
@@ -39,28 +40,59 @@ FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), 
 
 def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None = None, progress: bool = True,
                  frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S,
-                 mixture: int = MIXTURE, loss: str = LOSS):
+                 mixture: int = MIXTURE, loss: str = LOSS, train: dict | None = None, hidden=None,
+                 frame_hidden=None, val_performers: float = VAL_PERFORMERS):
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed) plus, with
-    ``frame_members``, as many per-frame members; ``max_epochs`` shortens training (benchmarks).
-    Returns (ensemble, kind, histories, summary)."""
+    ``frame_members``, as many per-frame members; ``max_epochs`` shortens training (benchmarks). ``train``:
+    :class:`training.train.TrainConfig` fields for both kinds (``weight_decay``, ``dropout``, ``input_noise``);
+    ``hidden`` / ``frame_hidden``: the window / per-frame members' hidden sizes (None: the kinds'); with
+    ``val_performers`` > 0, about that share of the training frames, as whole performers
+    (:func:`performer_split`), is the validation set that picks each member's best epoch, instead of random
+    one-second blocks of every performer. Returns (ensemble, kind, histories, summary)."""
     augment = AUGMENT if augment is None else augment
-    config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss)
-    kind = pipeline.get_kind(KIND, mixture=mixture, **config)
+    config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss, **(train or {}))
+    val_arms = None
+    if val_performers > 0:
+        train_arms, val_arms = performer_split(train_arms, val_performers, np.random.default_rng(seeds[0]))
+    kind = pipeline.get_kind(KIND, hidden=hidden, mixture=mixture, **config)
     if lags_s is not None:
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
-    net, hists, summary = pipeline.train_ensemble(kind, train_arms, seeds=seeds, augment=augment,
+    net, hists, summary = pipeline.train_ensemble(kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment,
                                                   progress=progress, desc=desc)
     if frame_members:
-        frame_kind = pipeline.get_kind("frame", mixture=mixture, **config)
+        frame_kind = pipeline.get_kind("frame", hidden=frame_hidden, mixture=mixture, **config)
         n_frame = feats.input_size(*frame_kind.layout)
-        frame_net, frame_hists, frame_summary = pipeline.train_ensemble(frame_kind, train_arms, seeds=seeds,
-                                                                        augment=augment, progress=progress,
-                                                                        desc=f"{desc} (per-frame)")
+        frame_net, frame_hists, frame_summary = pipeline.train_ensemble(
+            frame_kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment, progress=progress,
+            desc=f"{desc} (per-frame)")
         net = Ensemble(list(net.members) + [FirstInputs(m, n_frame) for m in frame_net.members]).eval()
         hists = hists + frame_hists
         summary = dict(summary, shape=net.shape, frame_members=frame_summary,
                        description=f"{kind.description}; averaged with {len(seeds)} per-frame hand6d members")
+    if val_arms:
+        summary = dict(summary, val_performers=sorted({a.labels["performer"] for a in val_arms}))
     return net, kind, hists, summary
+
+
+def performer_split(arms, share: float, rng: np.random.Generator):
+    """(training arms, validation arms): whole performers, in random order, go to validation until they hold about
+    ``share`` of the frames (a performer that would take more than twice that is skipped; the smallest one when
+    every one would); at least one performer stays for training."""
+    frames: dict[str, int] = {}
+    for a in arms:
+        frames[a.labels["performer"]] = frames.get(a.labels["performer"], 0) + len(a)
+    if len(frames) < 2:
+        raise ValueError("a validation set of whole performers needs at least two performers")
+    total, chosen, n = sum(frames.values()), [], 0
+    for p in rng.permutation(sorted(frames)):
+        if n >= share * total:
+            break
+        if n + frames[p] <= 2 * share * total and len(chosen) < len(frames) - 1:
+            chosen.append(p)
+            n += frames[p]
+    chosen = chosen or [min(frames, key=frames.__getitem__)]
+    return ([a for a in arms if a.labels["performer"] not in chosen],
+            [a for a in arms if a.labels["performer"] in chosen])
 
 
 def recipe_predictor(seeds=(0,), augment=None, max_epochs: int | None = None, progress: bool = False, **recipe):

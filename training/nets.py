@@ -30,16 +30,17 @@ class ThesisMLP(nn.Module):
 
 class ArmMLP(nn.Module):
     """The modern model: inputs standardised inside the network (mean/std from the training set, so the ONNX file
-    carries its own normalisation), SiLU hidden layers, linear outputs (e.g. the swivel's cos and sin)."""
+    carries its own normalisation), SiLU hidden layers, linear outputs (e.g. the swivel's cos and sin). ``dropout``
+    > 0 drops that share of each hidden layer's outputs while training (identity in eval mode and in ONNX)."""
 
-    def __init__(self, n_in: int, hidden=(128, 128), n_out: int = 2):
+    def __init__(self, n_in: int, hidden=(128, 128), n_out: int = 2, dropout: float = 0.0):
         super().__init__()
         self.register_buffer("x_mean", torch.zeros(n_in))
         self.register_buffer("x_std", torch.ones(n_in))
         sizes = [n_in, *hidden]
         layers: list[nn.Module] = []
         for a, b in zip(sizes[:-1], sizes[1:]):
-            layers += [nn.Linear(a, b), nn.SiLU()]
+            layers += [nn.Linear(a, b), nn.SiLU()] + ([nn.Dropout(dropout)] if dropout > 0 else [])
         layers.append(nn.Linear(sizes[-1], n_out))
         self.net = nn.Sequential(*layers)
         self.shape = "x".join(str(s) for s in [n_in, *hidden, n_out])

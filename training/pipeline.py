@@ -92,7 +92,7 @@ def make_net(kind: Kind) -> torch.nn.Module:
         return ThesisMLP(n_in, kind.hidden, spec.n_outputs)
     if kind.mixture:
         return SwivelMixture(n_in, kind.hidden, kind.mixture)
-    return ArmMLP(n_in, kind.hidden, spec.n_outputs)
+    return ArmMLP(n_in, kind.hidden, spec.n_outputs, kind.config.dropout)
 
 
 def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = None, seed: int = 0,

@@ -20,7 +20,10 @@ class TrainConfig:
     """How to train. ``optimizer`` "backprop" is appendix B: per-pattern SSE/2 gradients summed over a
     small batch (``batch_size`` 1 is the thesis exactly), learning rate ``lr`` (η) and ``momentum`` (α);
     "adamw" is the modern default. Training stops after ``max_epochs`` or ``patience`` epochs without a new lowest
-    validation error, and the weights of the lowest validation error are kept."""
+    validation error, and the weights of the lowest validation error are kept. Regularisers: ``weight_decay``
+    (AdamW's decoupled decay), ``dropout`` (the share of hidden units :class:`training.nets.ArmMLP` drops while
+    training) and ``input_noise`` (the standard deviation of Gaussian noise added to every training batch's inputs,
+    in units of each input's training standard deviation, i.e. on the normalised features)."""
 
     optimizer: str = "adamw"
     lr: float = 3e-3
@@ -31,6 +34,8 @@ class TrainConfig:
     patience: int = 8
     loss: str = "sse"  # "sse": SSE/2 (times w^2); "dist": sqrt(SSE) (times w), the elbow distance itself;
     #                    "flex": SSE/2 times w^3 / FLEX_REF_M (hard, flexed postures weigh more)
+    dropout: float = 0.0
+    input_noise: float = 0.0
     seed: int = 0
     progress: bool = True
     extra: dict = field(default_factory=dict)
@@ -102,6 +107,7 @@ def fit(model: torch.nn.Module, train: Patterns, val: Patterns, cfg: TrainConfig
         raise ValueError(f"unknown optimizer {cfg.optimizer!r} (backprop, adamw)")
     gen = torch.Generator().manual_seed(cfg.seed)
     x_all, y_all, w_all = (torch.from_numpy(a) for a in (train.x, train.y, train.w))
+    noise_scale = cfg.input_noise * x_all.std(0).clamp_min(1e-6) if cfg.input_noise > 0 else None
     hist, best_state, t0 = History(), copy.deepcopy(model.state_dict()), time.time()
     bar = tqdm(range(cfg.max_epochs), desc=desc, disable=not cfg.progress, leave=False)
     for epoch in bar:
@@ -110,10 +116,13 @@ def fit(model: torch.nn.Module, train: Patterns, val: Patterns, cfg: TrainConfig
         total = 0.0
         for i in range(0, len(order), cfg.batch_size):
             idx = order[i:i + cfg.batch_size]
+            xb = x_all[idx]
+            if noise_scale is not None:
+                xb = xb + noise_scale * torch.randn(xb.shape, generator=gen)
             if hasattr(model, "pattern_loss"):  # a model with its own training loss (training.nets.SwivelMixture)
-                loss = model.pattern_loss(x_all[idx], y_all[idx], w_all[idx])
+                loss = model.pattern_loss(xb, y_all[idx], w_all[idx])
             else:
-                loss = _pattern_loss(model(x_all[idx]), y_all[idx], w_all[idx], weighted, cfg.loss)
+                loss = _pattern_loss(model(xb), y_all[idx], w_all[idx], weighted, cfg.loss)
             # backprop sums per-pattern gradients (appendix B); AdamW averages them
             step_loss = loss.sum() if cfg.optimizer == "backprop" else loss.mean()
             opt.zero_grad(set_to_none=True)
