@@ -37,6 +37,8 @@ VARIANTS: dict[str, dict] = {
     # regularisation (docs/training.md "Regularisation"): each one change against v3 (sensor augmentation, flex loss)
     "+ weight decay 1e-3 (AdamW; v3 1e-5)": {"augment": {"sensors": 1}, "train": {"weight_decay": 1e-3}},
     "+ weight decay 1e-2 (AdamW; v3 1e-5)": {"augment": {"sensors": 1}, "train": {"weight_decay": 1e-2}},
+    "+ weight decay 0.1 (AdamW; v3 1e-5)": {"augment": {"sensors": 1}, "train": {"weight_decay": 0.1}},
+    "+ weight decay 1 (AdamW; v3 1e-5)": {"augment": {"sensors": 1}, "train": {"weight_decay": 1.0}},
     "+ dropout 0.1 after every hidden layer": {"augment": {"sensors": 1}, "train": {"dropout": 0.1}},
     "+ dropout 0.3 after every hidden layer": {"augment": {"sensors": 1}, "train": {"dropout": 0.3}},
     "+ smaller members (window 64x64, per-frame 32x32)": {"augment": {"sensors": 1}, "hidden": (64, 64),
@@ -47,6 +49,12 @@ VARIANTS: dict[str, dict] = {
                                                                   "train": {"input_noise": 0.05}},
     "+ input noise 0.1 sd (normalised features, training only)": {"augment": {"sensors": 1},
                                                                  "train": {"input_noise": 0.1}},
+    "+ input noise 0.2 sd (normalised features, training only)": {"augment": {"sensors": 1},
+                                                                 "train": {"input_noise": 0.2}},
+    "+ input noise 0.3 sd (normalised features, training only)": {"augment": {"sensors": 1},
+                                                                 "train": {"input_noise": 0.3}},
+    "+ input noise 0.5 sd (normalised features, training only)": {"augment": {"sensors": 1},
+                                                                 "train": {"input_noise": 0.5}},
     "+ best epoch on whole held-out training performers (10 % of frames)": {"augment": {"sensors": 1},
                                                                             "val_performers": 0.1},
 }
