@@ -82,10 +82,12 @@ extension: bpy-envs
 # The Blender tests install the linux-x64 zip into a throwaway Blender user folder under each Blender of the
 # matrix (the same zip for all: it carries the Python 3.11 and 3.13 wheels): every test on the development lines,
 # on the edge lines the smoke set (install and enable, Live with the shipped model, record, bake, undo, user data
-# surviving an uninstall, the other platforms' zips loading) and the rig matrix (every convention live and baked).
+# surviving an uninstall, the other platforms' zips loading), the rig matrix (every convention live and baked) and
+# the rig pose tests (metarig, Rigify-generated rig).
 # `make test-blender BPY_EDGE_TESTS=tests/blender` runs every test there too.
 BPY_EDGE_TESTS ?= tests/blender/test_install.py tests/blender/test_undo.py tests/blender/test_user_data.py \
-	tests/blender/test_platform_zips.py tests/blender/test_session_ui.py tests/blender/test_rig_matrix.py
+	tests/blender/test_platform_zips.py tests/blender/test_session_ui.py tests/blender/test_rig_matrix.py \
+	tests/blender/test_rig_pose.py
 test-blender: extension bpy-edge-envs
 	@for v in $(BPY_VENVS); do echo "# tests/blender under $$v"; $$v/bin/python -P -m pytest -q tests/blender || exit 1; done
 	@for v in $(BPY_EDGE_VENVS); do echo "# $(BPY_EDGE_TESTS) under $$v"; \

@@ -87,7 +87,8 @@ def scene(addon, sess, tmp_path):
 def metarig():
     import addon_utils
 
-    addon_utils.enable("rigify", default_set=True)
+    if not addon_utils.check("rigify")[1]:  # enabling it again would first unregister it (Blender 5.3)
+        addon_utils.enable("rigify", default_set=True)
     bpy.ops.object.armature_human_metarig_add()
     return bpy.context.object
 
@@ -127,6 +128,11 @@ def unload_rig_ui(rig) -> None:
     namespace: dict = {}
     exec(rig["rig_ui"].as_string(), namespace)
     namespace["unregister"]()
+    # Rigify 5.x's script also deletes the bone-collection properties it shares with Rigify ("use-time"
+    # properties); Rigify registers them again, as it has them while enabled (its own unregister needs them)
+    rigify = sys.modules.get("rigify")
+    if rigify is not None and hasattr(rigify, "register_usetime_properties"):
+        rigify.register_usetime_properties()
 
 
 def mixamo_rig(measurements, name="MixamoRig", prefix="mixamorig:", facing_y=-1.0):
