@@ -13,7 +13,8 @@ Mixamo-named rig. Prints ``name=value`` lines:
   timed in the same run; target <= 8.  ``live_frame_cpu_ms_heuristic``: the same with armnet's heuristic.
   ``live_model_call_ms_after_gap``: that call again, each after a 33 ms pause (one device frame), median: on a
   shared virtual machine the caches the call needs are refilled after such a pause whatever this thread does
-  meanwhile (sleeping or spinning), so this, not the warm call, is the model's share of a live frame.
+  meanwhile (sleeping or spinning), so this, not the warm call, is the model's share of a live frame;
+  ``live_frame_vs_model_call_after_gap_ratio``: the frame's median / that call (both at the device's spacing).
 - ``record_to_result_ms_p50``: the device side's write of a frame's last record -> its solved pose ready for the
   main thread; target <= 1.0.
 - ``main_tick_late_ms_p99``: lateness of 120 Hz main-thread ticks (each runs ``live_tick``) with the solver thread
@@ -214,6 +215,7 @@ def main() -> int:
     print(f"live_model_call_ms_median={call_ms:.3f}")
     print(f"live_frame_vs_model_call_ratio={np.median(cpu) / call_ms:.1f}")
     print(f"live_model_call_ms_after_gap={gap_ms:.3f}")
+    print(f"live_frame_vs_model_call_after_gap_ratio={np.median(cpu) / gap_ms:.1f}")
     print(f"live_frame_cpu_ms_heuristic={np.median(cpu_h):.3f}")
     print(f"record_to_result_ms_p50={np.median(lat):.2f}" if lat else "record_to_result_ms_p50=nan")
     print(f"record_to_result_ms_p95={np.percentile(lat, 95):.2f}" if lat else "record_to_result_ms_p95=nan")
