@@ -76,3 +76,16 @@ def test_performer_split_holds_out_whole_performers():
     val_p, train_p = {a.labels["performer"] for a in val}, {a.labels["performer"] for a in train}
     assert val_p and not val_p & train_p and val_p | train_p == {"a", "b", "c", "d"}
     assert data.n_frames(val) <= 0.2 * data.n_frames(arms)  # the large performers stay for training
+
+
+def test_recipe_passes_regularisers_to_every_member_and_exports(tmp_path):
+    arms = synthetic_arms(3, seconds=8.0)
+    net, kind, _, summary = default_model.train_recipe(
+        arms, seeds=(0,), max_epochs=1, progress=False, train={"dropout": 0.2, "input_noise": 0.1},
+        hidden=(16,), frame_hidden=(8, 8), val_performers=0.3)
+    assert kind.config.dropout == 0.2 and kind.config.input_noise == 0.1
+    assert [m.shape if hasattr(m, "x_mean") else m.net.shape for m in net.members] == ["46x16x2", "10x8x8x2"]
+    drops = [m.p for m in net.modules() if isinstance(m, torch.nn.Dropout)]
+    assert drops == [0.2] * 3
+    assert len(summary["val_performers"]) == 1 and summary["train_config"]["input_noise"] == 0.1
+    assert pipeline.export_kind(net, kind, tmp_path / "m.onnx", "m", arms).stat().st_size > 0
