@@ -75,7 +75,7 @@ def cmd_ablation(args) -> int:
     from training import ablation
 
     ablation.run([_mocap(args), args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")], Path(args.out),
-                 epochs=args.epochs, max_frames=args.max_frames)
+                 ablation.select(args.variants), epochs=args.epochs, max_frames=args.max_frames)
     return 0
 
 
@@ -156,6 +156,8 @@ def main(argv=None) -> int:
     a.add_argument("--epochs", type=int, default=6)
     a.add_argument("--max-frames", type=int, default=20000)
     a.add_argument("--out", default="out/ablation")
+    a.add_argument("--variants", nargs="*", default=[], metavar="TEXT",
+                   help="only the variants whose name contains one of these (default: all)")
     a.set_defaults(run=cmd_ablation)
 
     r = sub.add_parser("error-analysis", help="plots of elbow error by flexion, hand height, bend, speed, source "

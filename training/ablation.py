@@ -34,8 +34,26 @@ VARIANTS: dict[str, dict] = {
     "+ 3 swivel hypotheses (winner-takes-all, most likely output)": {"augment": {"sensors": 1}, "mixture": 3},
     "+ flexion-weighted loss (SSE x radius^3 / 0.15 m)": {"augment": {"sensors": 1}, "loss": "flex"},
     "+ 12 epochs (the shipped model's)": {"augment": {"sensors": 1}, "epochs": 12},
+    "+ causal convolution over the 1 s lags (window members)": {"augment": {"sensors": 1}, "lags_s": LONG_LAGS_S,
+                                                                 "arch": "conv", "hidden": (128, 128)},
+    "+ GRU over the 1 s lags (window members)": {"augment": {"sensors": 1}, "lags_s": LONG_LAGS_S, "arch": "gru",
+                                                  "hidden": (128,)},
+    "+ source-balanced training patterns": {"augment": {"sensors": 1}, "balance": "source"},
+    "+ causal convolution over the default lags (window members)": {"augment": {"sensors": 1}, "arch": "conv",
+                                                                     "hidden": (128, 128)},
+    "+ GRU over the default lags (window members)": {"augment": {"sensors": 1}, "arch": "gru", "hidden": (128,)},
 }
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
+
+
+def select(patterns) -> dict[str, dict]:
+    """The variants whose name contains any of ``patterns`` (case-insensitive), in table order; all when empty."""
+    if not patterns:
+        return VARIANTS
+    chosen = {k: v for k, v in VARIANTS.items() if any(p.lower() in k.lower() for p in patterns)}
+    if not chosen:
+        raise ValueError(f"no variant matches {', '.join(patterns)} (known: {'; '.join(VARIANTS)})")
+    return chosen
 
 
 def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6, max_frames: int = 20000,

@@ -32,6 +32,9 @@ MAX_FRAMES = None                  # all training frames (an int caps them, ever
 LAGS_S = None                      # None: armnet.features.DEFAULT_LAGS_S
 MIXTURE = 0                        # > 0: that many swivel hypotheses per member (training.nets.SwivelMixture)
 LOSS = "flex"                      # training.train.TrainConfig.loss: flexed arms weigh more
+ARCH = "mlp"                       # the window members' network (training.nets.ARCHS: "mlp", "conv", "gru")
+HIDDEN = None                      # None: the window kind's hidden sizes (training.pipeline.KINDS)
+BALANCE = None                     # an arm label ("source"): its values weigh equally (training.pipeline.balanced)
 NAME = "armnet-default-window-v3"
 FOLD_EPOCHS = 6                    # the recipe's LOPO/LOSO folds at benchmark size (crossval_figures, bench_accuracy)
 FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), plus the recipe's augmented copies
@@ -39,23 +42,23 @@ FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), 
 
 def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None = None, progress: bool = True,
                  frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S,
-                 mixture: int = MIXTURE, loss: str = LOSS):
-    """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed) plus, with
-    ``frame_members``, as many per-frame members; ``max_epochs`` shortens training (benchmarks).
-    Returns (ensemble, kind, histories, summary)."""
+                 mixture: int = MIXTURE, loss: str = LOSS, arch: str = ARCH, hidden=HIDDEN, balance=BALANCE):
+    """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed, ``arch``
+    networks of ``hidden`` sizes) plus, with ``frame_members``, as many per-frame MLP members; ``max_epochs``
+    shortens training (benchmarks). Returns (ensemble, kind, histories, summary)."""
     augment = AUGMENT if augment is None else augment
     config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss)
-    kind = pipeline.get_kind(KIND, mixture=mixture, **config)
+    kind = pipeline.get_kind(KIND, tuple(hidden) if hidden else None, mixture=mixture, arch=arch, **config)
     if lags_s is not None:
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
     net, hists, summary = pipeline.train_ensemble(kind, train_arms, seeds=seeds, augment=augment,
-                                                  progress=progress, desc=desc)
+                                                  progress=progress, desc=desc, balance=balance)
     if frame_members:
         frame_kind = pipeline.get_kind("frame", mixture=mixture, **config)
         n_frame = feats.input_size(*frame_kind.layout)
         frame_net, frame_hists, frame_summary = pipeline.train_ensemble(frame_kind, train_arms, seeds=seeds,
                                                                         augment=augment, progress=progress,
-                                                                        desc=f"{desc} (per-frame)")
+                                                                        desc=f"{desc} (per-frame)", balance=balance)
         net = Ensemble(list(net.members) + [FirstInputs(m, n_frame) for m in frame_net.members]).eval()
         hists = hists + frame_hists
         summary = dict(summary, shape=net.shape, frame_members=frame_summary,

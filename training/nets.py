@@ -1,6 +1,8 @@
-"""The networks: the thesis's sigmoid MLP (chapter 3, appendix B) and the modern per-frame arm MLP.
+"""The networks: the thesis's sigmoid MLP (chapter 3, appendix B), the modern per-frame arm MLP, and two
+sequence models over the lags of a ``hand6d-window`` input row (a causal convolution, a GRU).
 
-Both map ``(N, D)`` float32 inputs to ``(N, K)`` outputs and export to ONNX as a plain feed-forward graph.
+All map ``(N, D)`` float32 inputs to ``(N, K)`` outputs and export to ONNX as a stateless per-frame graph (the
+sequence models rebuild their lag sequence from the one input row every frame).
 """
 
 from __future__ import annotations
@@ -51,6 +53,82 @@ class ArmMLP(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net((x - self.x_mean) / self.x_std)
+
+
+def lag_columns(n_in: int) -> list[int]:
+    """The input columns of a ``hand6d-window`` row (``10 + 9 * L``: the 10 ``hand6d`` columns, then 9 velocity
+    columns per lag, shortest lag first) as a lag sequence oldest first: ``L`` steps of 19 columns, the
+    ``hand6d`` columns then that lag's velocities (``[..., 10 + 9 * i, ..., 18 + 9 * i]`` for lag ``i``)."""
+    n_lags, rest = divmod(n_in - 10, 9)
+    if n_lags < 1 or rest:
+        raise ValueError(f"{n_in} inputs are not a hand6d-window row (10 + 9 per lag)")
+    return [c for i in reversed(range(n_lags)) for c in [*range(10), *range(10 + 9 * i, 19 + 9 * i)]]
+
+
+class LagSequence(nn.Module):
+    """Standardised ``hand6d-window`` inputs as a sequence ``(N, L, 19)`` over the lags, oldest first (one Gather
+    in the graph); the base of :class:`LagConv` and :class:`LagGRU`."""
+
+    def __init__(self, n_in: int):
+        super().__init__()
+        self.register_buffer("x_mean", torch.zeros(n_in))
+        self.register_buffer("x_std", torch.ones(n_in))
+        self.register_buffer("cols", torch.tensor(lag_columns(n_in)))
+        self.n_lags = (n_in - 10) // 9
+
+    def set_normalisation(self, x: torch.Tensor) -> None:
+        """Input mean and standard deviation from training inputs (N, D)."""
+        self.x_mean.copy_(x.mean(0))
+        self.x_std.copy_(x.std(0).clamp_min(1e-6))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return ((x - self.x_mean) / self.x_std)[:, self.cols].reshape(-1, self.n_lags, 19)
+
+
+class LagConv(nn.Module):
+    """A causal 1-D convolution over the lag sequence (:class:`LagSequence`): one kernel-3 layer per ``hidden``
+    width, dilations 1, 2, 4, ... (left padding only), SiLU; a linear head on the newest step."""
+
+    def __init__(self, n_in: int, hidden=(128, 128), n_out: int = 2, kernel: int = 3):
+        super().__init__()
+        self.seq = LagSequence(n_in)
+        sizes = [19, *hidden]
+        layers: list[nn.Module] = []
+        for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+            d = 2**i
+            layers += [nn.ConstantPad1d(((kernel - 1) * d, 0), 0.0), nn.Conv1d(a, b, kernel, dilation=d), nn.SiLU()]
+        self.conv = nn.Sequential(*layers)
+        self.head = nn.Linear(sizes[-1], n_out)
+        self.shape = f"conv{'x'.join(str(h) for h in hidden)}(k{kernel}, {self.seq.n_lags} lags)x{n_out}"
+
+    def set_normalisation(self, x: torch.Tensor) -> None:
+        self.seq.set_normalisation(x)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.conv(self.seq(x).transpose(1, 2))  # (N, C, L)
+        return self.head(h[:, :, -1])
+
+
+class LagGRU(nn.Module):
+    """A GRU over the lag sequence (:class:`LagSequence`, oldest to newest), ``len(hidden)`` layers of
+    ``hidden[0]`` units; a linear head on the last hidden state. No state is kept between calls."""
+
+    def __init__(self, n_in: int, hidden=(128,), n_out: int = 2):
+        super().__init__()
+        self.seq = LagSequence(n_in)
+        self.gru = nn.GRU(19, hidden[0], num_layers=len(hidden), batch_first=True)
+        self.head = nn.Linear(hidden[0], n_out)
+        self.shape = f"gru{hidden[0]}x{len(hidden)}({self.seq.n_lags} lags)x{n_out}"
+
+    def set_normalisation(self, x: torch.Tensor) -> None:
+        self.seq.set_normalisation(x)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out, _ = self.gru(self.seq(x))
+        return self.head(out[:, -1])
+
+
+ARCHS: dict[str, type[nn.Module]] = {"mlp": ArmMLP, "conv": LagConv, "gru": LagGRU}
 
 
 class SwivelMixture(nn.Module):

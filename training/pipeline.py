@@ -22,7 +22,7 @@ from armnet import features as feats
 from training import data
 from training.data import Arm, CleanReport
 from training.export import export, metadata
-from training.nets import ArmMLP, SwivelMixture, ThesisMLP
+from training.nets import ARCHS, ArmMLP, SwivelMixture, ThesisMLP
 from training.train import History, TrainConfig, fit, set_seed
 
 
@@ -35,6 +35,7 @@ class Kind:
     description: str
     normalisation: str = ""
     mixture: int = 0  # > 0: that many swivel hypotheses (training.nets.SwivelMixture)
+    arch: str = "mlp"  # training.nets.ARCHS: "mlp", or over a hand6d-window row's lags "conv" / "gru"
 
 
 KINDS: dict[str, Kind] = {
@@ -54,10 +55,19 @@ KINDS: dict[str, Kind] = {
 }
 
 
-def get_kind(name: str, hidden: tuple[int, ...] | None = None, mixture: int = 0, **config) -> Kind:
+ARCH_DESCRIPTIONS = {"conv": "causal 1-D convolution over the lags", "gru": "GRU over the lags, oldest first"}
+
+
+def get_kind(name: str, hidden: tuple[int, ...] | None = None, mixture: int = 0, arch: str = "mlp",
+             **config) -> Kind:
     if name not in KINDS:
         raise ValueError(f"unknown model kind {name!r} (known: {', '.join(KINDS)})")
     k = KINDS[name]
+    if arch != "mlp":
+        if arch not in ARCH_DESCRIPTIONS or k.layout[0] != "hand6d-window" or mixture:
+            raise ValueError(f"arch {arch!r} needs a hand6d-window kind and no mixture (known: mlp, "
+                             f"{', '.join(ARCH_DESCRIPTIONS)})")
+        k = replace(k, arch=arch, description=k.description.replace("temporal MLP", ARCH_DESCRIPTIONS[arch]))
     if hidden is not None:
         k = replace(k, hidden=tuple(hidden))
     if mixture:
@@ -92,17 +102,19 @@ def make_net(kind: Kind) -> torch.nn.Module:
         return ThesisMLP(n_in, kind.hidden, spec.n_outputs)
     if kind.mixture:
         return SwivelMixture(n_in, kind.hidden, kind.mixture)
-    return ArmMLP(n_in, kind.hidden, spec.n_outputs)
+    return ARCHS[kind.arch](n_in, kind.hidden, spec.n_outputs)
 
 
 def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = None, seed: int = 0,
                val_share: float = 0.1, augment: dict | None = None, desc: str = "train",
-               progress: bool = True, on_epoch=None) -> tuple[torch.nn.Module, History, dict]:
+               progress: bool = True, on_epoch=None, balance: str | None = None) -> tuple[torch.nn.Module, History, dict]:
     """Train one model of ``kind``: 90/10 split of ``train_arms`` into training/validation by one-second blocks
     (or ``val_arms`` as validation), optional augmentation of the training part, randomised order.
 
     ``augment``: ``{"proportions": copies, "noise": copies, "sensors": copies, "sensors_parts": [...]}``
-    (:func:`training.data.augment`). Returns (net, history, summary)."""
+    (:func:`training.data.augment`). ``balance`` (an arm label, e.g. ``"source"``): the training patterns are
+    redrawn (as many, with replacement) so that every value of that label weighs equally. Returns (net, history,
+    summary)."""
     rng = np.random.default_rng(seed)
     spec = armspec.get_spec(*kind.spec)
     arms = [replace(a, labels=dict(a.labels, origin=i)) for i, a in enumerate(train_arms)]
@@ -118,6 +130,8 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
     else:
         train_p = data.Patterns.concat([p_main] + ([data.patterns(extra, kind.layout, spec)] if extra else []))
         val_p = data.patterns(val_arms, kind.layout, spec)
+    if balance:
+        train_p = balanced(train_p, [a.labels[balance] for a in arms], rng)
     train_p = data.shuffled(train_p, rng)
     set_seed(seed)  # the initial weights too
     net = make_net(kind)
@@ -127,8 +141,18 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
                "shape": net.shape, "best_epoch": hist.best_epoch, "epochs": len(hist.val),
                "best_val_loss": hist.best_val, "seconds": round(hist.seconds, 1), "optimizer": cfg.optimizer,
                "lr": cfg.lr, "momentum": cfg.momentum, "batch_size": cfg.batch_size, "loss": cfg.loss,
-               "mixture": kind.mixture}
+               "mixture": kind.mixture, "arch": kind.arch, "balance": balance}
     return net, hist, summary
+
+
+def balanced(p: data.Patterns, groups: list, rng: np.random.Generator) -> data.Patterns:
+    """``len(p)`` patterns drawn with replacement so that every group weighs equally: ``groups[i]`` is the group
+    of the arm numbered ``i`` (a pattern's block is ``arm number * 1_000_000 + second``, see
+    :func:`training.data.patterns`)."""
+    g = np.asarray(groups)[p.block // 1_000_000]
+    names, idx, counts = np.unique(g, return_inverse=True, return_counts=True)
+    prob = 1.0 / (len(names) * counts[idx])
+    return p.take(rng.choice(len(p), size=len(p), p=prob / prob.sum()))
 
 
 def train_ensemble(kind: Kind, train_arms: list[Arm], seeds=(0, 1, 2), desc: str = "train", **kw) -> tuple[torch.nn.Module, list, dict]:
