@@ -75,3 +75,13 @@ def test_balanced_patterns_weigh_every_group_equally(arms):
     b = pipeline.balanced(p, groups, np.random.default_rng(0))
     share = np.mean(b.block // 1_000_000 == 2)
     assert len(b) == len(p) and np.mean(p.block // 1_000_000 == 2) < 0.05 and 0.45 < share < 0.55
+
+
+def test_ablation_selects_variants_by_name():
+    from training import ablation
+
+    assert list(ablation.select(["gru over the 1 s"])) == ["+ GRU over the 1 s lags (window members)",
+                                                          "+ source-balanced, GRU over the 1 s lags"]
+    assert ablation.select([]) is ablation.VARIANTS
+    with pytest.raises(ValueError):
+        ablation.select(["no such variant"])

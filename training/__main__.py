@@ -75,7 +75,8 @@ def cmd_ablation(args) -> int:
     from training import ablation
 
     ablation.run([_mocap(args), args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")], Path(args.out),
-                 ablation.select(args.variants), epochs=args.epochs, max_frames=args.max_frames)
+                 ablation.select(args.variants), None if args.folds == ["all"] else (args.folds or ablation.FOLDS),
+                 epochs=args.epochs, max_frames=args.max_frames, seeds=tuple(args.seeds))
     return 0
 
 
@@ -158,6 +159,9 @@ def main(argv=None) -> int:
     a.add_argument("--out", default="out/ablation")
     a.add_argument("--variants", nargs="*", default=[], metavar="TEXT",
                    help="only the variants whose name contains one of these (default: all)")
+    a.add_argument("--folds", nargs="*", metavar="PROTOCOL:NAME",
+                   help="the folds (default: training.ablation.FOLDS); 'all': every LOPO and LOSO fold")
+    a.add_argument("--seeds", nargs="+", type=int, default=[0], help="the members' seeds (default: 0)")
     a.set_defaults(run=cmd_ablation)
 
     r = sub.add_parser("error-analysis", help="plots of elbow error by flexion, hand height, bend, speed, source "

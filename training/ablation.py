@@ -42,6 +42,11 @@ VARIANTS: dict[str, dict] = {
     "+ causal convolution over the default lags (window members)": {"augment": {"sensors": 1}, "arch": "conv",
                                                                      "hidden": (128, 128)},
     "+ GRU over the default lags (window members)": {"augment": {"sensors": 1}, "arch": "gru", "hidden": (128,)},
+    "+ source-balanced, GRU over the 1 s lags": {"augment": {"sensors": 1}, "balance": "source",
+                                                 "lags_s": LONG_LAGS_S, "arch": "gru", "hidden": (128,)},
+    "+ source-balanced, causal convolution over the 1 s lags": {"augment": {"sensors": 1}, "balance": "source",
+                                                                "lags_s": LONG_LAGS_S, "arch": "conv",
+                                                                "hidden": (128, 128)},
 }
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
@@ -57,19 +62,23 @@ def select(patterns) -> dict[str, dict]:
 
 
 def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6, max_frames: int = 20000,
-        log=sys.stderr) -> dict:
+        seeds=(0,), log=sys.stderr) -> dict:
+    """Train and measure ``variants`` (default all) on the folds named ``fold_names`` (``protocol:name``; None:
+    every fold of :func:`training.crossval.folds`), members seeded with ``seeds`` (initialisation and validation
+    split; the capped training frames stay the same); returns the report (also ``<out>/ablation.json``)."""
     from training.default_model import recipe_predictor
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     arms = crossval.load_arms(mocap_dirs, log=log)
-    fold_list = [f for f in crossval.folds(arms) if f"{f.protocol}:{f.name}" in fold_names]
+    fold_list = [f for f in crossval.folds(arms) if fold_names is None or f"{f.protocol}:{f.name}" in fold_names]
     report = {"folds": [f"{f.protocol}:{f.name}" for f in fold_list], "epochs": epochs, "max_frames": max_frames,
-              "variants": {}}
+              "seeds": list(seeds), "variants": {}}
     path = out / "ablation.json"
     if path.exists():  # resume: keep variants already measured with the same settings
         old = json.loads(path.read_text())
-        if {k: old.get(k) for k in ("folds", "epochs", "max_frames")} == {k: report[k] for k in ("folds", "epochs", "max_frames")}:
+        keys = ("folds", "epochs", "max_frames", "seeds")
+        if {k: old.get(k, [0] if k == "seeds" else None) for k in keys} == {k: report[k] for k in keys}:
             report["variants"] = old.get("variants", {})
     for name, recipe in (variants or VARIANTS).items():
         if name in report["variants"]:
@@ -81,7 +90,7 @@ def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6,
         n_epochs = int(recipe.pop("epochs", epochs))
         sessions = recipe.pop("sessions", None)  # training.data.session_arms: remounted / self-calibrated takes
         fold_arms = data.session_arms(arms, sessions, np.random.default_rng(0)) if sessions else arms
-        results = crossval.run_folds(fold_arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=n_epochs, **recipe),
+        results = crossval.run_folds(fold_arms, fold_list, recipe_predictor(seeds=seeds, max_epochs=n_epochs, **recipe),
                                      max_train_frames=max_frames // (1 + copies), out_dir=out / "models", log=log)
         report["variants"][name] = {"recipe": {k: (list(v) if isinstance(v, tuple) else v)
                                                for k, v in (variants or VARIANTS)[name].items()},
@@ -110,3 +119,52 @@ def markdown(report: dict) -> str:
         cells.append(f"{loso['mean_cm']:.2f}" if loso else "-")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def live_costs(names=None, calls: int = 500, out: Path = Path("out/ablation/live_cost")) -> dict[str, float]:
+    """The live cost of each variant's network (default: those with an ``arch``) at the shipped model's size (two
+    window and two per-frame members in one graph; untrained: the cost does not depend on the weights) beside the
+    shipped file: the median ``time.thread_time`` of one warm onnxruntime call on a (2, inputs) float32 batch,
+    ms, through armnet's session. Prints and returns ``live_call_ms_<name>=value``."""
+    import time
+    from dataclasses import replace
+
+    from armnet import armspec
+    from armnet import features as feats
+    from armnet import model as armodel
+    from training import pipeline
+    from training.default_model import SEEDS
+    from training.nets import Ensemble, FirstInputs
+
+    def call_ms(path: Path) -> float:
+        session = armodel.OnnxPredictor(path).session
+        x = np.random.default_rng(0).normal(size=(2, session.get_inputs()[0].shape[1])).astype(np.float32)
+        feed = {session.get_inputs()[0].name: x}
+        for _ in range(50):
+            session.run(None, feed)
+        times = []
+        for _ in range(calls):
+            c0 = time.thread_time()
+            session.run(None, feed)
+            times.append(time.thread_time() - c0)
+        return float(np.median(times)) * 1e3
+
+    out = Path(out)
+    chosen = {k: v for k, v in VARIANTS.items() if (k in names if names else "arch" in v and "balance" not in v)}
+    chosen = {"v3 recipe": {}, **chosen}
+    costs = {"shipped": call_ms(armodel.default_model_path())}
+    for name, recipe in chosen.items():
+        kind = pipeline.get_kind("window", tuple(recipe["hidden"]) if recipe.get("hidden") else None,
+                                 arch=recipe.get("arch", "mlp"))
+        if recipe.get("lags_s"):
+            kind = replace(kind, layout=("hand6d-window", 1, {"lags_s": list(recipe["lags_s"])}))
+        frame = pipeline.make_net(pipeline.get_kind("frame"))
+        net = Ensemble([pipeline.make_net(kind) for _ in SEEDS] + [FirstInputs(frame, 10) for _ in SEEDS]).eval()
+        lags = recipe.get("lags_s")
+        key = f"{kind.arch}_{f'{max(lags):g}s' if lags else 'default'}_lags"
+        path = pipeline.export_kind(net, kind, out / f"{key}.onnx", key)
+        costs[key] = call_ms(path)
+        print(f"{key}: {net.shape}, {feats.input_size(*kind.layout)} inputs, {armspec.get_spec(*kind.spec).name}")
+    for key, ms in costs.items():
+        print(f"live_call_ms_{key}={ms:.4f}")
+    return costs
