@@ -75,6 +75,8 @@ def test_balanced_patterns_weigh_every_group_equally(arms):
     b = pipeline.balanced(p, groups, np.random.default_rng(0))
     share = np.mean(b.block // 1_000_000 == 2)
     assert len(b) == len(p) and np.mean(p.block // 1_000_000 == 2) < 0.05 and 0.45 < share < 0.55
+    unweighted = pipeline.balanced(p, groups, np.random.default_rng(0), power=0.0)
+    assert np.mean(unweighted.block // 1_000_000 == 2) < 0.05
 
 
 def test_ablation_selects_variants_by_name():

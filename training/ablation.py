@@ -42,6 +42,8 @@ VARIANTS: dict[str, dict] = {
     "+ causal convolution over the default lags (window members)": {"augment": {"sensors": 1}, "arch": "conv",
                                                                      "hidden": (128, 128)},
     "+ GRU over the default lags (window members)": {"augment": {"sensors": 1}, "arch": "gru", "hidden": (128,)},
+    "+ half source-balanced training patterns (source weight ~ sqrt(patterns))": {
+        "augment": {"sensors": 1}, "balance": "source", "balance_power": 0.5},
     "+ source-balanced, GRU over the 1 s lags": {"augment": {"sensors": 1}, "balance": "source",
                                                  "lags_s": LONG_LAGS_S, "arch": "gru", "hidden": (128,)},
     "+ source-balanced, causal convolution over the 1 s lags": {"augment": {"sensors": 1}, "balance": "source",

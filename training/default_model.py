@@ -35,6 +35,7 @@ LOSS = "flex"                      # training.train.TrainConfig.loss: flexed arm
 ARCH = "mlp"                       # the window members' network (training.nets.ARCHS: "mlp", "conv", "gru")
 HIDDEN = None                      # None: the window kind's hidden sizes (training.pipeline.KINDS)
 BALANCE = None                     # an arm label ("source"): its values weigh equally (training.pipeline.balanced)
+BALANCE_POWER = 1.0                # < 1: only partly (group weight ~ patterns ** (1 - power))
 NAME = "armnet-default-window-v3"
 FOLD_EPOCHS = 6                    # the recipe's LOPO/LOSO folds at benchmark size (crossval_figures, bench_accuracy)
 FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), plus the recipe's augmented copies
@@ -42,7 +43,8 @@ FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), 
 
 def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None = None, progress: bool = True,
                  frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S,
-                 mixture: int = MIXTURE, loss: str = LOSS, arch: str = ARCH, hidden=HIDDEN, balance=BALANCE):
+                 mixture: int = MIXTURE, loss: str = LOSS, arch: str = ARCH, hidden=HIDDEN, balance=BALANCE,
+                 balance_power: float = BALANCE_POWER):
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed, ``arch``
     networks of ``hidden`` sizes) plus, with ``frame_members``, as many per-frame MLP members; ``max_epochs``
     shortens training (benchmarks). Returns (ensemble, kind, histories, summary)."""
@@ -52,13 +54,15 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     if lags_s is not None:
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
     net, hists, summary = pipeline.train_ensemble(kind, train_arms, seeds=seeds, augment=augment,
-                                                  progress=progress, desc=desc, balance=balance)
+                                                  progress=progress, desc=desc, balance=balance,
+                                                  balance_power=balance_power)
     if frame_members:
         frame_kind = pipeline.get_kind("frame", mixture=mixture, **config)
         n_frame = feats.input_size(*frame_kind.layout)
         frame_net, frame_hists, frame_summary = pipeline.train_ensemble(frame_kind, train_arms, seeds=seeds,
                                                                         augment=augment, progress=progress,
-                                                                        desc=f"{desc} (per-frame)", balance=balance)
+                                                                        desc=f"{desc} (per-frame)", balance=balance,
+                                                                        balance_power=balance_power)
         net = Ensemble(list(net.members) + [FirstInputs(m, n_frame) for m in frame_net.members]).eval()
         hists = hists + frame_hists
         summary = dict(summary, shape=net.shape, frame_members=frame_summary,

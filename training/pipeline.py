@@ -107,14 +107,15 @@ def make_net(kind: Kind) -> torch.nn.Module:
 
 def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = None, seed: int = 0,
                val_share: float = 0.1, augment: dict | None = None, desc: str = "train",
-               progress: bool = True, on_epoch=None, balance: str | None = None) -> tuple[torch.nn.Module, History, dict]:
+               progress: bool = True, on_epoch=None, balance: str | None = None,
+               balance_power: float = 1.0) -> tuple[torch.nn.Module, History, dict]:
     """Train one model of ``kind``: 90/10 split of ``train_arms`` into training/validation by one-second blocks
     (or ``val_arms`` as validation), optional augmentation of the training part, randomised order.
 
     ``augment``: ``{"proportions": copies, "noise": copies, "sensors": copies, "sensors_parts": [...]}``
     (:func:`training.data.augment`). ``balance`` (an arm label, e.g. ``"source"``): the training patterns are
-    redrawn (as many, with replacement) so that every value of that label weighs equally. Returns (net, history,
-    summary)."""
+    redrawn (as many, with replacement) so that every value of that label weighs equally (``balance_power`` < 1:
+    partly, see :func:`balanced`). Returns (net, history, summary)."""
     rng = np.random.default_rng(seed)
     spec = armspec.get_spec(*kind.spec)
     arms = [replace(a, labels=dict(a.labels, origin=i)) for i, a in enumerate(train_arms)]
@@ -131,7 +132,7 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
         train_p = data.Patterns.concat([p_main] + ([data.patterns(extra, kind.layout, spec)] if extra else []))
         val_p = data.patterns(val_arms, kind.layout, spec)
     if balance:
-        train_p = balanced(train_p, [a.labels[balance] for a in arms], rng)
+        train_p = balanced(train_p, [a.labels[balance] for a in arms], rng, balance_power)
     train_p = data.shuffled(train_p, rng)
     set_seed(seed)  # the initial weights too
     net = make_net(kind)
@@ -141,17 +142,18 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
                "shape": net.shape, "best_epoch": hist.best_epoch, "epochs": len(hist.val),
                "best_val_loss": hist.best_val, "seconds": round(hist.seconds, 1), "optimizer": cfg.optimizer,
                "lr": cfg.lr, "momentum": cfg.momentum, "batch_size": cfg.batch_size, "loss": cfg.loss,
-               "mixture": kind.mixture, "arch": kind.arch, "balance": balance}
+               "mixture": kind.mixture, "arch": kind.arch, "balance": balance, "balance_power": balance_power}
     return net, hist, summary
 
 
-def balanced(p: data.Patterns, groups: list, rng: np.random.Generator) -> data.Patterns:
-    """``len(p)`` patterns drawn with replacement so that every group weighs equally: ``groups[i]`` is the group
-    of the arm numbered ``i`` (a pattern's block is ``arm number * 1_000_000 + second``, see
-    :func:`training.data.patterns`)."""
+def balanced(p: data.Patterns, groups: list, rng: np.random.Generator, power: float = 1.0) -> data.Patterns:
+    """``len(p)`` patterns drawn with replacement, a pattern's chance proportional to ``1 / n ** power`` for the
+    ``n`` patterns of its group: every group weighs equally with ``power`` 1, as many times as it has patterns with
+    0; ``groups[i]`` is the group of the arm numbered ``i`` (a pattern's block is ``arm number * 1_000_000 +
+    second``, see :func:`training.data.patterns`)."""
     g = np.asarray(groups)[p.block // 1_000_000]
     names, idx, counts = np.unique(g, return_inverse=True, return_counts=True)
-    prob = 1.0 / (len(names) * counts[idx])
+    prob = counts[idx] ** -float(power)
     return p.take(rng.choice(len(p), size=len(p), p=prob / prob.sum()))
 
 
