@@ -148,11 +148,11 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
 
 def balanced(p: data.Patterns, groups: list, rng: np.random.Generator, power: float = 1.0) -> data.Patterns:
     """``len(p)`` patterns drawn with replacement, a pattern's chance proportional to ``1 / n ** power`` for the
-    ``n`` patterns of its group: every group weighs equally with ``power`` 1, as many times as it has patterns with
-    0; ``groups[i]`` is the group of the arm numbered ``i`` (a pattern's block is ``arm number * 1_000_000 +
-    second``, see :func:`training.data.patterns`)."""
+    ``n`` patterns of its group, so a group weighs as ``n ** (1 - power)``: ``power`` 1, every group equally; 0,
+    as without balancing. ``groups[i]`` is the group of the arm numbered ``i`` (a pattern's block is
+    ``arm number * 1_000_000 + second``, see :func:`training.data.patterns`)."""
     g = np.asarray(groups)[p.block // 1_000_000]
-    names, idx, counts = np.unique(g, return_inverse=True, return_counts=True)
+    _, idx, counts = np.unique(g, return_inverse=True, return_counts=True)
     prob = counts[idx] ** -float(power)
     return p.take(rng.choice(len(p), size=len(p), p=prob / prob.sum()))
 
