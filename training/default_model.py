@@ -34,9 +34,9 @@ MIXTURE = 0                        # > 0: that many swivel hypotheses per member
 LOSS = "flex"                      # training.train.TrainConfig.loss: flexed arms weigh more
 ARCH = "mlp"                       # the window members' network (training.nets.ARCHS: "mlp", "conv", "gru")
 HIDDEN = None                      # None: the window kind's hidden sizes (training.pipeline.KINDS)
-BALANCE = None                     # an arm label ("source"): its values weigh equally (training.pipeline.balanced)
-BALANCE_POWER = 1.0                # < 1: only partly (group weight ~ patterns ** (1 - power))
-NAME = "armnet-default-window-v3"
+BALANCE = "source"                 # an arm label: its values weigh equally (training.pipeline.balanced) ...
+BALANCE_POWER = 0.5                # ... only partly: a source weighs as sqrt(its patterns) (v3: as its patterns)
+NAME = "armnet-default-window-v4"
 FOLD_EPOCHS = 6                    # the recipe's LOPO/LOSO folds at benchmark size (crossval_figures, bench_accuracy)
 FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), plus the recipe's augmented copies
 
