@@ -74,9 +74,9 @@ def cmd_swivel_table(args) -> int:
 def cmd_ablation(args) -> int:
     from training import ablation
 
-    variants = {k: v for k, v in ablation.VARIANTS.items() if any(s in k for s in args.variants)} if args.variants else None
     ablation.run([_mocap(args), args.mocap_extra or os.environ.get("ARMNET_MOCAP_EXTRA_DIR")], Path(args.out),
-                 variants, epochs=args.epochs, max_frames=args.max_frames)
+                 ablation.select(args.variants), None if args.folds == ["all"] else (args.folds or ablation.FOLDS),
+                 epochs=args.epochs, max_frames=args.max_frames, seeds=tuple(args.seeds))
     return 0
 
 
@@ -157,8 +157,11 @@ def main(argv=None) -> int:
     a.add_argument("--epochs", type=int, default=6)
     a.add_argument("--max-frames", type=int, default=20000)
     a.add_argument("--out", default="out/ablation")
-    a.add_argument("--variants", action="append", default=[], metavar="TEXT",
-                   help="run only the variants whose name contains TEXT (repeatable)")
+    a.add_argument("--variants", nargs="*", default=[], metavar="TEXT",
+                   help="only the variants whose name contains one of these (default: all)")
+    a.add_argument("--folds", nargs="*", metavar="PROTOCOL:NAME",
+                   help="the folds (default: training.ablation.FOLDS); 'all': every LOPO and LOSO fold")
+    a.add_argument("--seeds", nargs="+", type=int, default=[0], help="the members' seeds (default: 0)")
     a.set_defaults(run=cmd_ablation)
 
     r = sub.add_parser("error-analysis", help="plots of elbow error by flexion, hand height, bend, speed, source "

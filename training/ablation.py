@@ -23,6 +23,7 @@ from training import crossval, data
 
 LONG_LAGS_S = (1 / 30, 2 / 30, 4 / 30, 8 / 30, 16 / 30, 1.0)
 
+V3: dict = {"augment": {"sensors": 1}, "balance": None}  # the v3 recipe: sensor augmentation, no source balancing
 VARIANTS: dict[str, dict] = {
     "v1 recipe (window + per-frame members, no augmentation)": {"augment": {}},
     "+ sensor augmentation (mounting, room error, 30-120 Hz, drops, proportions)": {"augment": {"sensors": 1}},
@@ -34,47 +35,69 @@ VARIANTS: dict[str, dict] = {
     "+ 3 swivel hypotheses (winner-takes-all, most likely output)": {"augment": {"sensors": 1}, "mixture": 3},
     "+ flexion-weighted loss (SSE x radius^3 / 0.15 m)": {"augment": {"sensors": 1}, "loss": "flex"},
     "+ 12 epochs (the shipped model's)": {"augment": {"sensors": 1}, "epochs": 12},
-    # regularisation (docs/training.md "Regularisation"): each one change against v3 (sensor augmentation, flex loss)
-    "+ weight decay 1e-3 (AdamW; v3 1e-5)": {"augment": {"sensors": 1}, "train": {"weight_decay": 1e-3}},
-    "+ weight decay 1e-2 (AdamW; v3 1e-5)": {"augment": {"sensors": 1}, "train": {"weight_decay": 1e-2}},
-    "+ weight decay 0.1 (AdamW; v3 1e-5)": {"augment": {"sensors": 1}, "train": {"weight_decay": 0.1}},
-    "+ weight decay 1 (AdamW; v3 1e-5)": {"augment": {"sensors": 1}, "train": {"weight_decay": 1.0}},
-    "+ dropout 0.1 after every hidden layer": {"augment": {"sensors": 1}, "train": {"dropout": 0.1}},
-    "+ dropout 0.3 after every hidden layer": {"augment": {"sensors": 1}, "train": {"dropout": 0.3}},
-    "+ smaller members (window 64x64, per-frame 32x32)": {"augment": {"sensors": 1}, "hidden": (64, 64),
-                                                          "frame_hidden": (32, 32)},
-    "+ one hidden layer (window 256, per-frame 128)": {"augment": {"sensors": 1}, "hidden": (256,),
-                                                       "frame_hidden": (128,)},
-    "+ input noise 0.05 sd (normalised features, training only)": {"augment": {"sensors": 1},
-                                                                  "train": {"input_noise": 0.05}},
-    "+ input noise 0.1 sd (normalised features, training only)": {"augment": {"sensors": 1},
-                                                                 "train": {"input_noise": 0.1}},
-    "+ input noise 0.2 sd (normalised features, training only)": {"augment": {"sensors": 1},
-                                                                 "train": {"input_noise": 0.2}},
-    "+ input noise 0.3 sd (normalised features, training only)": {"augment": {"sensors": 1},
-                                                                 "train": {"input_noise": 0.3}},
-    "+ input noise 0.5 sd (normalised features, training only)": {"augment": {"sensors": 1},
-                                                                 "train": {"input_noise": 0.5}},
-    "+ best epoch on whole held-out training performers (10 % of frames)": {"augment": {"sensors": 1},
-                                                                            "val_performers": 0.1},
+    "+ causal convolution over the 1 s lags (window members)": {"augment": {"sensors": 1}, "lags_s": LONG_LAGS_S,
+                                                                 "arch": "conv", "hidden": (128, 128)},
+    "+ GRU over the 1 s lags (window members)": {"augment": {"sensors": 1}, "lags_s": LONG_LAGS_S, "arch": "gru",
+                                                  "hidden": (128,)},
+    "+ source-balanced training patterns": {"augment": {"sensors": 1}, "balance": "source"},
+    "+ causal convolution over the default lags (window members)": {"augment": {"sensors": 1}, "arch": "conv",
+                                                                     "hidden": (128, 128)},
+    "+ GRU over the default lags (window members)": {"augment": {"sensors": 1}, "arch": "gru", "hidden": (128,)},
+    "+ half source-balanced training patterns (source weight ~ sqrt(patterns))": {
+        "augment": {"sensors": 1}, "balance": "source", "balance_power": 0.5},
+    "+ source-balanced, GRU over the 1 s lags": {"augment": {"sensors": 1}, "balance": "source",
+                                                 "lags_s": LONG_LAGS_S, "arch": "gru", "hidden": (128,)},
+    "+ source-balanced, causal convolution over the 1 s lags": {"augment": {"sensors": 1}, "balance": "source",
+                                                                "lags_s": LONG_LAGS_S, "arch": "conv",
+                                                                "hidden": (128, 128)},
+    # regularisation (docs/training.md "Regularisation"): each one change against V3
+    "v3 recipe (no source balancing: the regularisation rows' reference)": V3,
+    "+ weight decay 1e-3 (AdamW; v3 1e-5)": {**V3, "train": {"weight_decay": 1e-3}},
+    "+ weight decay 1e-2 (AdamW; v3 1e-5)": {**V3, "train": {"weight_decay": 1e-2}},
+    "+ weight decay 0.1 (AdamW; v3 1e-5)": {**V3, "train": {"weight_decay": 0.1}},
+    "+ weight decay 1 (AdamW; v3 1e-5)": {**V3, "train": {"weight_decay": 1.0}},
+    "+ dropout 0.1 after every hidden layer": {**V3, "train": {"dropout": 0.1}},
+    "+ dropout 0.3 after every hidden layer": {**V3, "train": {"dropout": 0.3}},
+    "+ smaller members (window 64x64, per-frame 32x32)": {**V3, "hidden": (64, 64), "frame_hidden": (32, 32)},
+    "+ one hidden layer (window 256, per-frame 128)": {**V3, "hidden": (256,), "frame_hidden": (128,)},
+    "+ input noise 0.05 sd (normalised features, training only)": {**V3, "train": {"input_noise": 0.05}},
+    "+ input noise 0.1 sd (normalised features, training only)": {**V3, "train": {"input_noise": 0.1}},
+    "+ input noise 0.2 sd (normalised features, training only)": {**V3, "train": {"input_noise": 0.2}},
+    "+ input noise 0.3 sd (normalised features, training only)": {**V3, "train": {"input_noise": 0.3}},
+    "+ input noise 0.5 sd (normalised features, training only)": {**V3, "train": {"input_noise": 0.5}},
+    "+ best epoch on whole held-out training performers (10 % of frames)": {**V3, "val_performers": 0.1},
 }
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
 
+def select(patterns) -> dict[str, dict]:
+    """The variants whose name contains any of ``patterns`` (case-insensitive), in table order; all when empty."""
+    if not patterns:
+        return VARIANTS
+    chosen = {k: v for k, v in VARIANTS.items() if any(p.lower() in k.lower() for p in patterns)}
+    if not chosen:
+        raise ValueError(f"no variant matches {', '.join(patterns)} (known: {'; '.join(VARIANTS)})")
+    return chosen
+
+
 def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6, max_frames: int = 20000,
-        log=sys.stderr) -> dict:
+        seeds=(0,), log=sys.stderr) -> dict:
+    """Train and measure ``variants`` (default all) on the folds named ``fold_names`` (``protocol:name``; None:
+    every fold of :func:`training.crossval.folds`), members seeded with ``seeds`` (initialisation and validation
+    split; the capped training frames stay the same); returns the report (also ``<out>/ablation.json``)."""
     from training.default_model import recipe_predictor
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     arms = crossval.load_arms(mocap_dirs, log=log)
-    fold_list = [f for f in crossval.folds(arms) if f"{f.protocol}:{f.name}" in fold_names]
+    fold_list = [f for f in crossval.folds(arms) if fold_names is None or f"{f.protocol}:{f.name}" in fold_names]
     report = {"folds": [f"{f.protocol}:{f.name}" for f in fold_list], "epochs": epochs, "max_frames": max_frames,
-              "variants": {}}
+              "seeds": list(seeds), "variants": {}}
     path = out / "ablation.json"
     if path.exists():  # resume: keep variants already measured with the same settings
         old = json.loads(path.read_text())
-        if {k: old.get(k) for k in ("folds", "epochs", "max_frames")} == {k: report[k] for k in ("folds", "epochs", "max_frames")}:
+        keys = ("folds", "epochs", "max_frames", "seeds")
+        if {k: old.get(k, [0] if k == "seeds" else None) for k in keys} == {k: report[k] for k in keys}:
             report["variants"] = old.get("variants", {})
     for name, recipe in (variants or VARIANTS).items():
         if name in report["variants"]:
@@ -86,7 +109,7 @@ def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6,
         n_epochs = int(recipe.pop("epochs", epochs))
         sessions = recipe.pop("sessions", None)  # training.data.session_arms: remounted / self-calibrated takes
         fold_arms = data.session_arms(arms, sessions, np.random.default_rng(0)) if sessions else arms
-        results = crossval.run_folds(fold_arms, fold_list, recipe_predictor(seeds=(0,), max_epochs=n_epochs, **recipe),
+        results = crossval.run_folds(fold_arms, fold_list, recipe_predictor(seeds=seeds, max_epochs=n_epochs, **recipe),
                                      max_train_frames=max_frames // (1 + copies), out_dir=out / "models", log=log)
         report["variants"][name] = {"recipe": {k: (list(v) if isinstance(v, tuple) else v)
                                                for k, v in (variants or VARIANTS)[name].items()},
@@ -115,3 +138,52 @@ def markdown(report: dict) -> str:
         cells.append(f"{loso['mean_cm']:.2f}" if loso else "-")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def live_costs(names=None, calls: int = 500, out: Path = Path("out/ablation/live_cost")) -> dict[str, float]:
+    """The live cost of each variant's network (default: those with an ``arch``) at the shipped model's size (two
+    window and two per-frame members in one graph; untrained: the cost does not depend on the weights) beside the
+    shipped file: the median ``time.thread_time`` of one warm onnxruntime call on a (2, inputs) float32 batch,
+    ms, through armnet's session. Prints and returns ``live_call_ms_<name>=value``."""
+    import time
+    from dataclasses import replace
+
+    from armnet import armspec
+    from armnet import features as feats
+    from armnet import model as armodel
+    from training import pipeline
+    from training.default_model import SEEDS
+    from training.nets import Ensemble, FirstInputs
+
+    def call_ms(path: Path) -> float:
+        session = armodel.OnnxPredictor(path).session
+        x = np.random.default_rng(0).normal(size=(2, session.get_inputs()[0].shape[1])).astype(np.float32)
+        feed = {session.get_inputs()[0].name: x}
+        for _ in range(50):
+            session.run(None, feed)
+        times = []
+        for _ in range(calls):
+            c0 = time.thread_time()
+            session.run(None, feed)
+            times.append(time.thread_time() - c0)
+        return float(np.median(times)) * 1e3
+
+    out = Path(out)
+    chosen = {k: v for k, v in VARIANTS.items() if (k in names if names else "arch" in v and "balance" not in v)}
+    chosen = {"v3 recipe": {}, **chosen}
+    costs = {"shipped": call_ms(armodel.default_model_path())}
+    for name, recipe in chosen.items():
+        kind = pipeline.get_kind("window", tuple(recipe["hidden"]) if recipe.get("hidden") else None,
+                                 arch=recipe.get("arch", "mlp"))
+        if recipe.get("lags_s"):
+            kind = replace(kind, layout=("hand6d-window", 1, {"lags_s": list(recipe["lags_s"])}))
+        frame = pipeline.make_net(pipeline.get_kind("frame"))
+        net = Ensemble([pipeline.make_net(kind) for _ in SEEDS] + [FirstInputs(frame, 10) for _ in SEEDS]).eval()
+        lags = recipe.get("lags_s")
+        key = f"{kind.arch}_{f'{max(lags):g}s' if lags else 'default'}_lags"
+        path = pipeline.export_kind(net, kind, out / f"{key}.onnx", key)
+        costs[key] = call_ms(path)
+        print(f"{key}: {net.shape}, {feats.input_size(*kind.layout)} inputs, {armspec.get_spec(*kind.spec).name}")
+    for key, ms in costs.items():
+        print(f"live_call_ms_{key}={ms:.4f}")
+    return costs

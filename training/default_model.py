@@ -32,20 +32,25 @@ MAX_FRAMES = None                  # all training frames (an int caps them, ever
 LAGS_S = None                      # None: armnet.features.DEFAULT_LAGS_S
 MIXTURE = 0                        # > 0: that many swivel hypotheses per member (training.nets.SwivelMixture)
 LOSS = "flex"                      # training.train.TrainConfig.loss: flexed arms weigh more
+ARCH = "mlp"                       # the window members' network (training.nets.ARCHS: "mlp", "conv", "gru")
+HIDDEN = None                      # None: the window kind's hidden sizes (training.pipeline.KINDS)
+BALANCE = "source"                 # an arm label: its values weigh equally (training.pipeline.balanced) ...
+BALANCE_POWER = 0.5                # ... only partly: a source weighs as sqrt(its patterns) (v3: as its patterns)
 VAL_PERFORMERS = 0.0               # > 0: that share of frames, as whole performers, validates (picks the best epoch)
-NAME = "armnet-default-window-v3"
+NAME = "armnet-default-window-v4"
 FOLD_EPOCHS = 6                    # the recipe's LOPO/LOSO folds at benchmark size (crossval_figures, bench_accuracy)
 FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), plus the recipe's augmented copies
 
 
 def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None = None, progress: bool = True,
                  frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S,
-                 mixture: int = MIXTURE, loss: str = LOSS, train: dict | None = None, hidden=None,
-                 frame_hidden=None, val_performers: float = VAL_PERFORMERS):
-    """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed) plus, with
-    ``frame_members``, as many per-frame members; ``max_epochs`` shortens training (benchmarks). ``train``:
-    :class:`training.train.TrainConfig` fields for both kinds (``weight_decay``, ``dropout``, ``input_noise``);
-    ``hidden`` / ``frame_hidden``: the window / per-frame members' hidden sizes (None: the kinds'); with
+                 mixture: int = MIXTURE, loss: str = LOSS, arch: str = ARCH, hidden=HIDDEN, balance=BALANCE,
+                 balance_power: float = BALANCE_POWER, train: dict | None = None, frame_hidden=None,
+                 val_performers: float = VAL_PERFORMERS):
+    """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed, ``arch``
+    networks of ``hidden`` sizes) plus, with ``frame_members``, as many per-frame MLP members (``frame_hidden``
+    sizes; None: the kind's); ``max_epochs`` shortens training (benchmarks). ``train``:
+    :class:`training.train.TrainConfig` fields for both kinds (``weight_decay``, ``dropout``, ``input_noise``); with
     ``val_performers`` > 0, about that share of the training frames, as whole performers
     (:func:`performer_split`), is the validation set that picks each member's best epoch, instead of random
     one-second blocks of every performer. Returns (ensemble, kind, histories, summary)."""
@@ -54,17 +59,18 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     val_arms = None
     if val_performers > 0:
         train_arms, val_arms = performer_split(train_arms, val_performers, np.random.default_rng(seeds[0]))
-    kind = pipeline.get_kind(KIND, hidden=hidden, mixture=mixture, **config)
+    kind = pipeline.get_kind(KIND, tuple(hidden) if hidden else None, mixture=mixture, arch=arch, **config)
     if lags_s is not None:
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
     net, hists, summary = pipeline.train_ensemble(kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment,
-                                                  progress=progress, desc=desc)
+                                                  progress=progress, desc=desc, balance=balance,
+                                                  balance_power=balance_power)
     if frame_members:
-        frame_kind = pipeline.get_kind("frame", hidden=frame_hidden, mixture=mixture, **config)
+        frame_kind = pipeline.get_kind("frame", tuple(frame_hidden) if frame_hidden else None, mixture=mixture, **config)
         n_frame = feats.input_size(*frame_kind.layout)
         frame_net, frame_hists, frame_summary = pipeline.train_ensemble(
             frame_kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment, progress=progress,
-            desc=f"{desc} (per-frame)")
+            desc=f"{desc} (per-frame)", balance=balance, balance_power=balance_power)
         net = Ensemble(list(net.members) + [FirstInputs(m, n_frame) for m in frame_net.members]).eval()
         hists = hists + frame_hists
         summary = dict(summary, shape=net.shape, frame_members=frame_summary,
