@@ -67,6 +67,8 @@ VARIANTS: dict[str, dict] = {
     "+ input noise 0.5 sd (normalised features, training only)": {**V3, "train": {"input_noise": 0.5}},
     "+ best epoch on whole held-out training performers (10 % of frames)": {**V3, "val_performers": 0.1},
 }
+# every row above was measured on the recipe before v4 and v5: no source balancing, no input noise, unless it says so
+VARIANTS = {k: {"balance": None, **v, "train": {"input_noise": 0.0, **v.get("train", {})}} for k, v in VARIANTS.items()}
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
 

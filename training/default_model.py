@@ -37,7 +37,9 @@ HIDDEN = None                      # None: the window kind's hidden sizes (train
 BALANCE = "source"                 # an arm label: its values weigh equally (training.pipeline.balanced) ...
 BALANCE_POWER = 0.5                # ... only partly: a source weighs as sqrt(its patterns) (v3: as its patterns)
 VAL_PERFORMERS = 0.0               # > 0: that share of frames, as whole performers, validates (picks the best epoch)
-NAME = "armnet-default-window-v4"
+TRAIN: dict = {"input_noise": 0.1}  # training.train.TrainConfig fields: Gaussian noise of 0.1 sd on the normalised
+                                    # inputs in training (v5; v4 none): better on other sources, same on performers
+NAME = "armnet-default-window-v5"
 FOLD_EPOCHS = 6                    # the recipe's LOPO/LOSO folds at benchmark size (crossval_figures, bench_accuracy)
 FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), plus the recipe's augmented copies
 
@@ -50,12 +52,14 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed, ``arch``
     networks of ``hidden`` sizes) plus, with ``frame_members``, as many per-frame MLP members (``frame_hidden``
     sizes; None: the kind's); ``max_epochs`` shortens training (benchmarks). ``train``:
-    :class:`training.train.TrainConfig` fields for both kinds (``weight_decay``, ``dropout``, ``input_noise``); with
+    :class:`training.train.TrainConfig` fields for both kinds (``weight_decay``, ``dropout``, ``input_noise``;
+    None: the recipe's ``TRAIN``, {}: none); with
     ``val_performers`` > 0, about that share of the training frames, as whole performers
     (:func:`performer_split`), is the validation set that picks each member's best epoch, instead of random
     one-second blocks of every performer. Returns (ensemble, kind, histories, summary)."""
     augment = AUGMENT if augment is None else augment
-    config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss, **(train or {}))
+    config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss,
+                        **(TRAIN if train is None else train))
     val_arms = None
     if val_performers > 0:
         train_arms, val_arms = performer_split(train_arms, val_performers, np.random.default_rng(seeds[0]))
