@@ -87,5 +87,5 @@ def test_recipe_passes_regularisers_to_every_member_and_exports(tmp_path):
     assert [m.shape if hasattr(m, "x_mean") else m.net.shape for m in net.members] == ["46x16x2", "10x8x8x2"]
     drops = [m.p for m in net.modules() if isinstance(m, torch.nn.Dropout)]
     assert drops == [0.2] * 3
-    assert len(summary["val_performers"]) == 1 and summary["train_config"]["input_noise"] == 0.1
+    assert len(summary["val_performers"]) == 1 and summary["input_noise"] == 0.1
     assert pipeline.export_kind(net, kind, tmp_path / "m.onnx", "m", arms).stat().st_size > 0

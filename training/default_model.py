@@ -79,8 +79,6 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
         hists = hists + frame_hists
         summary = dict(summary, shape=net.shape, frame_members=frame_summary,
                        description=f"{kind.description}; averaged with {len(seeds)} per-frame hand6d members")
-    if train:
-        summary = dict(summary, train_config=dict(train))
     if val_arms:
         summary = dict(summary, val_performers=sorted({a.labels["performer"] for a in val_arms}))
     return net, kind, hists, summary

@@ -143,6 +143,7 @@ def train_kind(kind: Kind, train_arms: list[Arm], val_arms: list[Arm] | None = N
                "shape": net.shape, "best_epoch": hist.best_epoch, "epochs": len(hist.val),
                "best_val_loss": hist.best_val, "seconds": round(hist.seconds, 1), "optimizer": cfg.optimizer,
                "lr": cfg.lr, "momentum": cfg.momentum, "batch_size": cfg.batch_size, "loss": cfg.loss,
+               "weight_decay": cfg.weight_decay, "dropout": cfg.dropout, "input_noise": cfg.input_noise,
                "mixture": kind.mixture, "arch": kind.arch, "balance": balance, "balance_power": balance_power}
     return net, hist, summary
 
