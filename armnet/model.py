@@ -10,13 +10,19 @@ key ``"armnet"``, holding JSON (``METADATA_KEY``; schema ``FORMAT``/``FORMAT_VER
      "input": {"name": "features", "size": 46}, "output": {"name": "outputs", "size": 2},
      "normalisation": "...",                                   # human-readable; the numbers live in the graph
      "frame_rate_hz": 30,                                      # assumed when no frame times are given
+     "smoothing": {"kind": "ema", "tau_s": 0.05},              # optional: causal output filter (armnet.smoothing)
      "training": {...}, "errors": {...}}                       # data summary and measured errors (informative)
 
 :func:`load_onnx` refuses (``ModelFileError``, a ``ValueError``, naming the file) a file that is not ONNX, has no
 ``armnet`` metadata, declares an unknown specification or layout, a ``frame_rate_hz`` outside 1..1000 or lags outside
 (0, 10] s, whose graph does not have the declared shapes, or whose graph uses a control-flow operator (``Loop``,
-``Scan``, ``If``: their run time is not bounded by the input size, so a model could hang the live loop). A
-network of plain operators runs in time proportional to its size.
+``Scan``, ``If``: their run time is not bounded by the input size, so a model could hang the live loop), or whose
+``smoothing`` (optional) is not a valid :mod:`armnet.smoothing` spec for two outputs. A network of plain operators
+runs in time proportional to its size.
+
+With ``smoothing``, each stream's network outputs are filtered over the frames' times (causal, rate independent)
+before they are decoded, in the batch path and the live one-frame path alike; ``reset()`` clears the filter. A file
+without the key is not filtered.
 
 Outputs are checked: a frame whose network output (or decoded elbow) is not finite gets the
 :class:`HeuristicPredictor`'s elbow instead, counted in ``OnnxPredictor.fallback_frames``, with one warning per
@@ -52,6 +58,7 @@ import numpy as np
 
 from armnet import features as feats
 from armnet import small_arm
+from armnet import smoothing as smoothing_mod
 
 METADATA_KEY = "armnet"
 FORMAT = "armnet-arm-model"
@@ -147,6 +154,13 @@ def validate_metadata(meta: dict) -> dict:
     lags = params.get("lags_s", [])
     if any(not np.isfinite(lag) or not 0 < lag <= MAX_LAG_S for lag in lags):
         raise ModelFileError(f"metadata features.params.lags_s {lags!r}: each lag must be within (0, {MAX_LAG_S:g}] s")
+    if meta.get("smoothing") is not None:
+        if n_out != 2:
+            raise ModelFileError(f"metadata smoothing needs a model of two outputs, not {n_out}")
+        try:
+            meta["smoothing"] = smoothing_mod.check(meta["smoothing"])
+        except ValueError as exc:
+            raise ModelFileError(f"metadata {exc}") from None
     return meta
 
 
@@ -240,10 +254,46 @@ class OnnxPredictor:
         self.name = str(self.meta.get("name", self.path.stem))
         self.fallback_frames = 0  # frames whose output was not finite and got the heuristic's elbow
         self._fallback = HeuristicPredictor()
+        self.smoothing = self.meta.get("smoothing")
         self.reset()
+
+    @property
+    def smoothing(self) -> dict | None:
+        """The output filter's spec (:mod:`armnet.smoothing`; None: none), from the metadata; settable (a new
+        filter, state cleared)."""
+        return self._filter.spec if self._filter else None
+
+    @smoothing.setter
+    def smoothing(self, spec) -> None:
+        spec = smoothing_mod.check(spec)
+        if spec is not None and self.meta["output"]["size"] != 2:
+            raise ValueError("smoothing needs a model of two outputs")
+        self._filter = smoothing_mod.OutputFilter(spec) if spec else None
 
     def reset(self) -> None:
         self._history: dict[str, tuple[list, list]] = {}  # stream -> (times (H,), base feature rows (H, 10))
+        if self._filter:
+            self._filter.reset()
+
+    def _last_time(self, stream: str) -> float | None:
+        if self.temporal:
+            past_t = self._history.get(stream, ([], []))[0]
+            return past_t[-1] if past_t else None
+        return self._filter.last_time(stream) if self._filter else None
+
+    def frame_times(self, stream: str, n: int, t=None) -> np.ndarray:
+        """The times (N,) s of the stream's next ``n`` frames: ``t``, or ``frame_rate_hz`` apart after its last."""
+        if t is not None:
+            return np.asarray(t, float).reshape(-1)
+        last = self._last_time(stream)
+        start = last + 1.0 / self.frame_rate_hz if last is not None else 0.0
+        return start + np.arange(n) / self.frame_rate_hz
+
+    def smooth(self, stream: str, t: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Network outputs (N,K) of the stream's frames at times ``t``, filtered (unchanged without smoothing)."""
+        if not self._filter or not len(y):
+            return y
+        return np.array(self._filter.rows(stream, np.asarray(t, float).tolist(), y.tolist()), dtype=float)
 
     def run(self, x: np.ndarray) -> np.ndarray:
         """Raw network outputs (N,K) for inputs (N,D)."""
@@ -304,16 +354,20 @@ class OnnxPredictor:
         """Predicted elbows (3-tuples) of one frame's right-arm hands [(stream, pos 3 floats, rot rows)], each
         stream's history updated: ONE onnxruntime call for all of them; the row of :meth:`predict_elbow`."""
         m = measurements
-        x = []
+        x, times = [], []
         for stream, p, r in hands:
+            last = self._last_time(stream)
+            tt = float(t if t is not None else (last + 1.0 / self.frame_rate_hz if last is not None else 0.0))
+            times.append(tt)
             if not self.temporal:
                 x.append(feats.encode(*self._layout, np.array([p]), np.array([r]), m)[0])
                 continue
-            past_t = self._history.get(stream, ([], []))[0]
-            tt = t if t is not None else (past_t[-1] + 1.0 / self.frame_rate_hz if past_t else 0.0)
-            x.append(self.row_one(stream, float(tt), p, r, m))
+            x.append(self.row_one(stream, tt, p, r, m))
         y = self.session.run([self._out], {self._in: np.array(x, dtype=np.float32)})[0]
         out = y.tolist()
+        if self._filter:
+            out = [self._filter.one(stream, tt, o) for (stream, _, _), tt, o in zip(hands, times, out)]
+            y = np.array(out, dtype=float)
         if self.spec.key == "swivel/v1" and math.isfinite(math.fsum(v for o in out for v in o)):
             s, ua, fa = self._shoulder_of(m), float(m.upper_arm_m), float(m.forearm_m)
             elbows = [small_arm.elbow_from_swivel(s, h, math.atan2(o[1], o[0]), ua, fa)
@@ -329,7 +383,11 @@ class OnnxPredictor:
         hand_rot = np.asarray(hand_rot, float).reshape(-1, 3, 3)
         if len(hand_pos) == 0:
             return np.zeros((0, 3))
+        if self._filter:
+            t = self.frame_times(stream, len(hand_pos), t)
         y = self.run(self.inputs(hand_pos, hand_rot, measurements, stream=stream, t=t)).astype(float)
+        if self._filter:
+            y = self.smooth(stream, t, y)
         return self.decode(y, hand_pos, hand_rot, measurements)
 
     def decode(self, y: np.ndarray, hand_pos: np.ndarray, hand_rot: np.ndarray, measurements) -> np.ndarray:
@@ -360,9 +418,14 @@ def predict_elbows(predictor, hands, measurements, t=None) -> list[np.ndarray]:
         return [np.asarray(predictor.predict_elbow(p, r, measurements, stream=s, t=t), float) for s, p, r in hands]
     pos = [np.asarray(p, float).reshape(-1, 3) for _, p, _ in hands]
     rot = [np.asarray(r, float).reshape(-1, 3, 3) for _, _, r in hands]
-    x = np.concatenate([predictor.inputs(p, r, measurements, stream=s, t=t)
-                        for (s, _, _), p, r in zip(hands, pos, rot)])
+    smooth = getattr(predictor, "smoothing", None) is not None
+    times = [predictor.frame_times(s, len(p), t) if smooth else t for (s, _, _), p in zip(hands, pos)]
+    x = np.concatenate([predictor.inputs(p, r, measurements, stream=s, t=tt)
+                        for (s, _, _), p, r, tt in zip(hands, pos, rot, times)])
     y = run(x).astype(float)
+    if smooth:  # each stream's outputs filtered over its own frames
+        parts = np.split(y, np.cumsum([len(p) for p in pos])[:-1])
+        y = np.concatenate([predictor.smooth(s, tt, yy) for (s, _, _), tt, yy in zip(hands, times, parts)])
     decode = getattr(predictor, "decode", None)
     if decode is not None:  # checked: non-finite outputs fall back to the heuristic per frame
         elbows = decode(y, np.concatenate(pos), np.concatenate(rot), measurements)

@@ -110,15 +110,19 @@ def test_the_rig_stage_again_on_a_new_in_between_pose_equals_solving_on_it(rig):
         _assert_same(rig_on_passive(solver, stale, new), batch, k, 1e-9 * scale)
 
 
+@pytest.mark.parametrize("smoothing", [None, {"kind": "ema", "tau_s": 0.05},
+                                       {"kind": "one_euro", "min_cutoff_hz": 1.0, "beta": 1.0}])
 @pytest.mark.parametrize("proportions", ["user", "other"])
-def test_one_frame_with_the_shipped_network_equals_its_row(proportions):
+def test_one_frame_with_the_shipped_network_equals_its_row(proportions, smoothing):
     """The temporal network's ring buffer carried frame to frame; arms reused on a rig of the user's proportions
-    (and then the very arrays), solved again on another; no head sensor; no passive bones (rest)."""
+    (and then the very arrays), solved again on another; no head sensor; no passive bones (rest). With an output
+    filter (a model file's ``smoothing``, armnet.smoothing) its state is carried frame to frame alike."""
     from test_spine import _plain_rig, _rig_of
 
     solver = _rig_of(USER) if proportions == "user" else _plain_rig()
     sensors, cal, t = _capture(("torso", "right_hand", "left_hand"), n=12)
     predictor = load_predictor()
+    predictor.smoothing = smoothing
     batch = solve_body(solver, sensors, cal, predictor, t=t)
     predictor.reset()
     for k in range(len(t)):
