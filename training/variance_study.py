@@ -103,6 +103,38 @@ def ensemble_net(members: list[dict]):
     return Ensemble([m["window"] for m in members] + [FirstInputs(m["frame"], n_frame) for m in members]).eval()
 
 
+def live_costs(sizes=(1, 2, 4, 8), calls: int = 2000, out: Path = Path("out/variance/live_cost")) -> dict:
+    """The warm live cost of the recipe's graph with ``n`` window + ``n`` per-frame members for each ``n`` of
+    ``sizes`` (untrained: the cost does not depend on the weights), beside the shipped file: the median
+    ``time.thread_time`` of one onnxruntime call on a (2, inputs) float32 batch (both arms), ms, through armnet's
+    session. Prints and returns ``live_call_ms_<name>=value``."""
+    from armnet import model as armodel
+
+    def call_ms(path: Path) -> float:
+        session = armodel.OnnxPredictor(path).session
+        x = np.random.default_rng(0).normal(size=(2, session.get_inputs()[0].shape[1])).astype(np.float32)
+        feed = {session.get_inputs()[0].name: x}
+        for _ in range(100):
+            session.run(None, feed)
+        times = []
+        for _ in range(calls):
+            c0 = time.thread_time()
+            session.run(None, feed)
+            times.append(time.thread_time() - c0)
+        return float(np.median(times)) * 1e3
+
+    torch.set_num_threads(1)
+    wkind, fkind = kinds()
+    costs = {"shipped": call_ms(armodel.default_model_path())}
+    for n in sizes:
+        members = [{"window": pipeline.make_net(wkind), "frame": pipeline.make_net(fkind)} for _ in range(n)]
+        path = pipeline.export_kind(ensemble_net(members), wkind, Path(out) / f"members_{n}.onnx", f"members-{n}")
+        costs[f"{n}+{n}_members"] = call_ms(path)
+    for key, ms in costs.items():
+        print(f"live_call_ms_{key}={ms:.4f}")
+    return costs
+
+
 def parse_smoothing(spec: str):
     """``none`` -> None; ``ema:<tau>``; ``euro:<min_cutoff>:<beta>[:<d_cutoff>]`` -> the metadata dict."""
     if spec == "none":
@@ -165,7 +197,7 @@ def main(argv=None) -> int:
     import os
 
     p = argparse.ArgumentParser(prog="python -m training.variance_study", description=__doc__)
-    p.add_argument("command", choices=["train", "evaluate"])
+    p.add_argument("command", choices=["train", "evaluate", "live-cost"])
     p.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
     p.add_argument("--mocap-extra", default=os.environ.get("ARMNET_MOCAP_EXTRA_DIR"))
     p.add_argument("--out", default="out/variance")
@@ -175,7 +207,9 @@ def main(argv=None) -> int:
     p.add_argument("--smoothing", nargs="*", default=["none"])
     a = p.parse_args(argv)
     dirs = [a.mocap, a.mocap_extra]
-    if a.command == "train":
+    if a.command == "live-cost":
+        live_costs()
+    elif a.command == "train":
         train(dirs, Path(a.out), a.members, fold_names=a.folds)
     else:
         ens = {e.split("=")[0]: e.split("=")[1].split(",") for e in a.ensemble}
