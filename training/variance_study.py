@@ -20,7 +20,9 @@ exports it through :func:`training.pipeline.export_kind`, loads it through armne
 arms (:func:`training.evaluate.run`: IK, every held-out frame once); each ``--smoothing`` (``none``,
 ``ema:<tau_s>``, ``euro:<min_cutoff_hz>:<beta>[:<d_cutoff_hz>]``) is the run-time predictor's output filter
 (:mod:`armnet.smoothing`) set on the loaded model. Writes ``<out>/evaluate.json`` (resumable) and prints
-``name smoothing protocol mean p95 per-source`` lines.
+``name smoothing protocol mean p95 per-source`` lines. ``table`` prints ``evaluate.json`` as markdown; ``jitter
+--ensemble NAME`` how much of an evaluated ensemble's swivel error is fast enough for a smoother to remove;
+``live-cost`` the warm onnxruntime call of the recipe's graph with 1, 2, 4, 8 members of each kind.
 """
 
 from __future__ import annotations
@@ -35,19 +37,28 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from training import crossval, data, default_model as dm, evaluate, pipeline
+from training import crossval, data, evaluate, pipeline
+from training import default_model as dm
 from training.nets import Ensemble, FirstInputs
 
 
-def kinds(epochs: int = dm.FOLD_EPOCHS):
-    """(window kind, per-frame kind) of the recipe at ``epochs``."""
-    config = dict(max_epochs=epochs, loss=dm.LOSS, **dm.TRAIN)
+def kinds(epochs: int = dm.FOLD_EPOCHS, **overrides):
+    """(window kind, per-frame kind) of the recipe at ``epochs`` (``overrides``: TrainConfig fields changed)."""
+    config = dict(dict(max_epochs=epochs, loss=dm.LOSS, **dm.TRAIN), **overrides)
     return (pipeline.get_kind(dm.KIND, None, mixture=dm.MIXTURE, arch=dm.ARCH, **config),
             pipeline.get_kind("frame", None, mixture=dm.MIXTURE, **config))
 
 
+def tag_config(tag: str) -> tuple[str, dict]:
+    """(data tag, TrainConfig overrides) of a member tag ``<data tag>[@field=value,...]``, e.g. ``seed1@input_noise=0.3``:
+    the recipe's member with those training fields changed (diverse members)."""
+    base, _, extra = tag.partition("@")
+    return base, {k: float(v) for k, v in (kv.split("=") for kv in extra.split(",") if kv)}
+
+
 def member_arms(tag: str, train_full: list, max_frames: int) -> tuple[int, list]:
     """(seed, training arms) of a member tag on a fold's (uncapped) training arms."""
+    tag = tag_config(tag)[0]
     for prefix in ("bagperf", "bagtake", "seed"):
         if tag.startswith(prefix):
             k = int(tag[len(prefix):])
@@ -74,8 +85,8 @@ def train(mocap_dirs, out: Path, tags, epochs: int = dm.FOLD_EPOCHS, max_frames:
     torch.set_num_threads(1)
     arms = crossval.load_arms(mocap_dirs, log=log)
     fold_list = [f for f in crossval.folds(arms) if not fold_names or f"{f.protocol}:{f.name}" in fold_names]
-    wkind, fkind = kinds(epochs)
     for tag in tags:
+        wkind, fkind = kinds(epochs, **tag_config(tag)[1])
         for fold in fold_list:
             path = Path(out) / "members" / f"{fold.protocol}_{fold.name}" / f"{tag}.pt"
             if path.exists():
@@ -193,11 +204,66 @@ def print_line(name: str, s: str, summ: dict, file=sys.stdout) -> None:
     print(f"{name} | {s} | " + " | ".join(cells), file=file, flush=True)
 
 
+def jitter(mocap_dirs, out: Path, name: str, log=sys.stderr) -> dict:
+    """How much of an evaluated ensemble's swivel error (``<out>/ensembles/<name>``) a smoother could remove, per
+    protocol: the RMS swivel-angle error, the part above a CENTRED (non-causal) 0.1 s moving average, and the RMS
+    swivel speed predicted and true (deg, deg/s; network outputs unfiltered, every held-out frame once)."""
+    from armnet import armspec
+    from armnet import model as armodel
+
+    arms = crossval.load_arms(mocap_dirs, log=log)
+    spec = armspec.get_spec("swivel", 1)
+    acc: dict = {}
+    for fold in crossval.folds(arms):
+        pred = armodel.OnnxPredictor(Path(out) / "ensembles" / name / f"{fold.protocol}_{fold.name}.onnx")
+        a_sum = acc.setdefault(fold.protocol, np.zeros(5))
+        for a in fold.split(arms)[1]:
+            pred.reset()
+            y = pred.run(pred.inputs(a.hand_pos, a.hand_rot, a.measurements, t=a.t)).astype(float)
+            yt = spec.encode(a.elbow, a.hand_pos, a.measurements)
+            ap, at = np.arctan2(y[:, 1], y[:, 0]), np.arctan2(yt[:, 1], yt[:, 0])
+            e = np.angle(np.exp(1j * (ap - at)))
+            k = max(1, int(round(0.1 / float(np.median(np.diff(a.t))))))
+            hi = e - np.convolve(e, np.ones(k) / k, mode="same")
+            dt = np.diff(a.t)
+            a_sum += [(e ** 2).sum(), (hi ** 2).sum(), ((np.diff(np.unwrap(ap)) / dt) ** 2).sum(),
+                      ((np.diff(np.unwrap(at)) / dt) ** 2).sum(), len(e)]
+    res = {}
+    for p, (e2, h2, dp2, dt2, n) in acc.items():
+        res[p] = {"rms_err_deg": float(np.degrees(np.sqrt(e2 / n))), "rms_above_centred_0.1s_deg":
+                  float(np.degrees(np.sqrt(h2 / n))), "share_of_variance": float(h2 / e2),
+                  "rms_speed_pred_deg_s": float(np.degrees(np.sqrt(dp2 / n))),
+                  "rms_speed_true_deg_s": float(np.degrees(np.sqrt(dt2 / n)))}
+        print(f"{p}: " + ", ".join(f"{k}={v:.3f}" for k, v in res[p].items()))
+    return res
+
+
+def markdown(report: dict, keys=None) -> str:
+    """The table of ``evaluate.json`` entries (``name|smoothing``; default all): members, smoothing, LOPO mean (p95)
+    and per source, LOSO mean (p95) and per held-out source, cm with IK."""
+    keys = keys or list(report)
+    first = report[keys[0]]["summary"]
+    lopo_src, loso_src = list(first["lopo"]["per_source"]), list(first["loso"]["per_source"])
+    head = (["ensemble", "members", "smoothing", "LOPO mean (p95)"] + [f"LOPO {s}" for s in lopo_src]
+            + ["LOSO mean (p95)"] + [f"LOSO {s}" for s in loso_src])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key in keys:
+        v = report[key]
+        s = v["summary"]
+        cells = [key.split("|")[0], ", ".join(v["members"]), v["smoothing"]]
+        for p, srcs in (("lopo", lopo_src), ("loso", loso_src)):
+            o = s[p]["overall"]
+            cells.append(f"{o['mean_cm']:.3f} ({o['p95_cm']:.2f})")
+            cells += [f"{s[p]['per_source'][x]['mean_cm']:.2f}" for x in srcs]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     import os
 
     p = argparse.ArgumentParser(prog="python -m training.variance_study", description=__doc__)
-    p.add_argument("command", choices=["train", "evaluate", "live-cost"])
+    p.add_argument("command", choices=["train", "evaluate", "live-cost", "table", "jitter"])
     p.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
     p.add_argument("--mocap-extra", default=os.environ.get("ARMNET_MOCAP_EXTRA_DIR"))
     p.add_argument("--out", default="out/variance")
@@ -209,10 +275,15 @@ def main(argv=None) -> int:
     dirs = [a.mocap, a.mocap_extra]
     if a.command == "live-cost":
         live_costs()
+    elif a.command == "jitter":
+        for e in a.ensemble:
+            jitter(dirs, Path(a.out), e.partition("=")[0])
+    elif a.command == "table":
+        print(markdown(json.loads((Path(a.out) / "evaluate.json").read_text())))
     elif a.command == "train":
         train(dirs, Path(a.out), a.members, fold_names=a.folds)
     else:
-        ens = {e.split("=")[0]: e.split("=")[1].split(",") for e in a.ensemble}
+        ens = {e.partition("=")[0]: e.partition("=")[2].split(",") for e in a.ensemble}
         evaluate_all(dirs, Path(a.out), ens, a.smoothing)
     return 0
 
