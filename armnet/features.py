@@ -23,6 +23,11 @@ Layouts
     frames seen so far; before the first frame the first frame is repeated (velocity 0). ``10 + 9 * len(lags)``
     inputs. At run time the predictor keeps the recent frames itself (a fixed window of history), so the ONNX
     graph stays a plain per-frame function.
+
+Both ``hand6d`` layouts take ``params["arm_frame"]`` (default false): six more per-frame columns after the
+upper-arm share, the hand rotation seen from the arm's swivel frame (:func:`arm_frame_columns`). They are a
+function of the other columns, written out because the elbow's swivel is nearly linear in them: the swivel that
+lines the forearm up with the hand's +Y axis is ``atan2(q.y, r.y)``.
 """
 
 from __future__ import annotations
@@ -48,6 +53,14 @@ def check_layout(name: str, version: int, params: dict | None = None) -> dict:
         known = ", ".join(f"{n} v{v}" for n, v in LAYOUTS)
         raise ValueError(f"unknown input layout {name!r} v{version} (known: {known})")
     params = dict(params or {})
+    if name in ("hand6d", "hand6d-window"):
+        arm_frame = params.get("arm_frame", False)
+        if not isinstance(arm_frame, bool):
+            raise ValueError(f"input layout {name} needs a boolean arm_frame, got {arm_frame!r}")
+        if arm_frame:
+            params["arm_frame"] = True
+        else:
+            params.pop("arm_frame", None)  # the v1 files' params, unchanged
     if name == "hand6d-window":
         lags = params.get("lags_s", list(DEFAULT_LAGS_S))
         if not lags or any(float(x) <= 0 for x in lags):
@@ -62,8 +75,13 @@ def input_size(name: str, version: int = 1, params: dict | None = None) -> int:
     if name == "thesis-6":
         return 6
     if name == "hand6d":
-        return 10
-    return 10 + 9 * len(params["lags_s"])
+        return base_size(params)
+    return base_size(params) + 9 * len(params["lags_s"])
+
+
+def base_size(params: dict) -> int:
+    """Per-frame columns of a ``hand6d`` layout: 10, and 6 more with ``arm_frame``."""
+    return 16 if params.get("arm_frame") else 10
 
 
 def history_s(name: str, version: int = 1, params: dict | None = None) -> float:
@@ -73,13 +91,29 @@ def history_s(name: str, version: int = 1, params: dict | None = None) -> float:
 
 
 def frame_features(hand_pos: np.ndarray, hand_rot: np.ndarray, shoulder: np.ndarray, upper_arm_m: float,
-                   forearm_m: float) -> np.ndarray:
-    """The ``hand6d`` inputs (N,10) of right-arm hand poses in the torso frame (metres)."""
+                   forearm_m: float, arm_frame: bool = False) -> np.ndarray:
+    """The ``hand6d`` inputs (N,10), or (N,16) with ``arm_frame``, of right-arm hand poses in the torso frame (m)."""
     reach = float(upper_arm_m) + float(forearm_m)
     p = (np.asarray(hand_pos, float).reshape(-1, 3) - np.asarray(shoulder, float).reshape(1, 3)) / reach
-    r6 = rotations.sixd_from_matrix(np.asarray(hand_rot, float).reshape(-1, 3, 3))
+    rot = np.asarray(hand_rot, float).reshape(-1, 3, 3)
+    r6 = rotations.sixd_from_matrix(rot)
     share = np.full((len(p), 1), float(upper_arm_m) / reach)
-    return np.concatenate([p, r6, share], axis=1)
+    if not arm_frame:
+        return np.concatenate([p, r6, share], axis=1)
+    return np.concatenate([p, r6, share, arm_frame_columns(p, rot)], axis=1)
+
+
+def arm_frame_columns(hand_rel: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
+    """(N,6): the hand's X and Y axes in the arm's swivel frame ``(r, q, a)`` (``a`` the shoulder->hand axis,
+    ``r`` zero swivel, ``q`` swivel +90 degrees: :func:`armnet.armspec.swivel_basis`), from hand positions relative
+    to the shoulder (any scale) and hand rotations (N,3,3): ``r.x, q.x, a.x, r.y, q.y, a.y``."""
+    from armnet import armspec
+
+    axis = hand_rel / np.maximum(np.linalg.norm(hand_rel, axis=1, keepdims=True), 1e-9)
+    r, q = armspec.swivel_basis(axis)
+    basis = np.stack([r, q, axis], axis=1)  # (N,3,3): rows r, q, a
+    local = basis @ hand_rot[:, :, :2]  # (N,3,2): the hand's X and Y columns in (r, q, a)
+    return np.concatenate([local[:, :, 0], local[:, :, 1]], axis=1)
 
 
 def sample_at(t: np.ndarray, values: np.ndarray, t_query: np.ndarray) -> np.ndarray:
@@ -120,13 +154,22 @@ def window_rows(t: np.ndarray, base: np.ndarray, lags_s, n: int) -> np.ndarray:
     return np.concatenate([base[-n:], vel.transpose(1, 0, 2).reshape(n, -1)], axis=1)
 
 
-def frame_features_one(hand_pos, hand_rot, shoulder, upper_arm_m: float, forearm_m: float) -> list:
+def frame_features_one(hand_pos, hand_rot, shoulder, upper_arm_m: float, forearm_m: float,
+                       arm_frame: bool = False) -> list:
     """:func:`frame_features` of one frame in plain floats (hand_pos, shoulder: 3 floats; hand_rot: rows)."""
     reach = float(upper_arm_m) + float(forearm_m)
     r = hand_rot
-    return [(hand_pos[0] - shoulder[0]) / reach, (hand_pos[1] - shoulder[1]) / reach,
-            (hand_pos[2] - shoulder[2]) / reach, r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1],
-            float(upper_arm_m) / reach]
+    p = ((hand_pos[0] - shoulder[0]) / reach, (hand_pos[1] - shoulder[1]) / reach, (hand_pos[2] - shoulder[2]) / reach)
+    out = [p[0], p[1], p[2], r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1], float(upper_arm_m) / reach]
+    if arm_frame:
+        from armnet import small_arm
+
+        a = small_arm.normalize(p)
+        rr, q = small_arm.swivel_basis(a)
+        x, y = (r[0][0], r[1][0], r[2][0]), (r[0][1], r[1][1], r[2][1])
+        out += [small_arm.dot(rr, x), small_arm.dot(q, x), small_arm.dot(a, x),
+                small_arm.dot(rr, y), small_arm.dot(q, y), small_arm.dot(a, y)]
+    return out
 
 
 def window_row_one(t: list, base: list, lags_s) -> list:
@@ -162,7 +205,8 @@ def encode(name: str, version: int, params: dict | None, hand_pos: np.ndarray, h
         from armnet import armspec
 
         return np.asarray(armspec.thesis_inputs(hand_pos, hand_rot, measurements), np.float32)
-    base = frame_features(hand_pos, hand_rot, measurements.shoulder, measurements.upper_arm_m, measurements.forearm_m)
+    base = frame_features(hand_pos, hand_rot, measurements.shoulder, measurements.upper_arm_m, measurements.forearm_m,
+                          bool(params.get("arm_frame")))
     if name == "hand6d":
         return base.astype(np.float32)
     if t is None:

@@ -232,6 +232,7 @@ class OnnxPredictor:
         self.session, self.meta = load_onnx(self.path)
         layout = self.meta["features"]
         self._layout = (layout["name"], int(layout["version"]), layout["params"])
+        self._arm_frame = bool(self._layout[2].get("arm_frame"))
         self.spec = small_rows_spec(get_spec(self.meta["arm_spec"]["name"], int(self.meta["arm_spec"]["version"])))
         self._in, self._out = self.meta["input"]["name"], self.meta["output"]["name"]
         self.history_s = feats.history_s(*self._layout)
@@ -243,7 +244,7 @@ class OnnxPredictor:
         self.reset()
 
     def reset(self) -> None:
-        self._history: dict[str, tuple[list, list]] = {}  # stream -> (times (H,), base feature rows (H, 10))
+        self._history: dict[str, tuple[list, list]] = {}  # stream -> (times (H,), base feature rows (H, 10 or 16))
 
     def run(self, x: np.ndarray) -> np.ndarray:
         """Raw network outputs (N,K) for inputs (N,D)."""
@@ -272,9 +273,9 @@ class OnnxPredictor:
             return np.array([row], dtype=np.float32)
         if past_t and t[0] <= past_t[-1]:
             past_t, past_base = [], []
-        base = feats.frame_features(hand_pos, hand_rot, m.shoulder, m.upper_arm_m, m.forearm_m)
+        base = feats.frame_features(hand_pos, hand_rot, m.shoulder, m.upper_arm_m, m.forearm_m, self._arm_frame)
         all_t = np.concatenate([past_t, t]) if past_t else t
-        all_base = np.concatenate([np.reshape(past_base, (-1, 10)), base]) if past_t else base
+        all_base = np.concatenate([np.reshape(past_base, (-1, base.shape[1])), base]) if past_t else base
         x = feats.window_rows(all_t, all_base, self._layout[2]["lags_s"], n).astype(np.float32)
         keep = all_t >= all_t[-1] - self.history_s - 2.0 / self.frame_rate_hz
         keep[-2:] = True
@@ -288,7 +289,8 @@ class OnnxPredictor:
         past_t, past_base = self._history.get(stream, ([], []))
         if past_t and t <= past_t[-1]:
             past_t, past_base = [], []
-        base = feats.frame_features_one(hand_pos, hand_rot, self._shoulder_of(m), m.upper_arm_m, m.forearm_m)
+        base = feats.frame_features_one(hand_pos, hand_rot, self._shoulder_of(m), m.upper_arm_m, m.forearm_m,
+                                        self._arm_frame)
         all_t, all_base = past_t + [t], past_base + [base]
         row = feats.window_row_one(all_t, all_base, self._layout[2]["lags_s"])
         # times increase, so the frames kept (at or after the cut, or among the last two) are a suffix

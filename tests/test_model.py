@@ -145,3 +145,21 @@ def test_shipped_model_recipe_beats_the_heuristic_on_performers_and_sources_it_n
     s = armodel.load_predictor().meta["errors"]["summary"]
     for protocol in ("lopo", "loso"):
         assert s["model"][protocol]["overall"]["mean_cm"] < s["heuristic"][protocol]["overall"]["mean_cm"]
+
+
+def test_an_arm_frame_model_streams_live_like_a_batch(tmp_path):
+    """A window model with the arm-frame columns (16 per-frame inputs): the live one-frame path (elbows_one, plain
+    floats) gives the batch's elbows frame by frame."""
+    layout = ("hand6d-window", 1, {"lags_s": [1 / 30, 4 / 30], "arm_frame": True})
+    torch.manual_seed(0)
+    net = ArmMLP(feats.input_size(*layout), (16,), 2)
+    path = export(net, metadata(layout, armspec.get_spec("swivel", 1), "test", "standardised in graph"),
+                  tmp_path / "af.onnx")
+    pred = armodel.load_predictor(path)
+    assert pred.meta["input"]["size"] == 16 + 9 * 2
+    arm = synthetic_arms(1, seed=4, seconds=3)[0]
+    batch = pred.predict_elbow(arm.hand_pos, arm.hand_rot, arm.measurements, stream="right", t=arm.t)
+    pred.reset()
+    live = [pred.elbows_one([("right", arm.hand_pos[i].tolist(), arm.hand_rot[i].tolist())], arm.measurements,
+                            float(arm.t[i]))[0] for i in range(len(arm))]
+    np.testing.assert_allclose(np.array(live), batch, atol=1e-5)

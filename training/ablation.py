@@ -69,6 +69,12 @@ VARIANTS: dict[str, dict] = {
 }
 # every row above was measured on the recipe before v4 and v5: no source balancing, no input noise, unless it says so
 VARIANTS = {k: {"balance": None, **v, "train": {"input_noise": 0.0, **v.get("train", {})}} for k, v in VARIANTS.items()}
+# v5 (the shipped recipe: sensor augmentation, half source balancing, input noise 0.1) and one change each
+V5: dict = {"augment": {"sensors": 1}}
+VARIANTS.update({
+    "v5 recipe (the arm-frame rows' reference)": V5,
+    "+ hand rotation in the arm's swivel frame (6 inputs)": {**V5, "arm_frame": True},
+})
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
 

@@ -36,6 +36,7 @@ ARCH = "mlp"                       # the window members' network (training.nets.
 HIDDEN = None                      # None: the window kind's hidden sizes (training.pipeline.KINDS)
 BALANCE = "source"                 # an arm label: its values weigh equally (training.pipeline.balanced) ...
 BALANCE_POWER = 0.5                # ... only partly: a source weighs as sqrt(its patterns) (v3: as its patterns)
+ARM_FRAME = False                  # True: inputs gain the hand rotation in the arm's swivel frame (6 columns)
 VAL_PERFORMERS = 0.0               # > 0: that share of frames, as whole performers, validates (picks the best epoch)
 TRAIN: dict = {"input_noise": 0.1}  # training.train.TrainConfig fields: Gaussian noise of 0.1 sd on the normalised
                                     # inputs in training (v5; v4 none): better on other sources, same on performers
@@ -48,7 +49,7 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
                  frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S,
                  mixture: int = MIXTURE, loss: str = LOSS, arch: str = ARCH, hidden=HIDDEN, balance=BALANCE,
                  balance_power: float = BALANCE_POWER, train: dict | None = None, frame_hidden=None,
-                 val_performers: float = VAL_PERFORMERS):
+                 val_performers: float = VAL_PERFORMERS, arm_frame: bool = ARM_FRAME):
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed, ``arch``
     networks of ``hidden`` sizes) plus, with ``frame_members``, as many per-frame MLP members (``frame_hidden``
     sizes; None: the kind's); ``max_epochs`` shortens training (benchmarks). ``train``:
@@ -56,7 +57,8 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     None: the recipe's ``TRAIN``, {}: none); with
     ``val_performers`` > 0, about that share of the training frames, as whole performers
     (:func:`performer_split`), is the validation set that picks each member's best epoch, instead of random
-    one-second blocks of every performer. Returns (ensemble, kind, histories, summary)."""
+    one-second blocks of every performer. ``arm_frame``: both kinds' inputs gain the hand rotation seen from the
+    arm's swivel frame (:func:`armnet.features.arm_frame_columns`). Returns (ensemble, kind, histories, summary)."""
     augment = AUGMENT if augment is None else augment
     config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss,
                         **(TRAIN if train is None else train))
@@ -66,11 +68,15 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     kind = pipeline.get_kind(KIND, tuple(hidden) if hidden else None, mixture=mixture, arch=arch, **config)
     if lags_s is not None:
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
+    if arm_frame:
+        kind = replace(kind, layout=(kind.layout[0], kind.layout[1], dict(kind.layout[2], arm_frame=True)))
     net, hists, summary = pipeline.train_ensemble(kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment,
                                                   progress=progress, desc=desc, balance=balance,
                                                   balance_power=balance_power)
     if frame_members:
         frame_kind = pipeline.get_kind("frame", tuple(frame_hidden) if frame_hidden else None, mixture=mixture, **config)
+        if arm_frame:
+            frame_kind = replace(frame_kind, layout=("hand6d", 1, {"arm_frame": True}))
         n_frame = feats.input_size(*frame_kind.layout)
         frame_net, frame_hists, frame_summary = pipeline.train_ensemble(
             frame_kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment, progress=progress,
