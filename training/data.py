@@ -268,7 +268,8 @@ def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
     """Augmented copies of ``arms`` for ``spec`` (training.pipeline's ``augment`` dict): ``proportions`` and
     ``noise`` copies as before; ``sensors`` copies, each remounted (:func:`remount`), with room error
     (:func:`room_error`), at another frame rate with dropped samples (:func:`resample`) and with other bone
-    proportions: the parts of that chain named in ``sensors_parts`` (default all of them). ``calibrate``: every
+    proportions: the parts of that chain named in ``sensors_parts`` (default all of them), the hand sensor turned
+    by ``hand_rot_sd_deg`` (default :func:`remount`'s 8 degrees). ``calibrate``: every
     copy then goes through :func:`calibrate_mount` (a model trained on self-calibrated arms; ``"wrist"``: the
     wrist estimate too)."""
     out = []
@@ -283,7 +284,8 @@ def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
                 f_ua, f_la, f_s = 1 + rng.uniform(-0.12, 0.12, 3)
                 a = rescale_arm(a, a.measurements.upper_arm_m * f_ua, a.measurements.forearm_m * f_la, f_s)
             if "mount" in parts:
-                a = remount(a, rng)
+                a = remount(a, rng, **({"hand_rot_sd_deg": float(spec["hand_rot_sd_deg"])}
+                                       if spec.get("hand_rot_sd_deg") is not None else {}))
             if "room" in parts:
                 a = room_error(a, rng)
             if "rate" in parts:
