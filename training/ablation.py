@@ -77,6 +77,10 @@ VARIANTS.update({
     "+ hand sensor turned by 16 deg sd in augmentation (v5: 8)": {"augment": {"sensors": 1, "hand_rot_sd_deg": 16}},
     "+ arm frame, hand sensor turned by 16 deg sd": {"augment": {"sensors": 1, "hand_rot_sd_deg": 16}, "arm_frame": True},
     "+ arm frame, hand sensor turned by 24 deg sd": {"augment": {"sensors": 1, "hand_rot_sd_deg": 24}, "arm_frame": True},
+    "+ hand mounting self-calibrated per take (v5)": {"augment": {"sensors": 1, "calibrate": True},
+                                                      "sessions": {"calibrate": True}},
+    "+ arm frame, hand mounting self-calibrated per take": {"augment": {"sensors": 1, "calibrate": True},
+                                                            "sessions": {"calibrate": True}, "arm_frame": True},
 })
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
