@@ -155,12 +155,29 @@ def markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def warm_call_ms(path: Path, calls: int = 500, warmup: int = 50) -> float:
+    """The median ``time.thread_time`` of one warm onnxruntime call of the model file at ``path`` on a (2, inputs)
+    float32 batch (both arms), ms, through armnet's session."""
+    from armnet import model as armodel
+
+    session = armodel.OnnxPredictor(path).session
+    x = np.random.default_rng(0).normal(size=(2, session.get_inputs()[0].shape[1])).astype(np.float32)
+    feed = {session.get_inputs()[0].name: x}
+    for _ in range(warmup):
+        session.run(None, feed)
+    times = []
+    for _ in range(calls):
+        c0 = time.thread_time()
+        session.run(None, feed)
+        times.append(time.thread_time() - c0)
+    return float(np.median(times)) * 1e3
+
+
 def live_costs(names=None, calls: int = 500, out: Path = Path("out/ablation/live_cost")) -> dict[str, float]:
     """The live cost of each variant's network (default: those with an ``arch``) at the shipped model's size (two
     window and two per-frame members in one graph; untrained: the cost does not depend on the weights) beside the
     shipped file: the median ``time.thread_time`` of one warm onnxruntime call on a (2, inputs) float32 batch,
     ms, through armnet's session. Prints and returns ``live_call_ms_<name>=value``."""
-    import time
     from dataclasses import replace
 
     from armnet import armspec
@@ -171,17 +188,7 @@ def live_costs(names=None, calls: int = 500, out: Path = Path("out/ablation/live
     from training.nets import Ensemble, FirstInputs
 
     def call_ms(path: Path) -> float:
-        session = armodel.OnnxPredictor(path).session
-        x = np.random.default_rng(0).normal(size=(2, session.get_inputs()[0].shape[1])).astype(np.float32)
-        feed = {session.get_inputs()[0].name: x}
-        for _ in range(50):
-            session.run(None, feed)
-        times = []
-        for _ in range(calls):
-            c0 = time.thread_time()
-            session.run(None, feed)
-            times.append(time.thread_time() - c0)
-        return float(np.median(times)) * 1e3
+        return warm_call_ms(path, calls)
 
     out = Path(out)
     chosen = {k: v for k, v in VARIANTS.items() if (k in names if names else "arch" in v and "balance" not in v)}

@@ -120,19 +120,10 @@ def live_costs(sizes=(1, 2, 4, 8), calls: int = 2000, out: Path = Path("out/vari
     ``time.thread_time`` of one onnxruntime call on a (2, inputs) float32 batch (both arms), ms, through armnet's
     session. Prints and returns ``live_call_ms_<name>=value``."""
     from armnet import model as armodel
+    from training.ablation import warm_call_ms
 
     def call_ms(path: Path) -> float:
-        session = armodel.OnnxPredictor(path).session
-        x = np.random.default_rng(0).normal(size=(2, session.get_inputs()[0].shape[1])).astype(np.float32)
-        feed = {session.get_inputs()[0].name: x}
-        for _ in range(100):
-            session.run(None, feed)
-        times = []
-        for _ in range(calls):
-            c0 = time.thread_time()
-            session.run(None, feed)
-            times.append(time.thread_time() - c0)
-        return float(np.median(times)) * 1e3
+        return warm_call_ms(path, calls, warmup=100)
 
     torch.set_num_threads(1)
     wkind, fkind = kinds()
