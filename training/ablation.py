@@ -69,6 +69,13 @@ VARIANTS: dict[str, dict] = {
 }
 # every row above was measured on the recipe before v4 and v5: no source balancing, no input noise, unless it says so
 VARIANTS = {k: {"balance": None, **v, "train": {"input_noise": 0.0, **v.get("train", {})}} for k, v in VARIANTS.items()}
+# context inputs (docs/training.md "Context inputs"): each one change against the v5 recipe (the defaults of
+# training.default_model: source balancing at power 0.5, input noise 0.1); "augment" is explicit so every row trains
+# on half the real frames plus one augmented copy each, as the other rows
+V5: dict = {"augment": {"sensors": 1}}
+VARIANTS.update({
+    "v5 recipe (the context rows' reference)": V5,
+})
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
 
