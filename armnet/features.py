@@ -23,6 +23,16 @@ Layouts
     frames seen so far; before the first frame the first frame is repeated (velocity 0). ``10 + 9 * len(lags)``
     inputs. At run time the predictor keeps the recent frames itself (a fixed window of history), so the ONNX
     graph stays a plain per-frame function.
+
+Context inputs (``hand6d`` and ``hand6d-window``)
+    ``params["context"]``, a list of names from ``CONTEXT``, appends 3 per-frame columns per name to the ``hand6d``
+    base (after the upper-arm share, before any lag columns; the lags still differentiate only the hand's 9
+    moving columns). ``"up"``: the room's up direction seen in the torso frame (a unit vector: live, the
+    calibrated torso rotation's transpose applied to the transmitter's up; in mocap, the torso's own Y axis at
+    the take's start seen in the current torso frame). ``"other_hand"``: the other wrist's position relative to
+    this arm's shoulder divided by this arm's ``l_ua + l_la``, in this arm's (mirrored) right-arm torso frame.
+    :func:`encode` takes the per-frame arrays as ``context={name: (N,3)}`` (the ``"other_hand"`` array is the
+    wrist position in the torso frame, metres). Without the key the inputs are exactly those of before.
 """
 
 from __future__ import annotations
@@ -34,6 +44,9 @@ import numpy as np
 from armnet import rotations
 
 DEFAULT_LAGS_S = (1 / 30, 2 / 30, 4 / 30, 8 / 30)
+CONTEXT = {"up": "the room's up direction in the torso frame (unit vector)",
+           "other_hand": "the other wrist relative to this shoulder / (l_ua + l_la), torso frame"}
+N_HAND = 10  # the hand6d columns before any context
 
 LAYOUTS = {
     ("thesis-6", 1): "thesis 2.5.1 inputs (armnet.armspec)",
@@ -53,7 +66,19 @@ def check_layout(name: str, version: int, params: dict | None = None) -> dict:
         if not lags or any(float(x) <= 0 for x in lags):
             raise ValueError(f"input layout hand6d-window needs positive lags_s, got {lags!r}")
         params["lags_s"] = [float(x) for x in lags]
+    if "context" in params:
+        ctx = params["context"]
+        if name == "thesis-6" or not isinstance(ctx, (list, tuple)) or any(c not in CONTEXT for c in ctx) \
+                or len(set(ctx)) != len(ctx):
+            raise ValueError(f"input layout {name} context {ctx!r}: a list of distinct names of {sorted(CONTEXT)}"
+                             f"{' (thesis-6 takes none)' if name == 'thesis-6' else ''}")
+        params["context"] = [str(c) for c in ctx]
     return params
+
+
+def context_names(name: str, version: int = 1, params: dict | None = None) -> list[str]:
+    """The context inputs a layout declares (``params["context"]``; [] for none)."""
+    return list(check_layout(name, version, params).get("context", []))
 
 
 def input_size(name: str, version: int = 1, params: dict | None = None) -> int:
@@ -61,9 +86,10 @@ def input_size(name: str, version: int = 1, params: dict | None = None) -> int:
     params = check_layout(name, version, params)
     if name == "thesis-6":
         return 6
+    base = N_HAND + 3 * len(params.get("context", []))
     if name == "hand6d":
-        return 10
-    return 10 + 9 * len(params["lags_s"])
+        return base
+    return base + 9 * len(params["lags_s"])
 
 
 def history_s(name: str, version: int = 1, params: dict | None = None) -> float:
@@ -73,13 +99,22 @@ def history_s(name: str, version: int = 1, params: dict | None = None) -> float:
 
 
 def frame_features(hand_pos: np.ndarray, hand_rot: np.ndarray, shoulder: np.ndarray, upper_arm_m: float,
-                   forearm_m: float) -> np.ndarray:
-    """The ``hand6d`` inputs (N,10) of right-arm hand poses in the torso frame (metres)."""
+                   forearm_m: float, context_names=(), context: dict | None = None) -> np.ndarray:
+    """The ``hand6d`` inputs (N,10) of right-arm hand poses in the torso frame (metres), then 3 columns per name
+    of ``context_names`` from ``context`` (see the module docstring)."""
     reach = float(upper_arm_m) + float(forearm_m)
     p = (np.asarray(hand_pos, float).reshape(-1, 3) - np.asarray(shoulder, float).reshape(1, 3)) / reach
     r6 = rotations.sixd_from_matrix(np.asarray(hand_rot, float).reshape(-1, 3, 3))
     share = np.full((len(p), 1), float(upper_arm_m) / reach)
-    return np.concatenate([p, r6, share], axis=1)
+    parts = [p, r6, share]
+    for c in context_names:
+        if context is None or context.get(c) is None:
+            raise ValueError(f"the input layout needs the context input {c!r} ({CONTEXT.get(c, '?')}) per frame")
+        v = np.asarray(context[c], float).reshape(-1, 3)
+        if len(v) != len(p):
+            raise ValueError(f"context {c!r}: {len(v)} rows for {len(p)} frames")
+        parts.append((v - np.asarray(shoulder, float).reshape(1, 3)) / reach if c == "other_hand" else v)
+    return np.concatenate(parts, axis=1)
 
 
 def sample_at(t: np.ndarray, values: np.ndarray, t_query: np.ndarray) -> np.ndarray:
@@ -120,13 +155,24 @@ def window_rows(t: np.ndarray, base: np.ndarray, lags_s, n: int) -> np.ndarray:
     return np.concatenate([base[-n:], vel.transpose(1, 0, 2).reshape(n, -1)], axis=1)
 
 
-def frame_features_one(hand_pos, hand_rot, shoulder, upper_arm_m: float, forearm_m: float) -> list:
-    """:func:`frame_features` of one frame in plain floats (hand_pos, shoulder: 3 floats; hand_rot: rows)."""
+def frame_features_one(hand_pos, hand_rot, shoulder, upper_arm_m: float, forearm_m: float, context_names=(),
+                       context: dict | None = None) -> list:
+    """:func:`frame_features` of one frame in plain floats (hand_pos, shoulder: 3 floats; hand_rot: rows;
+    ``context``: name -> 3 floats)."""
     reach = float(upper_arm_m) + float(forearm_m)
     r = hand_rot
-    return [(hand_pos[0] - shoulder[0]) / reach, (hand_pos[1] - shoulder[1]) / reach,
-            (hand_pos[2] - shoulder[2]) / reach, r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1],
-            float(upper_arm_m) / reach]
+    out = [(hand_pos[0] - shoulder[0]) / reach, (hand_pos[1] - shoulder[1]) / reach,
+           (hand_pos[2] - shoulder[2]) / reach, r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1],
+           float(upper_arm_m) / reach]
+    for c in context_names:
+        if context is None or context.get(c) is None:
+            raise ValueError(f"the input layout needs the context input {c!r} ({CONTEXT.get(c, '?')}) per frame")
+        v = context[c]
+        if c == "other_hand":
+            out += [(v[0] - shoulder[0]) / reach, (v[1] - shoulder[1]) / reach, (v[2] - shoulder[2]) / reach]
+        else:
+            out += [float(v[0]), float(v[1]), float(v[2])]
+    return out
 
 
 def window_row_one(t: list, base: list, lags_s) -> list:
@@ -150,11 +196,12 @@ def window_row_one(t: list, base: list, lags_s) -> list:
 
 
 def encode(name: str, version: int, params: dict | None, hand_pos: np.ndarray, hand_rot: np.ndarray,
-           measurements, t: np.ndarray | None = None) -> np.ndarray:
+           measurements, t: np.ndarray | None = None, context: dict | None = None) -> np.ndarray:
     """Network inputs (N,D) float32 for N consecutive right-arm frames in the torso frame.
 
     ``measurements`` is an :class:`armnet.body.Measurements` (its ``shoulder`` is the right shoulder in the torso
-    frame); ``t`` (N,) seconds, needed by temporal layouts (consecutive frames, oldest first)."""
+    frame); ``t`` (N,) seconds, needed by temporal layouts (consecutive frames, oldest first); ``context``
+    ``{name: (N,3)}`` the layout's context inputs (ignored by a layout without them)."""
     params = check_layout(name, version, params)
     hand_pos = np.asarray(hand_pos, float).reshape(-1, 3)
     hand_rot = np.asarray(hand_rot, float).reshape(-1, 3, 3)
@@ -162,7 +209,8 @@ def encode(name: str, version: int, params: dict | None, hand_pos: np.ndarray, h
         from armnet import armspec
 
         return np.asarray(armspec.thesis_inputs(hand_pos, hand_rot, measurements), np.float32)
-    base = frame_features(hand_pos, hand_rot, measurements.shoulder, measurements.upper_arm_m, measurements.forearm_m)
+    base = frame_features(hand_pos, hand_rot, measurements.shoulder, measurements.upper_arm_m, measurements.forearm_m,
+                          params.get("context", ()), context)
     if name == "hand6d":
         return base.astype(np.float32)
     if t is None:

@@ -27,6 +27,10 @@ the torso frame (left arms mirrored by the caller)::
 
     predictor.predict_elbow(hand_pos (N,3) m, hand_rot (N,3,3), measurements, *, stream="right", t=None)
         -> elbow (N,3) m, the predicted elbow before IK correction (the shoulder is ``measurements.shoulder``)
+
+A model whose layout declares context inputs (``features.params.context``, :mod:`armnet.features`) also needs
+``context={name: (N,3)}`` in :meth:`OnnxPredictor.predict_elbow`; its one-frame live path (``elbows_one``, used by
+:mod:`armnet.small_body`) does not feed context yet and refuses such a model (ValueError) rather than mis-feed it.
     predictor.reset()    # forget temporal state of every stream (a new take, a new user, a reconnect)
     predictor.name       # short label for reports
     predictor.temporal   # True if predictions depend on earlier calls
@@ -235,6 +239,7 @@ class OnnxPredictor:
         self.spec = small_rows_spec(get_spec(self.meta["arm_spec"]["name"], int(self.meta["arm_spec"]["version"])))
         self._in, self._out = self.meta["input"]["name"], self.meta["output"]["name"]
         self.history_s = feats.history_s(*self._layout)
+        self.context_names = feats.context_names(*self._layout)  # per-frame context inputs the caller must give
         self.temporal = self.history_s > 0
         self.frame_rate_hz = float(self.meta["frame_rate_hz"])
         self.name = str(self.meta.get("name", self.path.stem))
@@ -249,10 +254,12 @@ class OnnxPredictor:
         """Raw network outputs (N,K) for inputs (N,D)."""
         return self.session.run([self._out], {self._in: np.ascontiguousarray(x, np.float32)})[0]
 
-    def inputs(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None) -> np.ndarray:
-        """The network inputs (N,D) for these frames, updating the stream's history."""
+    def inputs(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None,
+               context: dict | None = None) -> np.ndarray:
+        """The network inputs (N,D) for these frames, updating the stream's history (``context``: the layout's
+        context inputs, name -> (N,3))."""
         if not self.temporal:
-            return feats.encode(*self._layout, hand_pos, hand_rot, measurements)
+            return feats.encode(*self._layout, hand_pos, hand_rot, measurements, context=context)
         # the stream's history is kept as per-frame base features (a ring of the last history_s seconds), so a
         # new frame costs its own features only; rows equal those of encoding the whole stream at once
         n = len(hand_pos)
@@ -266,15 +273,16 @@ class OnnxPredictor:
         if n > 1 and np.any(np.diff(t) < 0):
             raise ValueError("frame times must not decrease")
         m = measurements
-        if n == 1:  # a live frame: plain floats over the short history, the same row as the batch's
+        if n == 1 and not self.context_names:  # a live frame: plain floats over the short history, as the batch's
             row = self.row_one(stream, float(t[0]), np.asarray(hand_pos, float).reshape(3).tolist(),
                                np.asarray(hand_rot, float).reshape(3, 3).tolist(), m)
             return np.array([row], dtype=np.float32)
         if past_t and t[0] <= past_t[-1]:
             past_t, past_base = [], []
-        base = feats.frame_features(hand_pos, hand_rot, m.shoulder, m.upper_arm_m, m.forearm_m)
+        base = feats.frame_features(hand_pos, hand_rot, m.shoulder, m.upper_arm_m, m.forearm_m, self.context_names,
+                                    context)
         all_t = np.concatenate([past_t, t]) if past_t else t
-        all_base = np.concatenate([np.reshape(past_base, (-1, 10)), base]) if past_t else base
+        all_base = np.concatenate([np.reshape(past_base, (-1, base.shape[1])), base]) if past_t else base
         x = feats.window_rows(all_t, all_base, self._layout[2]["lags_s"], n).astype(np.float32)
         keep = all_t >= all_t[-1] - self.history_s - 2.0 / self.frame_rate_hz
         keep[-2:] = True
@@ -303,6 +311,9 @@ class OnnxPredictor:
     def elbows_one(self, hands: list, measurements, t: float | None) -> list:
         """Predicted elbows (3-tuples) of one frame's right-arm hands [(stream, pos 3 floats, rot rows)], each
         stream's history updated: ONE onnxruntime call for all of them; the row of :meth:`predict_elbow`."""
+        if self.context_names:
+            raise ValueError(f"{self.path}: the model needs context inputs {self.context_names} that the one-frame "
+                             f"live path does not feed yet; use predict_elbow(..., context=...)")
         m = measurements
         x = []
         for stream, p, r in hands:
@@ -324,12 +335,13 @@ class OnnxPredictor:
                         np.array([r for _, _, r in hands], dtype=float), m)
         return [tuple(v) for v in e.tolist()]
 
-    def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None) -> np.ndarray:
+    def predict_elbow(self, hand_pos, hand_rot, measurements, *, stream: str = "right", t=None,
+                      context: dict | None = None) -> np.ndarray:
         hand_pos = np.asarray(hand_pos, float).reshape(-1, 3)
         hand_rot = np.asarray(hand_rot, float).reshape(-1, 3, 3)
         if len(hand_pos) == 0:
             return np.zeros((0, 3))
-        y = self.run(self.inputs(hand_pos, hand_rot, measurements, stream=stream, t=t)).astype(float)
+        y = self.run(self.inputs(hand_pos, hand_rot, measurements, stream=stream, t=t, context=context)).astype(float)
         return self.decode(y, hand_pos, hand_rot, measurements)
 
     def decode(self, y: np.ndarray, hand_pos: np.ndarray, hand_rot: np.ndarray, measurements) -> np.ndarray:

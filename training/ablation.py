@@ -75,6 +75,13 @@ VARIANTS = {k: {"balance": None, **v, "train": {"input_noise": 0.0, **v.get("tra
 V5: dict = {"augment": {"sensors": 1}}
 VARIANTS.update({
     "v5 recipe (the context rows' reference)": V5,
+    "+ up in the torso frame (world up)": {**V5, "context": ["up"], "up": "world"},
+    "+ up in the torso frame (torso up at the take's start)": {**V5, "context": ["up"]},
+    "+ other hand (relative to this shoulder / reach)": {**V5, "context": ["other_hand"]},
+    "+ up (world) and other hand": {**V5, "context": ["up", "other_hand"], "up": "world"},
+    "+ up (start) and other hand": {**V5, "context": ["up", "other_hand"]},
+    "+ up (start), 5 deg up tilt per augmented take": {"augment": {"sensors": 1, "up_tilt_deg": 5.0},
+                                                      "context": ["up"]},
 })
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
@@ -118,6 +125,8 @@ def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6,
         n_epochs = int(recipe.pop("epochs", epochs))
         sessions = recipe.pop("sessions", None)  # training.data.session_arms: remounted / self-calibrated takes
         fold_arms = data.session_arms(arms, sessions, np.random.default_rng(0)) if sessions else arms
+        up = recipe.pop("up", "start")  # the up context's definition, held-out arms included
+        fold_arms = [data.with_up(a, up) for a in fold_arms] if up != "start" else fold_arms
         results = crossval.run_folds(fold_arms, fold_list, recipe_predictor(seeds=seeds, max_epochs=n_epochs, **recipe),
                                      max_train_frames=max_frames // (1 + copies), out_dir=out / "models", log=log)
         report["variants"][name] = {"recipe": {k: (list(v) if isinstance(v, tuple) else v)

@@ -3,6 +3,12 @@
 One arm of one take is an :class:`Arm`: consecutive frames of a right arm (left arms mirrored, 2.5.3) in the torso
 frame with its true elbow, the shoulder a calibration would give (fixed in the torso frame) and the measurements.
 Models see arms only through :func:`armnet.features.encode` and :mod:`armnet.armspec`, the run-time code.
+
+An arm also carries per-frame context (``Arm.context``, name -> (N,3) in its torso frame; ``CONTEXT_KINDS`` says
+how each one moves): ``"up"``, the torso's own up (Y) axis at the take's start seen in the current torso frame
+(what the live upright calibration gives), ``"up_world"``, the mocap world's up axis seen in the torso frame (the
+alternative definition; :func:`with_up` puts it in the ``"up"`` slot), and ``"other_hand"``, the other wrist's
+position. Left arms mirror them like everything else.
 """
 
 from __future__ import annotations
@@ -16,6 +22,10 @@ from armnet import ik
 from armnet.body import Measurements
 from armnet.poses import BodyMotion, Poses
 
+# how each per-frame context vector moves when the torso frame moves: "direction" (rotated only, unit length) or
+# "point" (rotated and offset, like the hand)
+CONTEXT_KINDS = {"up": "direction", "up_world": "direction", "other_hand": "point"}
+
 
 @dataclass
 class Arm:
@@ -28,13 +38,34 @@ class Arm:
     shoulder: np.ndarray         # (3,) the calibrated (fixed) shoulder
     measurements: Measurements
     labels: dict = field(default_factory=dict)  # performer, group, task, run, side, source, ...
+    context: dict = field(default_factory=dict)  # name -> (N,3) per-frame context in the torso frame (CONTEXT_KINDS)
 
     def __len__(self) -> int:
         return len(self.t)
 
     def subset(self, index) -> "Arm":
         return replace(self, t=self.t[index], hand_pos=self.hand_pos[index], hand_rot=self.hand_rot[index],
-                       elbow=self.elbow[index])
+                       elbow=self.elbow[index], context={k: v[index] for k, v in self.context.items()})
+
+
+def _map_context(arm: Arm, direction=None, point=None) -> dict:
+    """The arm's context with ``direction(v)`` applied to its direction vectors and ``point(v)`` to its points
+    (None: unchanged)."""
+    out = {}
+    for k, v in arm.context.items():
+        f = direction if CONTEXT_KINDS.get(k, "point") == "direction" else point
+        out[k] = v if f is None else f(v)
+    return out
+
+
+def with_up(arm: Arm, up: str = "start") -> Arm:
+    """The arm with the ``"up"`` context of definition ``up``: ``"start"`` (the torso's Y axis at the take's start,
+    as is) or ``"world"`` (the mocap world's up, ``context["up_world"]``)."""
+    if up == "start":
+        return arm
+    if up != "world":
+        raise ValueError(f"up definition {up!r} is not 'start' or 'world'")
+    return replace(arm, context=dict(arm.context, up=arm.context["up_world"]))
 
 
 def arms_from_motion(motion: BodyMotion, labels: dict | None = None, sides=("right", "left")) -> list[Arm]:
@@ -43,7 +74,14 @@ def arms_from_motion(motion: BodyMotion, labels: dict | None = None, sides=("rig
     Measurements are what a tape measure would give: median upper-arm and forearm lengths; the shoulder is its
     mean position in the torso frame (the clavicle's motion is invisible to the sensors and stays as error)."""
     arms = []
+    rt = np.swapaxes(motion.torso.rot, -1, -2)  # world -> torso frame
+    world_up = np.asarray(motion.meta.get("up", (0.0, 1.0, 0.0)), float).reshape(3)
+    up_world = rt @ world_up
+    up_start = rt @ motion.torso.rot[0][:, 1]
     for side in sides:
+        other = "left" if side == "right" else "right"
+        other_hand = np.einsum("nij,nj->ni", rt, motion.wrist[other] - motion.torso.pos)
+        context = {"up": up_start, "up_world": up_world, "other_hand": other_hand}
         hand = Poses(motion.wrist[side], motion.hand[side].rot).relative_to(motion.torso)
         elbow = Poses(motion.elbow[side], motion.hand[side].rot).relative_to(motion.torso).pos
         shoulder = Poses(motion.shoulder[side], motion.hand[side].rot).relative_to(motion.torso).pos
@@ -51,6 +89,7 @@ def arms_from_motion(motion: BodyMotion, labels: dict | None = None, sides=("rig
         if side == "left":
             pos, rot = ik.mirror_points(pos), ik.mirror_rotations(rot)
             elbow, shoulder = ik.mirror_points(elbow), ik.mirror_points(shoulder)
+            context = {k: ik.mirror_points(v) for k, v in context.items()}
         s = shoulder.mean(axis=0)
         m = Measurements(
             shoulder_half_width_m=float(max(-s[0], 0.01)),
@@ -58,7 +97,7 @@ def arms_from_motion(motion: BodyMotion, labels: dict | None = None, sides=("rig
             forearm_m=float(np.median(np.linalg.norm(motion.wrist[side] - motion.elbow[side], axis=1))),
             right_shoulder_m=tuple(float(v) for v in s),
         )
-        arms.append(Arm(np.asarray(motion.t, float), pos, rot, elbow, s, m, dict(labels or {}, side=side)))
+        arms.append(Arm(np.asarray(motion.t, float), pos, rot, elbow, s, m, dict(labels or {}, side=side), context))
     return arms
 
 
@@ -138,8 +177,13 @@ def rescale_arm(arm: Arm, upper_arm_m: float, forearm_m: float, shoulder_scale: 
     elbow = s_new + d_ua * (upper_arm_m / arm.measurements.upper_arm_m)
     hand = elbow + d_la * (forearm_m / arm.measurements.forearm_m)
     m = Measurements(float(max(-s_new[0], 0.01)), float(upper_arm_m), float(forearm_m), tuple(float(v) for v in s_new))
+    # the other arm: the same proportions, its shoulder the mirror image of this one; its hand keeps its
+    # direction from its shoulder at the new reach (directions, the up vector among them, are unchanged)
+    mirror = np.array([-1.0, 1.0, 1.0])
+    f_reach = (upper_arm_m + forearm_m) / (arm.measurements.upper_arm_m + arm.measurements.forearm_m)
+    context = _map_context(arm, point=lambda p: s_new * mirror + (p - arm.shoulder * mirror) * f_reach)
     return replace(arm, hand_pos=hand, elbow=elbow, shoulder=s_new, measurements=m,
-                   labels=dict(arm.labels, rescaled=True))
+                   labels=dict(arm.labels, rescaled=True), context=context)
 
 
 def augment_proportions(arms: list[Arm], copies: int, rng: np.random.Generator, spread: float = 0.12) -> list[Arm]:
@@ -189,8 +233,17 @@ def remount(arm: Arm, rng: np.random.Generator, hand_rot_sd_deg: float = 8.0, ha
     s_new = to_t(arm.shoulder)
     m = replace(arm.measurements, shoulder_half_width_m=float(max(-s_new[0], 0.01)),
                 right_shoulder_m=tuple(float(v) for v in s_new))
+    context = _map_context(arm, direction=lambda v: v @ r_t, point=to_t)  # the torso turn moves them too
     return replace(arm, hand_pos=to_t(hand_pos), hand_rot=np.einsum("ji,njk->nik", r_t, hand_rot),
-                   elbow=to_t(arm.elbow), shoulder=s_new, measurements=m, labels=dict(arm.labels, remounted=True))
+                   elbow=to_t(arm.elbow), shoulder=s_new, measurements=m, labels=dict(arm.labels, remounted=True),
+                   context=context)
+
+
+def tilt_up(arm: Arm, rng: np.random.Generator, sd_deg: float = 5.0) -> Arm:
+    """The arm's ``"up"`` context tilted by one constant random rotation (uniform axis, normal angle of ``sd_deg``
+    sd) for the whole take: a re-calibration's error in the room's vertical (nothing else moves)."""
+    r = _small_rotation(rng, np.radians(sd_deg))
+    return replace(arm, context=dict(arm.context, up=arm.context["up"] @ r), labels=dict(arm.labels, up_tilted=True))
 
 
 def room_error(arm: Arm, rng: np.random.Generator, drift_m: float = 0.02, pos_sd_m: float = 0.0008,
@@ -230,8 +283,14 @@ def resample(arm: Arm, rng: np.random.Generator, rate_hz: tuple[float, float] = 
     pos = feats.sample_at(arm.t, arm.hand_pos, t_new)
     elbow = feats.sample_at(arm.t, arm.elbow, t_new)
     rot = orthonormalize(feats.sample_at(arm.t, arm.hand_rot.reshape(-1, 9), t_new).reshape(-1, 3, 3))
+    context = {}
+    for k, v in arm.context.items():
+        v = feats.sample_at(arm.t, v, t_new)
+        if CONTEXT_KINDS.get(k) == "direction":
+            v = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+        context[k] = v
     return replace(arm, t=t_new, hand_pos=pos, hand_rot=rot, elbow=elbow,
-                   labels=dict(arm.labels, rate_hz=round(rate, 1)))
+                   labels=dict(arm.labels, rate_hz=round(rate, 1)), context=context)
 
 
 def calibrate_mount(arm: Arm, seconds: float | None = None, wrist: bool = False) -> Arm:
@@ -277,6 +336,7 @@ def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
     for _ in range(int(spec.get("noise") or 0)):
         out += [add_sensor_noise(a, rng) for a in arms]
     parts = set(spec.get("sensors_parts", ("mount", "room", "rate", "proportions")))
+    # up_tilt_deg: each sensors copy's up context also tilted by one constant random rotation (tilt_up)
     for _ in range(int(spec.get("sensors") or 0)):
         for a in arms:
             if "proportions" in parts:
@@ -288,6 +348,8 @@ def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
                 a = room_error(a, rng)
             if "rate" in parts:
                 a = resample(a, rng)
+            if spec.get("up_tilt_deg") and "up" in a.context:
+                a = tilt_up(a, rng, float(spec["up_tilt_deg"]))
             out.append(a)
     if spec.get("calibrate"):
         out = [calibrate_mount(a, wrist=spec["calibrate"] == "wrist") for a in out]
@@ -335,7 +397,7 @@ def arm_patterns(arm: Arm, layout: tuple[str, int, dict], spec, block_s: float =
     """Inputs through :func:`armnet.features.encode` (the run-time code) and targets through the arm
     specification's ``encode`` for every frame of one arm. Swivel-type targets are weighted by the IK circle's
     radius (a swivel error of δ moves the elbow by about radius·δ), thesis targets equally (SSE, 3.5)."""
-    x = feats.encode(*layout, arm.hand_pos, arm.hand_rot, arm.measurements, arm.t)
+    x = feats.encode(*layout, arm.hand_pos, arm.hand_rot, arm.measurements, arm.t, context=arm.context)
     y = np.asarray(spec.encode(arm.elbow, arm.hand_pos, arm.measurements), np.float32)
     if spec.name == "swivel":
         m = arm.measurements

@@ -17,7 +17,7 @@ from pathlib import Path
 from armnet import features as feats
 from armnet import model as armodel
 
-from training import evaluate, pipeline
+from training import data, evaluate, pipeline
 from training.data import CleanReport
 from training.nets import Ensemble, FirstInputs
 from training.train import plot_curves
@@ -39,6 +39,8 @@ BALANCE_POWER = 0.5                # ... only partly: a source weighs as sqrt(it
 VAL_PERFORMERS = 0.0               # > 0: that share of frames, as whole performers, validates (picks the best epoch)
 TRAIN: dict = {"input_noise": 0.1}  # training.train.TrainConfig fields: Gaussian noise of 0.1 sd on the normalised
                                     # inputs in training (v5; v4 none): better on other sources, same on performers
+CONTEXT: tuple[str, ...] = ()      # per-frame context inputs (armnet.features CONTEXT: "up", "other_hand"); none in v5
+UP = "start"                       # the "up" context's definition in mocap (training.data.with_up)
 NAME = "armnet-default-window-v5"
 FOLD_EPOCHS = 6                    # the recipe's LOPO/LOSO folds at benchmark size (crossval_figures, bench_accuracy)
 FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), plus the recipe's augmented copies
@@ -48,7 +50,7 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
                  frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S,
                  mixture: int = MIXTURE, loss: str = LOSS, arch: str = ARCH, hidden=HIDDEN, balance=BALANCE,
                  balance_power: float = BALANCE_POWER, train: dict | None = None, frame_hidden=None,
-                 val_performers: float = VAL_PERFORMERS):
+                 val_performers: float = VAL_PERFORMERS, context=CONTEXT, up: str = UP):
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed, ``arch``
     networks of ``hidden`` sizes) plus, with ``frame_members``, as many per-frame MLP members (``frame_hidden``
     sizes; None: the kind's); ``max_epochs`` shortens training (benchmarks). ``train``:
@@ -56,8 +58,12 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     None: the recipe's ``TRAIN``, {}: none); with
     ``val_performers`` > 0, about that share of the training frames, as whole performers
     (:func:`performer_split`), is the validation set that picks each member's best epoch, instead of random
-    one-second blocks of every performer. Returns (ensemble, kind, histories, summary)."""
+    one-second blocks of every performer. ``context``: per-frame context inputs of both kinds' layouts
+    (:mod:`armnet.features`, e.g. ``["up", "other_hand"]``), ``up`` the up vector's definition on the training arms
+    (:func:`training.data.with_up`; held-out arms need the same). Returns (ensemble, kind, histories, summary)."""
     augment = AUGMENT if augment is None else augment
+    if up != "start":
+        train_arms = [data.with_up(a, up) for a in train_arms]
     config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss,
                         **(TRAIN if train is None else train))
     val_arms = None
@@ -66,11 +72,15 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     kind = pipeline.get_kind(KIND, tuple(hidden) if hidden else None, mixture=mixture, arch=arch, **config)
     if lags_s is not None:
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
+    with_context = (lambda k: replace(k, layout=(k.layout[0], k.layout[1], dict(k.layout[2], context=list(context))))
+                    ) if context else (lambda k: k)
+    kind = with_context(kind)
     net, hists, summary = pipeline.train_ensemble(kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment,
                                                   progress=progress, desc=desc, balance=balance,
                                                   balance_power=balance_power)
     if frame_members:
-        frame_kind = pipeline.get_kind("frame", tuple(frame_hidden) if frame_hidden else None, mixture=mixture, **config)
+        frame_kind = with_context(pipeline.get_kind("frame", tuple(frame_hidden) if frame_hidden else None,
+                                                    mixture=mixture, **config))
         n_frame = feats.input_size(*frame_kind.layout)
         frame_net, frame_hists, frame_summary = pipeline.train_ensemble(
             frame_kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment, progress=progress,

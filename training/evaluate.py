@@ -35,8 +35,9 @@ class ArmResult:
 def run_arm(predictor, arm: Arm) -> ArmResult:
     """Predict one arm's take frame by frame history (the whole take in one call, causal), then IK-correct."""
     predictor.reset()
+    ctx = {"context": arm.context} if getattr(predictor, "context_names", None) else {}  # only models that use it
     pred = predictor.predict_elbow(arm.hand_pos, arm.hand_rot, arm.measurements, stream=arm.labels.get("side", "right"),
-                                   t=arm.t)
+                                   t=arm.t, **ctx)
     solved = solve_arm(Poses(arm.hand_pos, arm.hand_rot), arm.measurements, pred, ik=True)
     return ArmResult(arm, np.asarray(pred, float), solved.elbow)
 
