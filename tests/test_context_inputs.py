@@ -1,0 +1,169 @@
+"""Context inputs (the room's up in the torso frame, the other hand): layouts, arms through augmentation, models."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from armnet import features as feats
+from armnet import ik
+from armnet import model as armodel
+from armnet.rotations import axis_angle_matrix
+from training import data, evaluate, pipeline
+from training.synthetic import synthetic_arms
+
+WINDOW = ("hand6d-window", 1, {"lags_s": list(feats.DEFAULT_LAGS_S)})
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def _arm_with_context(seed: int = 0) -> data.Arm:
+    """A synthetic arm whose context follows its own bones: ``up`` the upper arm's direction (a direction in the
+    torso frame), ``other_hand`` the elbow (a point in the torso frame), so every transform can be checked exactly
+    against what it does to the arm itself."""
+    arm = synthetic_arms(1, seed=seed, seconds=6.0)[0]
+    return replace(arm, context={"up": _unit(arm.elbow - arm.shoulder), "other_hand": arm.elbow.copy()})
+
+
+def test_layouts_declare_context_columns_and_refuse_unknown_names():
+    assert feats.input_size("hand6d") == 10 and feats.input_size(*WINDOW) == 46  # unchanged without the key
+    assert feats.input_size("hand6d", 1, {"context": ["up"]}) == 13
+    assert feats.input_size("hand6d-window", 1, {"context": ["up", "other_hand"]}) == 16 + 9 * 4
+    assert feats.context_names(*WINDOW) == [] and "context" not in feats.check_layout(*WINDOW)
+    for bad in (["gravity"], ["up", "up"], "up"):
+        with pytest.raises(ValueError, match="context"):
+            feats.check_layout("hand6d", 1, {"context": bad})
+    with pytest.raises(ValueError, match="thesis-6"):
+        feats.check_layout("thesis-6", 1, {"context": ["up"]})
+
+
+def test_encode_appends_context_after_the_hand_columns_and_lags_only_the_hand():
+    arm = _arm_with_context()
+    m = arm.measurements
+    plain = feats.encode(*WINDOW, arm.hand_pos, arm.hand_rot, m, arm.t)
+    params = dict(WINDOW[2], context=["up", "other_hand"])
+    x = feats.encode("hand6d-window", 1, params, arm.hand_pos, arm.hand_rot, m, arm.t, context=arm.context)
+    assert x.shape == (len(arm), 52)
+    np.testing.assert_array_equal(x[:, :10], plain[:, :10])
+    np.testing.assert_array_equal(x[:, 16:], plain[:, 10:])  # the lag columns differentiate the hand only
+    np.testing.assert_allclose(x[:, 10:13], arm.context["up"], atol=1e-6)
+    reach = m.upper_arm_m + m.forearm_m
+    np.testing.assert_allclose(x[:, 13:16], (arm.context["other_hand"] - m.shoulder) / reach, atol=1e-6)
+    # the per-frame layout is the window's first columns, context included (the ensemble's per-frame members)
+    frame = feats.encode("hand6d", 1, {"context": ["up", "other_hand"]}, arm.hand_pos, arm.hand_rot, m,
+                         context=arm.context)
+    np.testing.assert_array_equal(frame, x[:, :16])
+    # one frame in plain floats equals the batch
+    i = 7
+    one = feats.frame_features_one(arm.hand_pos[i].tolist(), arm.hand_rot[i].tolist(), m.shoulder.tolist(),
+                                   m.upper_arm_m, m.forearm_m, ["up", "other_hand"],
+                                   {k: v[i].tolist() for k, v in arm.context.items()})
+    np.testing.assert_allclose(one, frame[i], atol=1e-6)
+    with pytest.raises(ValueError, match="other_hand"):
+        feats.encode("hand6d", 1, {"context": ["other_hand"]}, arm.hand_pos, arm.hand_rot, m,
+                     context={"up": arm.context["up"]})
+    # a layout without context ignores any context given
+    np.testing.assert_array_equal(feats.encode(*WINDOW, arm.hand_pos, arm.hand_rot, m, arm.t, context=arm.context),
+                                  plain)
+
+
+def test_context_moves_with_the_arm_through_subset_remount_rescale_resample():
+    arm = _arm_with_context()
+    sub = arm.subset(slice(10, 50))
+    assert all(len(v) == len(sub) == 40 for v in sub.context.values())
+    np.testing.assert_array_equal(sub.context["up"], arm.context["up"][10:50])
+    # remount: the torso turn rotates a direction (no offset) and moves a point like the elbow
+    r = data.remount(arm, np.random.default_rng(3), torso_rot_sd_deg=20.0, torso_offset_sd_m=0.1)
+    np.testing.assert_allclose(r.context["up"], _unit(r.elbow - r.shoulder), atol=1e-12)
+    np.testing.assert_allclose(r.context["other_hand"], r.elbow, atol=1e-12)
+    assert np.abs(r.context["up"] - arm.context["up"]).max() > 0.05  # it did turn
+    # rescale: directions stay; the other hand keeps its direction from the mirrored shoulder at the new reach
+    m = arm.measurements
+    s = data.rescale_arm(arm, m.upper_arm_m * 1.1, m.forearm_m * 0.9, 1.05)
+    np.testing.assert_array_equal(s.context["up"], arm.context["up"])
+    mirror = np.array([-1.0, 1.0, 1.0])
+    f = (s.measurements.upper_arm_m + s.measurements.forearm_m) / (m.upper_arm_m + m.forearm_m)
+    np.testing.assert_allclose(s.context["other_hand"] - s.shoulder * mirror,
+                               (arm.context["other_hand"] - arm.shoulder * mirror) * f, atol=1e-12)
+    # resample: interpolated like the elbow, directions unit length again
+    q = data.resample(arm, np.random.default_rng(1), rate_hz=(45.0, 45.0))
+    assert all(len(v) == len(q) for v in q.context.values())
+    np.testing.assert_allclose(q.context["other_hand"], q.elbow, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(q.context["up"], axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(q.context["up"], _unit(q.elbow - q.shoulder), atol=2e-3)
+    # hand-only errors leave the context alone; the up tilt turns only the up vector, by a constant rotation
+    e = data.room_error(arm, np.random.default_rng(2))
+    assert e.context is arm.context or all(np.array_equal(e.context[k], arm.context[k]) for k in arm.context)
+    tilted = data.tilt_up(arm, np.random.default_rng(4), 5.0)
+    turn = np.linalg.lstsq(arm.context["up"], tilted.context["up"], rcond=None)[0]
+    np.testing.assert_allclose(turn @ turn.T, np.eye(3), atol=1e-9)
+    np.testing.assert_array_equal(tilted.context["other_hand"], arm.context["other_hand"])
+
+
+def test_arms_from_motion_give_up_and_the_other_hand_in_each_arms_mirrored_frame():
+    from armnet.body import THESIS_USERS
+    from training.procedural import task_motion
+
+    motion = task_motion("rot", THESIS_USERS["A"], seed=1)
+    n = len(motion)
+    lean = axis_angle_matrix(np.tile([1.0, 0.0, 0.0], (n, 1)), np.linspace(0.0, 0.6, n))  # the torso leans forward
+    motion.torso.rot = lean @ motion.torso.rot
+    right, left = data.arms_from_motion(motion, {})
+    world_up = np.asarray(motion.meta.get("up", (0.0, 1.0, 0.0)), float)
+    rt = np.swapaxes(motion.torso.rot, 1, 2)
+    np.testing.assert_allclose(right.context["up_world"], rt @ world_up, atol=1e-12)
+    np.testing.assert_allclose(right.context["up"], rt @ motion.torso.rot[0][:, 1], atol=1e-12)
+    np.testing.assert_allclose(right.context["up"][0], [0.0, 1.0, 0.0], atol=1e-12)  # upright at the start
+    np.testing.assert_allclose(left.context["up"], ik.mirror_points(right.context["up"]), atol=1e-12)
+    # each arm's other hand is the other arm's hand, mirrored into this arm's right-arm frame
+    np.testing.assert_allclose(right.context["other_hand"], ik.mirror_points(left.hand_pos), atol=1e-12)
+    np.testing.assert_allclose(left.context["other_hand"], ik.mirror_points(right.hand_pos), atol=1e-12)
+    assert data.with_up(right, "world").context["up"] is right.context["up_world"]
+    with pytest.raises(ValueError):
+        data.with_up(right, "ceiling")
+
+
+def test_model_file_without_context_predicts_exactly_as_before():
+    p = armodel.OnnxPredictor(armodel.default_model_path())
+    assert p.context_names == [] and "context" not in p.meta["features"]["params"]
+    arm = _arm_with_context()
+    m = arm.measurements
+    lags = p.meta["features"]["params"]["lags_s"]
+    base = feats.frame_features(arm.hand_pos, arm.hand_rot, m.shoulder, m.upper_arm_m, m.forearm_m)
+    before = p.decode(p.run(feats.window_features(arm.t, base, lags).astype(np.float32)).astype(float),
+                      arm.hand_pos, arm.hand_rot, m)
+    p.reset()
+    np.testing.assert_array_equal(p.predict_elbow(arm.hand_pos, arm.hand_rot, m, t=arm.t), before)
+    p.reset()
+    np.testing.assert_array_equal(evaluate.run_arm(p, arm).elbow_pred, before)  # context given, not used
+
+
+def test_context_model_trains_exports_and_measures_through_onnx(tmp_path):
+    arms = [_arm_with_context(seed) for seed in range(3)]
+    kind = pipeline.get_kind("window", (16,), max_epochs=1)
+    kind = replace(kind, layout=("hand6d-window", 1, dict(kind.layout[2], context=["up", "other_hand"])))
+    net, _, _ = pipeline.train_kind(kind, arms, progress=False)
+    path = pipeline.export_kind(net, kind, tmp_path / "ctx.onnx", "ctx", arms)
+    p = armodel.OnnxPredictor(path)
+    assert p.context_names == ["up", "other_hand"] and p.meta["input"]["size"] == 52
+    arm = arms[0]
+    res = evaluate.run_arm(p, arm)
+    x = data.arm_patterns(arm, kind.layout, pipeline.armspec.get_spec(*kind.spec)).x
+    p.reset()
+    np.testing.assert_array_equal(p.inputs(arm.hand_pos, arm.hand_rot, arm.measurements, t=arm.t,
+                                           context=arm.context), x)
+    # streaming in chunks (the history keeps the wider base rows) gives the batch's rows
+    p.reset()
+    chunks = [p.inputs(arm.hand_pos[i:i + 25], arm.hand_rot[i:i + 25], arm.measurements, t=arm.t[i:i + 25],
+                       context={k: v[i:i + 25] for k, v in arm.context.items()}) for i in range(0, len(arm), 25)]
+    np.testing.assert_allclose(np.concatenate(chunks), x, atol=1e-6)
+    assert np.isfinite(res.elbow_pred).all()
+    p.reset()
+    with pytest.raises(ValueError, match="context"):
+        p.predict_elbow(arm.hand_pos, arm.hand_rot, arm.measurements, t=arm.t)
+    with pytest.raises(ValueError, match="context"):
+        p.elbows_one([("right", arm.hand_pos[0].tolist(), arm.hand_rot[0].tolist())], arm.measurements, 0.0)
