@@ -167,3 +167,24 @@ def test_context_model_trains_exports_and_measures_through_onnx(tmp_path):
         p.predict_elbow(arm.hand_pos, arm.hand_rot, arm.measurements, t=arm.t)
     with pytest.raises(ValueError, match="context"):
         p.elbows_one([("right", arm.hand_pos[0].tolist(), arm.hand_rot[0].tolist())], arm.measurements, 0.0)
+
+
+def test_calibrated_up_turns_each_performers_mean_up_onto_the_torso_y_axis():
+    arms = []
+    for performer, tilt in (("a", 0.3), ("b", -0.2)):
+        arm = synthetic_arms(1, seed=1, seconds=4.0)[0]
+        n = len(arm)
+        wobble = axis_angle_matrix(np.tile([0.0, 0.0, 1.0], (n, 1)), 0.1 * np.sin(np.linspace(0, 6, n)))
+        lean = axis_angle_matrix(np.array([1.0, 0.0, 0.0]), tilt)
+        up_world = (wobble @ lean @ np.array([0.0, 1.0, 0.0]))
+        arms.append(replace(arm, labels=dict(arm.labels, performer=performer),
+                            context={"up": up_world, "up_world": up_world}))
+    out = data.with_up_all(arms, "calibrated")
+    for a, b in zip(arms, out):
+        mean = b.context["up"].mean(axis=0)
+        np.testing.assert_allclose(mean / np.linalg.norm(mean), [0.0, 1.0, 0.0], atol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(b.context["up"], axis=1), 1.0, atol=1e-12)
+        # one constant turn: the angles between frames' up vectors stay
+        np.testing.assert_allclose(b.context["up"] @ b.context["up"][0], a.context["up_world"] @ a.context["up_world"][0],
+                                   atol=1e-12)
+    assert data.with_up_all(arms, "start") is arms

@@ -80,6 +80,13 @@ def cmd_ablation(args) -> int:
     return 0
 
 
+def cmd_ablation_seeds(args) -> int:
+    from training import ablation
+
+    print(ablation.over_seeds([json.loads((Path(d) / "ablation.json").read_text()) for d in args.runs]))
+    return 0
+
+
 def cmd_error_analysis(args) -> int:
     from training import error_analysis
 
@@ -163,6 +170,10 @@ def main(argv=None) -> int:
                    help="the folds (default: training.ablation.FOLDS); 'all': every LOPO and LOSO fold")
     a.add_argument("--seeds", nargs="+", type=int, default=[0], help="the members' seeds (default: 0)")
     a.set_defaults(run=cmd_ablation)
+
+    s = sub.add_parser("ablation-seeds", help="one table of ablation runs that differ only in their seeds")
+    s.add_argument("runs", nargs="+", metavar="OUT", help="the runs' --out folders (each with ablation.json)")
+    s.set_defaults(run=cmd_ablation_seeds)
 
     r = sub.add_parser("error-analysis", help="plots of elbow error by flexion, hand height, bend, speed, source "
                                               "(docs/error_analysis)")

@@ -82,6 +82,8 @@ VARIANTS.update({
     "+ up (start) and other hand": {**V5, "context": ["up", "other_hand"]},
     "+ up (start), 5 deg up tilt per augmented take": {"augment": {"sensors": 1, "up_tilt_deg": 5.0},
                                                       "context": ["up"]},
+    "+ up in the torso frame (world up, one upright turn per performer)": {**V5, "context": ["up"],
+                                                                           "up": "calibrated"},
 })
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
@@ -125,8 +127,7 @@ def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6,
         n_epochs = int(recipe.pop("epochs", epochs))
         sessions = recipe.pop("sessions", None)  # training.data.session_arms: remounted / self-calibrated takes
         fold_arms = data.session_arms(arms, sessions, np.random.default_rng(0)) if sessions else arms
-        up = recipe.pop("up", "start")  # the up context's definition, held-out arms included
-        fold_arms = [data.with_up(a, up) for a in fold_arms] if up != "start" else fold_arms
+        fold_arms = data.with_up_all(fold_arms, recipe.pop("up", "start"))  # held-out arms included
         results = crossval.run_folds(fold_arms, fold_list, recipe_predictor(seeds=seeds, max_epochs=n_epochs, **recipe),
                                      max_train_frames=max_frames // (1 + copies), out_dir=out / "models", log=log)
         report["variants"][name] = {"recipe": {k: (list(v) if isinstance(v, tuple) else v)
@@ -154,6 +155,44 @@ def markdown(report: dict) -> str:
         lopo, loso = s.get("lopo", {}).get("overall"), s.get("loso", {}).get("overall")
         cells.append(f"{lopo['mean_cm']:.2f} ({lopo['p95_cm']:.1f})" if lopo else "-")
         cells.append(f"{loso['mean_cm']:.2f}" if loso else "-")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def over_seeds(reports: list[dict]) -> str:
+    """One table of several runs of :func:`run` that differ only in their seeds (each a report, as
+    ``ablation.json``): per variant measured in every run, the LOPO and LOSO mean (p95) cm of each run and their
+    mean over the runs, then the per-source and per-fold means averaged over the runs."""
+    names = [n for n in reports[0]["variants"] if all(n in r["variants"] for r in reports)]
+    seeds = ["+".join(str(s) for s in r.get("seeds", [0])) for r in reports]
+    head = ("| variant | " + " | ".join(f"{p} seed {s}" for p in ("LOPO", "LOSO") for s in seeds)
+            + " | LOPO mean over seeds (p95) | LOSO mean over seeds (p95) |")
+    lines = [head, "|" + "---|" * (2 * len(seeds) + 3)]
+    detail_keys: list[tuple[str, str, str]] = []
+    for name in names:
+        sums = [r["variants"][name]["summary"] for r in reports]
+        cells = [f"{s[p]['overall']['mean_cm']:.2f} ({s[p]['overall']['p95_cm']:.1f})" for p in ("lopo", "loso")
+                 for s in sums]
+        for p in ("lopo", "loso"):
+            mean = np.mean([s[p]["overall"]["mean_cm"] for s in sums])
+            p95 = np.mean([s[p]["overall"]["p95_cm"] for s in sums])
+            cells.append(f"{mean:.3f} ({p95:.2f})")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        for p in ("lopo", "loso"):
+            for what in ("per_source", "per_fold"):
+                for k in sums[0][p][what]:
+                    if (p, what, k) not in detail_keys and not (p == "loso" and what == "per_fold"):
+                        detail_keys.append((p, what, k))
+    head2 = "| variant | " + " | ".join(f"{p} {k}" for p, _, k in detail_keys) + " |"
+    lines += ["", "Mean (p95) cm over the seeds, per source and per fold (a LOSO fold is its source):", "",
+              head2, "|" + "---|" * (len(detail_keys) + 1)]
+    for name in names:
+        sums = [r["variants"][name]["summary"] for r in reports]
+        cells = []
+        for p, what, k in detail_keys:
+            vals = [s[p][what].get(k) for s in sums]
+            cells.append("-" if any(v is None for v in vals) else
+                         f"{np.mean([v['mean_cm'] for v in vals]):.2f} ({np.mean([v['p95_cm'] for v in vals]):.1f})")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -68,6 +68,33 @@ def with_up(arm: Arm, up: str = "start") -> Arm:
     return replace(arm, context=dict(arm.context, up=arm.context["up_world"]))
 
 
+def _turn_onto(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3,3) taking unit vector ``a`` onto unit vector ``b`` (not antiparallel)."""
+    v, c = np.cross(a, b), float(np.dot(a, b))
+    k = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + k + k @ k / (1.0 + c)
+
+
+def with_up_all(arms: list[Arm], up: str = "start", key: str = "performer") -> list[Arm]:
+    """Every arm with the ``"up"`` context of definition ``up``: ``"start"`` or ``"world"`` (:func:`with_up`), or
+    ``"calibrated"``: the world up with one constant turn per ``key`` value and side (a performer's skeleton),
+    the smallest that takes that group's mean world up in the torso frame onto the torso's Y axis (an upright
+    calibration that sees the person's typical posture as upright; it removes the skeleton's constant chest
+    tilt, which otherwise becomes a source signature, without trusting any one frame)."""
+    if up != "calibrated":
+        return arms if up == "start" else [with_up(a, up) for a in arms]
+    groups: dict = {}
+    for a in arms:
+        groups.setdefault((a.labels.get(key), a.labels.get("side")), []).append(a.context["up_world"])
+    turns = {}
+    for g, ups in groups.items():
+        mean = np.concatenate(ups).mean(axis=0)
+        turns[g] = _turn_onto(mean / np.linalg.norm(mean), np.array([0.0, 1.0, 0.0]))
+    return [replace(a, context=dict(a.context, up=a.context["up_world"] @ turns[(a.labels.get(key),
+                                                                                   a.labels.get("side"))].T))
+            for a in arms]
+
+
 def arms_from_motion(motion: BodyMotion, labels: dict | None = None, sides=("right", "left")) -> list[Arm]:
     """The arms of a BodyMotion in its torso frame; left arms mirrored into right arms.
 

@@ -60,10 +60,9 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     (:func:`performer_split`), is the validation set that picks each member's best epoch, instead of random
     one-second blocks of every performer. ``context``: per-frame context inputs of both kinds' layouts
     (:mod:`armnet.features`, e.g. ``["up", "other_hand"]``), ``up`` the up vector's definition on the training arms
-    (:func:`training.data.with_up`; held-out arms need the same). Returns (ensemble, kind, histories, summary)."""
+    (:func:`training.data.with_up_all`; held-out arms need the same). Returns (ensemble, kind, histories, summary)."""
     augment = AUGMENT if augment is None else augment
-    if up != "start":
-        train_arms = [data.with_up(a, up) for a in train_arms]
+    train_arms = data.with_up_all(train_arms, up)
     config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss,
                         **(TRAIN if train is None else train))
     val_arms = None
