@@ -188,3 +188,25 @@ def test_calibrated_up_turns_each_performers_mean_up_onto_the_torso_y_axis():
         np.testing.assert_allclose(b.context["up"] @ b.context["up"][0], a.context["up_world"] @ a.context["up_world"][0],
                                    atol=1e-12)
     assert data.with_up_all(arms, "start") is arms
+
+
+@pytest.mark.parametrize("members", ["window", "frame"])
+def test_recipe_context_for_some_members_only(members, tmp_path):
+    import torch
+
+    from training import default_model
+
+    arms = [_arm_with_context(seed) for seed in range(2)]
+    net, kind, _, _ = default_model.train_recipe(arms, seeds=(0,), max_epochs=1, progress=False, hidden=(8,),
+                                                 frame_hidden=(8,), context=["other_hand"], context_members=members)
+    assert feats.input_size(*kind.layout) == 49 and feats.context_names(*kind.layout) == ["other_hand"]
+    x = torch.from_numpy(data.arm_patterns(arms[0], kind.layout, pipeline.armspec.get_spec(*kind.spec)).x)
+    moved = x.clone()
+    moved[:, 10:13] += 1.0  # other context columns
+    window, frame = net.members
+    with torch.no_grad():
+        blind, sees = (frame, window) if members == "window" else (window, frame)
+        assert torch.equal(blind(x), blind(moved))
+        assert not torch.allclose(sees(x), sees(moved))
+    p = armodel.OnnxPredictor(pipeline.export_kind(net, kind, tmp_path / "m.onnx", "m", arms))
+    assert np.isfinite(evaluate.run_arm(p, arms[0]).elbow_pred).all()

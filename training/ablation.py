@@ -84,6 +84,8 @@ VARIANTS.update({
                                                       "context": ["up"]},
     "+ up in the torso frame (world up, one upright turn per performer)": {**V5, "context": ["up"],
                                                                            "up": "calibrated"},
+    "+ other hand, window members only": {**V5, "context": ["other_hand"], "context_members": "window"},
+    "+ other hand, per-frame members only": {**V5, "context": ["other_hand"], "context_members": "frame"},
 })
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 

@@ -19,7 +19,7 @@ from armnet import model as armodel
 
 from training import data, evaluate, pipeline
 from training.data import CleanReport
-from training.nets import Ensemble, FirstInputs
+from training.nets import Ensemble, FirstInputs, SomeInputs
 from training.train import plot_curves
 
 KIND = "window"
@@ -50,7 +50,8 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
                  frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S,
                  mixture: int = MIXTURE, loss: str = LOSS, arch: str = ARCH, hidden=HIDDEN, balance=BALANCE,
                  balance_power: float = BALANCE_POWER, train: dict | None = None, frame_hidden=None,
-                 val_performers: float = VAL_PERFORMERS, context=CONTEXT, up: str = UP):
+                 val_performers: float = VAL_PERFORMERS, context=CONTEXT, up: str = UP,
+                 context_members: str = "both"):
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed, ``arch``
     networks of ``hidden`` sizes) plus, with ``frame_members``, as many per-frame MLP members (``frame_hidden``
     sizes; None: the kind's); ``max_epochs`` shortens training (benchmarks). ``train``:
@@ -60,7 +61,8 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     (:func:`performer_split`), is the validation set that picks each member's best epoch, instead of random
     one-second blocks of every performer. ``context``: per-frame context inputs of both kinds' layouts
     (:mod:`armnet.features`, e.g. ``["up", "other_hand"]``), ``up`` the up vector's definition on the training arms
-    (:func:`training.data.with_up_all`; held-out arms need the same). Returns (ensemble, kind, histories, summary)."""
+    (:func:`training.data.with_up_all`; held-out arms need the same); ``context_members`` which members see them
+    (``"both"``, ``"window"`` or ``"frame"``; the others read the file's inputs without the context columns). Returns (ensemble, kind, histories, summary)."""
     augment = AUGMENT if augment is None else augment
     train_arms = data.with_up_all(train_arms, up)
     config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss,
@@ -73,13 +75,23 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
     with_context = (lambda k: replace(k, layout=(k.layout[0], k.layout[1], dict(k.layout[2], context=list(context))))
                     ) if context else (lambda k: k)
-    kind = with_context(kind)
+    if context_members not in ("both", "window", "frame"):
+        raise ValueError(f"context_members {context_members!r} is not 'both', 'window' or 'frame'")
+    file_kind = with_context(kind)  # the file's layout: context columns when any member reads them
+    if context_members != "frame":
+        kind = file_kind
     net, hists, summary = pipeline.train_ensemble(kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment,
                                                   progress=progress, desc=desc, balance=balance,
                                                   balance_power=balance_power)
+    if kind is not file_kind:  # window members without the context columns in a layout that has them
+        n_base, n_all = feats.input_size("hand6d"), feats.input_size(*file_kind.layout)
+        skip = feats.input_size("hand6d", 1, {"context": list(context)})
+        net = Ensemble([SomeInputs(m, [*range(n_base), *range(skip, n_all)]) for m in net.members]).eval()
+        kind = file_kind
     if frame_members:
-        frame_kind = with_context(pipeline.get_kind("frame", tuple(frame_hidden) if frame_hidden else None,
-                                                    mixture=mixture, **config))
+        frame_kind = pipeline.get_kind("frame", tuple(frame_hidden) if frame_hidden else None, mixture=mixture,
+                                       **config)
+        frame_kind = frame_kind if context_members == "window" else with_context(frame_kind)
         n_frame = feats.input_size(*frame_kind.layout)
         frame_net, frame_hists, frame_summary = pipeline.train_ensemble(
             frame_kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment, progress=progress,

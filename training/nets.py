@@ -193,3 +193,17 @@ class FirstInputs(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x[:, : self.n])
+
+
+class SomeInputs(nn.Module):
+    """A network that reads only the input columns ``cols`` (one Gather in the graph): a member trained without
+    context inputs inside an ensemble whose layout has them (:mod:`armnet.features` context columns)."""
+
+    def __init__(self, net: nn.Module, cols):
+        super().__init__()
+        self.net = net
+        self.register_buffer("cols", torch.tensor([int(c) for c in cols]))
+        self.shape = f"{net.shape}({len(cols)} columns)"
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x[:, self.cols])
