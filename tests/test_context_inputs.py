@@ -210,3 +210,22 @@ def test_recipe_context_for_some_members_only(members, tmp_path):
         assert not torch.allclose(sees(x), sees(moved))
     p = armodel.OnnxPredictor(pipeline.export_kind(net, kind, tmp_path / "m.onnx", "m", arms))
     assert np.isfinite(evaluate.run_arm(p, arms[0]).elbow_pred).all()
+
+
+def test_noise_columns_put_their_own_noise_on_their_columns_only():
+    import torch
+
+    from training.data import Patterns
+    from training.nets import ArmMLP
+    from training.train import TrainConfig, fit
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(64, 10)).astype(np.float32)
+    p = Patterns(x, rng.normal(size=(64, 2)).astype(np.float32), np.ones(64, np.float32), np.arange(64) // 8)
+    seen = []
+    net = ArmMLP(10, (8,), 2)
+    net.register_forward_pre_hook(lambda m, args: seen.append(args[0].clone()) if m.training else None)
+    fit(net, p, p, TrainConfig(max_epochs=1, batch_size=64, noise_columns=((3, 5, 0.5),), progress=False))
+    got, clean = seen[0].sort(0).values, torch.from_numpy(x).sort(0).values
+    same = (got == clean).all(0)
+    assert same.tolist() == [c not in (3, 4) for c in range(10)]

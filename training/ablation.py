@@ -86,6 +86,9 @@ VARIANTS.update({
                                                                            "up": "calibrated"},
     "+ other hand, window members only": {**V5, "context": ["other_hand"], "context_members": "window"},
     "+ other hand, per-frame members only": {**V5, "context": ["other_hand"], "context_members": "frame"},
+    "+ other hand, context noise 0.5 sd": {**V5, "context": ["other_hand"], "context_noise": 0.5},
+    "+ up (start), context noise 0.5 sd": {**V5, "context": ["up"], "context_noise": 0.5},
+    "+ other hand, context noise 1 sd": {**V5, "context": ["other_hand"], "context_noise": 1.0},
 })
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 

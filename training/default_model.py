@@ -51,7 +51,7 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
                  mixture: int = MIXTURE, loss: str = LOSS, arch: str = ARCH, hidden=HIDDEN, balance=BALANCE,
                  balance_power: float = BALANCE_POWER, train: dict | None = None, frame_hidden=None,
                  val_performers: float = VAL_PERFORMERS, context=CONTEXT, up: str = UP,
-                 context_members: str = "both"):
+                 context_members: str = "both", context_noise: float | None = None):
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed, ``arch``
     networks of ``hidden`` sizes) plus, with ``frame_members``, as many per-frame MLP members (``frame_hidden``
     sizes; None: the kind's); ``max_epochs`` shortens training (benchmarks). ``train``:
@@ -62,7 +62,8 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     one-second blocks of every performer. ``context``: per-frame context inputs of both kinds' layouts
     (:mod:`armnet.features`, e.g. ``["up", "other_hand"]``), ``up`` the up vector's definition on the training arms
     (:func:`training.data.with_up_all`; held-out arms need the same); ``context_members`` which members see them
-    (``"both"``, ``"window"`` or ``"frame"``; the others read the file's inputs without the context columns). Returns (ensemble, kind, histories, summary)."""
+    (``"both"``, ``"window"`` or ``"frame"``; the others read the file's inputs without the context columns);
+    ``context_noise``: the training input noise (sd, normalised) on the context columns instead of ``input_noise``. Returns (ensemble, kind, histories, summary)."""
     augment = AUGMENT if augment is None else augment
     train_arms = data.with_up_all(train_arms, up)
     config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss,
@@ -73,7 +74,10 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     kind = pipeline.get_kind(KIND, tuple(hidden) if hidden else None, mixture=mixture, arch=arch, **config)
     if lags_s is not None:
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
-    with_context = (lambda k: replace(k, layout=(k.layout[0], k.layout[1], dict(k.layout[2], context=list(context))))
+    n_hand = feats.input_size("hand6d")
+    noise_cols = ((n_hand, n_hand + 3 * len(context), float(context_noise)),) if context_noise is not None else ()
+    with_context = (lambda k: replace(k, layout=(k.layout[0], k.layout[1], dict(k.layout[2], context=list(context))),
+                                      config=replace(k.config, noise_columns=noise_cols))
                     ) if context else (lambda k: k)
     if context_members not in ("both", "window", "frame"):
         raise ValueError(f"context_members {context_members!r} is not 'both', 'window' or 'frame'")

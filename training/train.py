@@ -23,7 +23,9 @@ class TrainConfig:
     validation error, and the weights of the lowest validation error are kept. Regularisers: ``weight_decay``
     (AdamW's decoupled decay), ``dropout`` (the share of hidden units :class:`training.nets.ArmMLP` drops while
     training) and ``input_noise`` (the standard deviation of Gaussian noise added to every training batch's inputs,
-    in units of each input's training standard deviation, i.e. on the normalised features)."""
+    in units of each input's training standard deviation, i.e. on the normalised features); ``noise_columns``
+    ``((start, stop, sd), ...)`` gives the input columns ``start:stop`` that noise level instead (e.g. stronger
+    noise on context inputs)."""
 
     optimizer: str = "adamw"
     lr: float = 3e-3
@@ -36,6 +38,7 @@ class TrainConfig:
     #                    "flex": SSE/2 times w^3 / FLEX_REF_M (hard, flexed postures weigh more)
     dropout: float = 0.0
     input_noise: float = 0.0
+    noise_columns: tuple = ()
     seed: int = 0
     progress: bool = True
     extra: dict = field(default_factory=dict)
@@ -108,6 +111,11 @@ def fit(model: torch.nn.Module, train: Patterns, val: Patterns, cfg: TrainConfig
     gen = torch.Generator().manual_seed(cfg.seed)
     x_all, y_all, w_all = (torch.from_numpy(a) for a in (train.x, train.y, train.w))
     noise_scale = cfg.input_noise * x_all.std(0).clamp_min(1e-6) if cfg.input_noise > 0 else None
+    if cfg.noise_columns:
+        sd = torch.full((x_all.shape[1],), float(cfg.input_noise))
+        for start, stop, level in cfg.noise_columns:
+            sd[int(start):int(stop)] = float(level)
+        noise_scale = sd * x_all.std(0).clamp_min(1e-6) if bool((sd > 0).any()) else None
     hist, best_state, t0 = History(), copy.deepcopy(model.state_dict()), time.time()
     bar = tqdm(range(cfg.max_epochs), desc=desc, disable=not cfg.progress, leave=False)
     for epoch in bar:
