@@ -93,6 +93,8 @@ VARIANTS.update({
     "+ other hand, context noise 0.5 sd": {**V5, "context": ["other_hand"], "context_noise": 0.5},
     "+ up (start), context noise 0.5 sd": {**V5, "context": ["up"], "context_noise": 0.5},
     "+ other hand, context noise 1 sd": {**V5, "context": ["other_hand"], "context_noise": 1.0},
+    "+ other hand, window members only, context noise 0.5 sd": {**V5, "context": ["other_hand"],
+                                                                "context_members": "window", "context_noise": 0.5},
 })
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
