@@ -154,18 +154,53 @@ def mirror_arm(arm: ArmPoses) -> ArmPoses:
                     mr(arm.forearm_rot), mr(arm.hand_rot), arm.reachable)
 
 
+def arm_context(names, parts: dict, side: str, up=None, mirror=mirror_points) -> dict:
+    """The context inputs ``names`` (:mod:`armnet.features`) of the ``side`` arm as a right arm, from torso-frame
+    parts (``Poses`` or, with ``mirror`` a plain-float mirror, (pos, rot) of one frame): ``"other_hand"`` the
+    other hand's position, ``"up"`` the room's up ``up`` in the torso frame; the left arm's mirrored."""
+    out = {}
+    for name in names:
+        if name == "other_hand":
+            other = "left" if side == "right" else "right"
+            hand = parts.get(f"{other}_hand")
+            if hand is None:
+                raise ValueError(f"the model needs the other hand's sensor ({other}_hand) for the {side} arm")
+            v = hand.pos if isinstance(hand, Poses) else hand[0]
+        elif name == "up":
+            if up is None:
+                raise ValueError("the model needs the room's up direction in the torso frame (the torso rotation)")
+            v = up
+        else:
+            raise ValueError(f"unknown context input {name!r}")
+        out[name] = v if side == "right" else mirror(v)
+    return out
+
+
+def room_up(torso: Poses) -> np.ndarray:
+    """The room's up (the transmitter's, :data:`armnet.body.TRANSMITTER_UP`) in the torso frame (N,3) of the
+    calibrated torso part poses ``torso`` (transmitter frame): the ``"up"`` context input."""
+    from armnet.body import TRANSMITTER_UP
+
+    return np.einsum("nji,j->ni", torso.rot, TRANSMITTER_UP)
+
+
 def solve_arms(parts: dict[str, Poses], measurements: Measurements, predictor: Predictor,
-               sides=SIDES, ik: bool = True, t: np.ndarray | None = None) -> dict[str, ArmPoses]:
+               sides=SIDES, ik: bool = True, t: np.ndarray | None = None,
+               up: np.ndarray | None = None) -> dict[str, ArmPoses]:
     """Both arms (torso frame) from torso-frame parts that include ``right_hand``/``left_hand``; ``t`` (N,)
     seconds for temporal models. The network runs once for both arms (each keeps its own history); the IK and segment frames
-    of all arms run as one batch (as right arms, the left mirrored there and back)."""
+    of all arms run as one batch (as right arms, the left mirrored there and back). A model with context inputs
+    gets them from the parts (the other hand) and ``up`` (N,3), the room's up in the torso frame (:func:`room_up`)."""
     present = [side for side in sides if f"{side}_hand" in parts]
     if not present:
         return {}
     from armnet.model import predict_elbows
 
     hands = [canonical_hand(parts, side) for side in present]
-    preds = predict_elbows(predictor, [(side, h.pos, h.rot) for side, h in zip(present, hands)], measurements, t=t)
+    names = getattr(predictor, "context_names", None)
+    contexts = [arm_context(names, parts, side, up) for side in present] if names else None
+    preds = predict_elbows(predictor, [(side, h.pos, h.rot) for side, h in zip(present, hands)], measurements, t=t,
+                           contexts=contexts)
     n = len(hands[0])
     both = solve_arm(Poses(np.concatenate([h.pos for h in hands]), np.concatenate([h.rot for h in hands])),
                      measurements, np.concatenate(preds).reshape(-1, 3), ik=ik)

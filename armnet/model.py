@@ -28,9 +28,12 @@ the torso frame (left arms mirrored by the caller)::
     predictor.predict_elbow(hand_pos (N,3) m, hand_rot (N,3,3), measurements, *, stream="right", t=None)
         -> elbow (N,3) m, the predicted elbow before IK correction (the shoulder is ``measurements.shoulder``)
 
-A model whose layout declares context inputs (``features.params.context``, :mod:`armnet.features`) also needs
-``context={name: (N,3)}`` in :meth:`OnnxPredictor.predict_elbow`; its one-frame live path (``elbows_one``, used by
-:mod:`armnet.small_body`) does not feed context yet and refuses such a model (ValueError) rather than mis-feed it.
+A model whose layout declares context inputs (``features.params.context``, :mod:`armnet.features`;
+``OnnxPredictor.context_names``) also needs them per frame: ``context={name: (N,3)}`` in
+:meth:`OnnxPredictor.predict_elbow`, ``contexts`` (one dict per stream) in :func:`predict_elbows` and
+:meth:`OnnxPredictor.elbows_one` (3 floats each there); without them it refuses (ValueError) rather than mis-feed
+the network. :func:`armnet.arms.solve_arms` and :mod:`armnet.small_body` give them from the torso rotation and the
+other hand (:func:`armnet.arms.arm_context`).
     predictor.reset()    # forget temporal state of every stream (a new take, a new user, a reconnect)
     predictor.name       # short label for reports
     predictor.temporal   # True if predictions depend on earlier calls
@@ -273,9 +276,11 @@ class OnnxPredictor:
         if n > 1 and np.any(np.diff(t) < 0):
             raise ValueError("frame times must not decrease")
         m = measurements
-        if n == 1 and not self.context_names:  # a live frame: plain floats over the short history, as the batch's
+        if n == 1:  # a live frame: plain floats over the short history, the same row as the batch's
+            ctx = None if not self.context_names or context is None else \
+                {k: np.asarray(v, float).reshape(3).tolist() for k, v in context.items() if k in self.context_names}
             row = self.row_one(stream, float(t[0]), np.asarray(hand_pos, float).reshape(3).tolist(),
-                               np.asarray(hand_rot, float).reshape(3, 3).tolist(), m)
+                               np.asarray(hand_rot, float).reshape(3, 3).tolist(), m, ctx)
             return np.array([row], dtype=np.float32)
         if past_t and t[0] <= past_t[-1]:
             past_t, past_base = [], []
@@ -289,14 +294,16 @@ class OnnxPredictor:
         self._history[stream] = (all_t[keep].tolist(), all_base[keep].tolist())
         return x
 
-    def row_one(self, stream: str, t: float, hand_pos, hand_rot, m) -> list:
+    def row_one(self, stream: str, t: float, hand_pos, hand_rot, m, context: dict | None = None) -> list:
         """:meth:`inputs` of one frame of a temporal layout in plain floats (``hand_pos`` 3 floats, ``hand_rot``
         rows): features.frame_features_one / window_row_one over the stream's ring of recent frames, updated
-        alike (the frames of the last ``history_s`` seconds and two more, as the batch keeps)."""
+        alike (the frames of the last ``history_s`` seconds and two more, as the batch keeps). ``context``: the
+        layout's context inputs, name -> 3 floats."""
         past_t, past_base = self._history.get(stream, ([], []))
         if past_t and t <= past_t[-1]:
             past_t, past_base = [], []
-        base = feats.frame_features_one(hand_pos, hand_rot, self._shoulder_of(m), m.upper_arm_m, m.forearm_m)
+        base = feats.frame_features_one(hand_pos, hand_rot, self._shoulder_of(m), m.upper_arm_m, m.forearm_m,
+                                        self.context_names, context)
         all_t, all_base = past_t + [t], past_base + [base]
         row = feats.window_row_one(all_t, all_base, self._layout[2]["lags_s"])
         # times increase, so the frames kept (at or after the cut, or among the last two) are a suffix
@@ -308,21 +315,24 @@ class OnnxPredictor:
     def _shoulder_of(m) -> list:
         return [-m.shoulder_half_width_m, 0.0, 0.0] if m.right_shoulder_m is None else list(m.right_shoulder_m)
 
-    def elbows_one(self, hands: list, measurements, t: float | None) -> list:
+    def elbows_one(self, hands: list, measurements, t: float | None, contexts: list | None = None) -> list:
         """Predicted elbows (3-tuples) of one frame's right-arm hands [(stream, pos 3 floats, rot rows)], each
-        stream's history updated: ONE onnxruntime call for all of them; the row of :meth:`predict_elbow`."""
-        if self.context_names:
-            raise ValueError(f"{self.path}: the model needs context inputs {self.context_names} that the one-frame "
-                             f"live path does not feed yet; use predict_elbow(..., context=...)")
+        stream's history updated: ONE onnxruntime call for all of them; the row of :meth:`predict_elbow`.
+        ``contexts``: per hand, the layout's context inputs (name -> 3 floats; needed when it has any)."""
+        if self.context_names and contexts is None:
+            raise ValueError(f"{self.path}: the model needs the context inputs {self.context_names} per frame "
+                             f"(contexts=...)")
         m = measurements
         x = []
-        for stream, p, r in hands:
+        for i, (stream, p, r) in enumerate(hands):
+            ctx = contexts[i] if self.context_names and contexts is not None else None
             if not self.temporal:
-                x.append(feats.encode(*self._layout, np.array([p]), np.array([r]), m)[0])
+                arrays = None if ctx is None else {k: np.array([v], float) for k, v in ctx.items()}
+                x.append(feats.encode(*self._layout, np.array([p]), np.array([r]), m, context=arrays)[0])
                 continue
             past_t = self._history.get(stream, ([], []))[0]
             tt = t if t is not None else (past_t[-1] + 1.0 / self.frame_rate_hz if past_t else 0.0)
-            x.append(self.row_one(stream, float(tt), p, r, m))
+            x.append(self.row_one(stream, float(tt), p, r, m, ctx))
         y = self.session.run([self._out], {self._in: np.array(x, dtype=np.float32)})[0]
         out = y.tolist()
         if self.spec.key == "swivel/v1" and math.isfinite(math.fsum(v for o in out for v in o)):
@@ -364,16 +374,20 @@ class OnnxPredictor:
         return elbow
 
 
-def predict_elbows(predictor, hands, measurements, t=None) -> list[np.ndarray]:
+def predict_elbows(predictor, hands, measurements, t=None, contexts: list | None = None) -> list[np.ndarray]:
     """Elbows for several streams at once, ``hands`` [(stream, hand_pos (N,3), hand_rot (N,3,3))]: a network runs
-    ONE onnxruntime call for all of them (each stream keeps its own history); other predictors per stream."""
+    ONE onnxruntime call for all of them (each stream keeps its own history); other predictors per stream.
+    ``contexts``: per stream, the context inputs ({name: (N,3)}) of a model that has them."""
     run = getattr(predictor, "run", None)
+    uses = bool(getattr(predictor, "context_names", None)) and contexts is not None
+    ctx = [({"context": c} if uses else {}) for c in (contexts or [None] * len(hands))]
     if run is None or not hasattr(predictor, "inputs") or not hands:
-        return [np.asarray(predictor.predict_elbow(p, r, measurements, stream=s, t=t), float) for s, p, r in hands]
+        return [np.asarray(predictor.predict_elbow(p, r, measurements, stream=s, t=t, **c), float)
+                for (s, p, r), c in zip(hands, ctx)]
     pos = [np.asarray(p, float).reshape(-1, 3) for _, p, _ in hands]
     rot = [np.asarray(r, float).reshape(-1, 3, 3) for _, _, r in hands]
-    x = np.concatenate([predictor.inputs(p, r, measurements, stream=s, t=t)
-                        for (s, _, _), p, r in zip(hands, pos, rot)])
+    x = np.concatenate([predictor.inputs(p, r, measurements, stream=s, t=t, **c)
+                        for (s, _, _), p, r, c in zip(hands, pos, rot, ctx)])
     y = run(x).astype(float)
     decode = getattr(predictor, "decode", None)
     if decode is not None:  # checked: non-finite outputs fall back to the heuristic per frame

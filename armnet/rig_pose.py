@@ -48,7 +48,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from armnet.arms import ArmPoses, arm_already_on, mirror_arm, solve_arm_on, solve_arms
+from armnet.arms import ArmPoses, arm_already_on, mirror_arm, room_up, solve_arm_on, solve_arms
 from armnet.body import SIDES, Measurements, part_poses, torso_frame
 from armnet.ik import forearm_frame, mirror_points, mirror_rotations
 from armnet.poses import Poses
@@ -572,7 +572,9 @@ def solve_body(solver: RigSolver | None, sensor_poses: dict[int, Poses], calibra
         if not np.all(np.isfinite(t)):
             t = None
     tf = torso_frame(parts)
-    arms = solve_arms(tf, calibration.measurements, predictor, t=t)
+    names = getattr(predictor, "context_names", None)
+    arms = solve_arms(tf, calibration.measurements, predictor, t=t,
+                      up=room_up(parts["torso"]) if names and "up" in names else None)
     torso = to_stage(anchor, parts["torso"])
     head = to_stage(anchor, parts["head"]) if "head" in parts else None
     rig = solver.solve(torso, head, arms, passive) if solver is not None else None

@@ -21,8 +21,8 @@ import functools
 import numpy as np
 
 from armnet import small_arm
-from armnet.arms import SAME_ARM_TOL_M, ArmPoses
-from armnet.body import SIDES
+from armnet.arms import SAME_ARM_TOL_M, ArmPoses, arm_context
+from armnet.body import SIDES, TRANSMITTER_UP
 from armnet.poses import Poses
 from armnet.rig_pose import LIVE_PARTS_REQUIRED, BodySolve, RigPose, stage_anchor
 from armnet.rotations import _matrix_from_quaternion_row, _quaternion_from_rows
@@ -162,14 +162,20 @@ class FrameSolver:
                 P[k] = add(P[pk], mv(rp, f[2]))
 
     # ------------------------------------------------------------------------------------------------- arms
-    def _arms(self, tf: dict, predictor, t) -> dict:
-        """:func:`armnet.arms.solve_arms` of one frame (torso-frame parts as (pos, rot rows))."""
+    def _arms(self, tf: dict, predictor, t, torso_rot=None) -> dict:
+        """:func:`armnet.arms.solve_arms` of one frame (torso-frame parts as (pos, rot rows); ``torso_rot`` the
+        torso part's rotation rows in the transmitter frame, for a model with the ``"up"`` context input)."""
         present = [side for side in SIDES if f"{side}_hand" in tf]
         hands = []
         for side in present:
             p, r = tf[f"{side}_hand"]
             hands.append((side, p, r) if side == "right" else (side, mirror_point(p), mirror_rotation(r)))
-        elbows = predict_elbows_one(predictor, hands, self.measurements, t)
+        names = getattr(predictor, "context_names", None)
+        contexts = None
+        if names:
+            up = mtv(torso_rot, tuple(TRANSMITTER_UP.tolist())) if torso_rot is not None and "up" in names else None
+            contexts = [arm_context(names, tf, side, up, mirror_point) for side in present]
+        elbows = predict_elbows_one(predictor, hands, self.measurements, t, contexts)
         arms = {}
         for (side, h, r), e_pred in zip(hands, elbows):
             e, hand, upper, fore, reach = small_arm.solve_arm(h, r, self.shoulder, self.ua, self.fa, e_pred)
@@ -222,7 +228,7 @@ class FrameSolver:
         if anchor is None:
             anchor = stage_anchor(Poses(np.array([tp]), np.array([tr])))
         tf = {name: (mtv(tr, small_arm.sub(p, tp)), mtm(tr, r)) for name, (p, r) in parts.items()}
-        arms = self._arms(tf, predictor, t)
+        arms = self._arms(tf, predictor, t, tr)
 
         if anchor is not self._anchor[0]:
             self._anchor = (anchor, tuple(anchor.pos[0].tolist()), rows(anchor.rot[0]))
@@ -433,15 +439,19 @@ def record_poses(frame: dict, units: str) -> dict:
     return out
 
 
-def predict_elbows_one(predictor, hands: list, measurements, t: float | None) -> list:
+def predict_elbows_one(predictor, hands: list, measurements, t: float | None, contexts: list | None = None) -> list:
     """Predicted elbows (3-tuples) of one frame's right-arm hands [(stream, pos, rot rows)]: a predictor's own
-    ``elbows_one`` (one network call for all of them) where it has one, else its ``predict_elbow`` per stream."""
+    ``elbows_one`` (one network call for all of them) where it has one, else its ``predict_elbow`` per stream;
+    ``contexts`` per hand the context inputs (name -> 3 floats) of a model that has them."""
     one = getattr(predictor, "elbows_one", None)
     if one is not None:
-        return one(hands, measurements, t)
+        return one(hands, measurements, t, contexts) if contexts is not None else one(hands, measurements, t)
     tt = None if t is None else np.array([t], dtype=float)
-    return [tuple(np.asarray(predictor.predict_elbow(np.array([p]), np.array([r]), measurements, stream=s, t=tt),
-                             float).reshape(3).tolist()) for s, p, r in hands]
+    ctx = [{} if c is None else {"context": {k: np.array([v], float) for k, v in c.items()}}
+           for c in (contexts or [None] * len(hands))]
+    return [tuple(np.asarray(predictor.predict_elbow(np.array([p]), np.array([r]), measurements, stream=s, t=tt,
+                                                     **c), float).reshape(3).tolist())
+            for (s, p, r), c in zip(hands, ctx)]
 
 
 

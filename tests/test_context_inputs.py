@@ -167,6 +167,12 @@ def test_context_model_trains_exports_and_measures_through_onnx(tmp_path):
         p.predict_elbow(arm.hand_pos, arm.hand_rot, arm.measurements, t=arm.t)
     with pytest.raises(ValueError, match="context"):
         p.elbows_one([("right", arm.hand_pos[0].tolist(), arm.hand_rot[0].tolist())], arm.measurements, 0.0)
+    # one frame at a time in plain floats (elbows_one with contexts) equals the batch
+    p.reset()
+    one = [p.elbows_one([("right", arm.hand_pos[k].tolist(), arm.hand_rot[k].tolist())], arm.measurements,
+                        float(arm.t[k]), [{c: v[k].tolist() for c, v in arm.context.items()}])[0]
+           for k in range(30)]
+    np.testing.assert_allclose(np.array(one), res.elbow_pred[:30], atol=1e-6)
 
 
 def test_calibrated_up_turns_each_performers_mean_up_onto_the_torso_y_axis():
@@ -229,3 +235,74 @@ def test_noise_columns_put_their_own_noise_on_their_columns_only():
     got, clean = seen[0].sort(0).values, torch.from_numpy(x).sort(0).values
     same = (got == clean).all(0)
     assert same.tolist() == [c not in (3, 4) for c in range(10)]
+
+
+@pytest.fixture(scope="module")
+def context_model(tmp_path_factory):
+    """A small window model with both context inputs (one epoch: the wiring, not the accuracy, is under test)."""
+    arms = [_arm_with_context(seed) for seed in range(3)]
+    kind = pipeline.get_kind("window", (16,), max_epochs=1)
+    kind = replace(kind, layout=("hand6d-window", 1, dict(kind.layout[2], context=["up", "other_hand"])))
+    net, _, _ = pipeline.train_kind(kind, arms, progress=False)
+    return pipeline.export_kind(net, kind, tmp_path_factory.mktemp("ctx") / "ctx.onnx", "ctx", arms)
+
+
+def _capture(parts=("torso", "right_hand", "left_hand"), n=12):
+    from armnet.body import THESIS_USERS
+    from armnet.motion import task_motion
+    from armnet.virtual_sensors import sensor_track
+
+    cap = sensor_track(task_motion("rand", THESIS_USERS["B"], seed=3), parts=parts)
+    sub = np.arange(0, 6 * n, 6)
+    return {s: p[sub] for s, p in cap.track.stations.items()}, cap.calibration, cap.track.t[sub]
+
+
+def test_the_body_solve_feeds_the_torso_rotations_up_and_the_other_hand(context_model):
+    from armnet.body import TRANSMITTER_UP
+    from armnet.rig_pose import solve_body
+
+    sensors, cal, t = _capture()
+    p = armodel.OnnxPredictor(context_model)
+    body = solve_body(None, sensors, cal, p, t=t)
+    tf, torso = body.torso_frame, body.parts["torso"]
+    up = np.einsum("nji,j->ni", torso.rot, TRANSMITTER_UP)
+    m = cal.measurements
+    p.reset()
+    want = armodel.predict_elbows(p, [
+        ("right", tf["right_hand"].pos, tf["right_hand"].rot),
+        ("left", ik.mirror_points(tf["left_hand"].pos), ik.mirror_rotations(tf["left_hand"].rot))], m, t=t,
+        contexts=[{"up": up, "other_hand": tf["left_hand"].pos},
+                  {"up": ik.mirror_points(up), "other_hand": ik.mirror_points(tf["right_hand"].pos)}])
+    np.testing.assert_allclose(body.arms["right"].elbow_pred, want[0], atol=1e-12)
+    np.testing.assert_allclose(body.arms["left"].elbow_pred, ik.mirror_points(want[1]), atol=1e-12)
+    # without the other hand's part (or the up) there is nothing to feed: a clear refusal
+    from armnet.arms import arm_context
+
+    with pytest.raises(ValueError, match="other hand"):
+        arm_context(["other_hand"], {"right_hand": tf["right_hand"]}, "right")
+    with pytest.raises(ValueError, match="up"):
+        arm_context(["up"], tf, "left")
+
+
+def test_a_live_frame_with_a_context_model_equals_its_batch_row(context_model):
+    """armnet.small_body's plain-float frame (the live path) feeds the same context as the batch."""
+    import sys
+    from pathlib import Path
+
+    from armnet.rig_pose import solve_body
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_small_body import _assert_same
+    from test_spine import _rig_of
+
+    from armnet.body import THESIS_USERS
+
+    solver = _rig_of(THESIS_USERS["B"])
+    sensors, cal, t = _capture()
+    p = armodel.OnnxPredictor(context_model)
+    batch = solve_body(solver, sensors, cal, p, t=t)
+    p.reset()
+    for k in range(len(t)):
+        one = solve_body(solver, {s: q[k:k + 1] for s, q in sensors.items()}, cal, p, anchor=batch.anchor,
+                         t=t[k:k + 1])
+        _assert_same(one, batch, k, 1e-6)
