@@ -306,3 +306,27 @@ def test_a_live_frame_with_a_context_model_equals_its_batch_row(context_model):
         one = solve_body(solver, {s: q[k:k + 1] for s, q in sensors.items()}, cal, p, anchor=batch.anchor,
                          t=t[k:k + 1])
         _assert_same(one, batch, k, 1e-6)
+
+
+def test_take_arms_carry_the_context_the_body_solve_feeds(tmp_path):
+    """Arms from recorded takes (training on or personalising to them) get the same up and other hand as the live
+    solve computes from the same sensors."""
+    from armnet.arms import room_up
+    from armnet.body import THESIS_USERS, part_poses, torso_frame
+    from armnet.motion import task_motion
+    from armnet.takes import TakeLabels, open_take, write_take_from_track
+    from armnet.virtual_sensors import sensor_track
+    from training.takes_data import arms_from_take
+
+    parts = ("torso", "right_hand", "left_hand", "right_upper_arm")
+    cap = sensor_track(task_motion("rand", THESIS_USERS["B"], seed=2, duration_s=4.0), parts=parts,
+                       stations={i + 1: p for i, p in enumerate(parts)})
+    path = write_take_from_track(tmp_path / "B-rand-1.take", cap.track, cap.calibration, TakeLabels("B", "rand", 1))
+    take = open_take(path)
+    (arm,) = arms_from_take(take, sides=["right"])
+    raw = part_poses(take.sensor_track().stations, take.calibration())
+    tf = torso_frame(raw)
+    t = take.sensor_track().t
+    keep = np.isin(t - t[0], arm.t)
+    np.testing.assert_allclose(arm.context["up"], room_up(raw["torso"])[keep], atol=1e-12)
+    np.testing.assert_allclose(arm.context["other_hand"], tf["left_hand"].pos[keep], atol=1e-12)

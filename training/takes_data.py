@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from armnet.arms import canonical_hand, sensor_elbows
+from armnet.arms import arm_context, canonical_hand, room_up, sensor_elbows
 from armnet.ik import mirror_points
 from armnet.take_sets import TakeCollection
 from armnet.takes import Take, TakeError, open_take
@@ -49,7 +49,12 @@ def arms_from_take(take: Take, sides=None, calibration=None, report: CleanReport
     if not sides or missing:
         raise TakeError(f"{take.path}: no sensor for {', '.join(missing) or 'a hand and its upper arm'} (training "
                         f"needs the true elbow from an upper-arm sensor: record with --parts ...,right_upper_arm)")
-    t, parts = take.body_frames(cal)
+    from armnet.body import part_poses, torso_frame
+
+    track = take.sensor_track([s for s in cal.stations if np.any(take.rows["station"] == s)])  # as body_frames
+    raw = part_poses(track.stations, cal)
+    t, parts = track.t, torso_frame(raw)
+    up = room_up(raw["torso"])  # the context inputs a model may use (armnet.features): the room's up, other hand
     m = cal.measurements
     elbows = sensor_elbows(parts, m, sides)
     lab = take.labels
@@ -59,7 +64,9 @@ def arms_from_take(take: Take, sides=None, calibration=None, report: CleanReport
         elbow = elbows[side] if side == "right" else mirror_points(elbows[side])
         labels = {"take": lab.name, "user": lab.user, "performer": lab.user, "task": lab.task, "run": lab.run,
                   "session": lab.session, "side": side, "source": "take"}
-        arms.append(Arm(t - t[0], hand.pos, hand.rot, elbow, m.shoulder.copy(), m, labels))
+        names = ["up"] + (["other_hand"] if f"{'left' if side == 'right' else 'right'}_hand" in parts else [])
+        arms.append(Arm(t - t[0], hand.pos, hand.rot, elbow, m.shoulder.copy(), m, labels,
+                        arm_context(names, parts, side, up)))
     return data.cleaned(arms, report)
 
 
