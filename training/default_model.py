@@ -40,7 +40,9 @@ VAL_PERFORMERS = 0.0               # > 0: that share of frames, as whole perform
 TRAIN: dict = {"input_noise": 0.1}  # training.train.TrainConfig fields: Gaussian noise of 0.1 sd on the normalised
                                     # inputs in training (v5; v4 none): better on other sources, same on performers
 CONTEXT: tuple[str, ...] = ()      # per-frame context inputs (armnet.features CONTEXT: "up", "other_hand"); none in v5
-UP = "start"                       # the "up" context's definition in mocap (training.data.with_up)
+UP = "start"                       # the "up" context's definition in mocap (training.data.with_up_all)
+CONTEXT_MEMBERS = "both"           # which members read the context inputs: "both", "window" or "frame"
+CONTEXT_NOISE: float | None = None  # training input noise on the context columns (None: TRAIN's input_noise)
 NAME = "armnet-default-window-v5"
 FOLD_EPOCHS = 6                    # the recipe's LOPO/LOSO folds at benchmark size (crossval_figures, bench_accuracy)
 FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), plus the recipe's augmented copies
@@ -51,7 +53,7 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
                  mixture: int = MIXTURE, loss: str = LOSS, arch: str = ARCH, hidden=HIDDEN, balance=BALANCE,
                  balance_power: float = BALANCE_POWER, train: dict | None = None, frame_hidden=None,
                  val_performers: float = VAL_PERFORMERS, context=CONTEXT, up: str = UP,
-                 context_members: str = "both", context_noise: float | None = None):
+                 context_members: str = CONTEXT_MEMBERS, context_noise: float | None = CONTEXT_NOISE):
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed, ``arch``
     networks of ``hidden`` sizes) plus, with ``frame_members``, as many per-frame MLP members (``frame_hidden``
     sizes; None: the kind's); ``max_epochs`` shortens training (benchmarks). ``train``:
@@ -152,6 +154,7 @@ def crossval_figures(every, report_dir: Path, epochs: int = FOLD_EPOCHS, max_fra
 
     from training import crossval
 
+    every = data.with_up_all(every, UP)  # the held-out arms' up context as the training arms' (train_recipe)
     fold_list = crossval.folds(every)
     results = crossval.run_folds(every, fold_list, recipe_predictor(seeds=(0,), max_epochs=epochs),
                                  {"heuristic": armodel.HeuristicPredictor()}, max_train_frames=max_frames,
