@@ -190,7 +190,7 @@ def train_default(mocap_dirs, out: Path | None = None, report_dir: Path = Path("
     t0 = time.time()
     clean = CleanReport()
     dirs = [mocap_dirs] if isinstance(mocap_dirs, (str, Path)) else [d for d in mocap_dirs if d]
-    every = crossval.load_arms(dirs, report=clean)
+    every = data.with_up_all(crossval.load_arms(dirs, report=clean), UP)  # held-out groups' up as the training's
     train_arms = [a for a in every if a.labels["performer"] not in held_out]
     test_arms = {g: [a for a in every if a.labels["performer"] == g] for g in held_out}
     if not train_arms:
