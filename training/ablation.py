@@ -92,6 +92,8 @@ VARIANTS.update({
         **V5, "context": ["up", "other_hand"], "up": "calibrated", "context_members": "window"},
     "+ up (start) and other hand, window members only": {**V5, "context": ["up", "other_hand"],
                                                          "context_members": "window"},
+    "+ up (one upright turn per take) and other hand, window members only": {
+        **V5, "context": ["up", "other_hand"], "up": "calibrated-take", "context_members": "window"},
     "+ other hand, context noise 0.5 sd": {**V5, "context": ["other_hand"], "context_noise": 0.5},
     "+ up (start), context noise 0.5 sd": {**V5, "context": ["up"], "context_noise": 0.5},
     "+ other hand, context noise 1 sd": {**V5, "context": ["other_hand"], "context_noise": 1.0},

@@ -80,7 +80,10 @@ def with_up_all(arms: list[Arm], up: str = "start", key: str = "performer") -> l
     ``"calibrated"``: the world up with one constant turn per ``key`` value and side (a performer's skeleton),
     the smallest that takes that group's mean world up in the torso frame onto the torso's Y axis (an upright
     calibration that sees the person's typical posture as upright; it removes the skeleton's constant chest
-    tilt, which otherwise becomes a source signature, without trusting any one frame)."""
+    tilt, which otherwise becomes a source signature, without trusting any one frame); ``"calibrated-take"``: the
+    same per take (one session's calibration)."""
+    if up == "calibrated-take":
+        up, key = "calibrated", "take"
     if up != "calibrated":
         return arms if up == "start" else [with_up(a, up) for a in arms]
     groups: dict = {}
