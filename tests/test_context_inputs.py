@@ -183,9 +183,13 @@ def test_calibrated_up_turns_each_performers_mean_up_onto_the_torso_y_axis():
         wobble = axis_angle_matrix(np.tile([0.0, 0.0, 1.0], (n, 1)), 0.1 * np.sin(np.linspace(0, 6, n)))
         lean = axis_angle_matrix(np.array([1.0, 0.0, 0.0]), tilt)
         up_world = (wobble @ lean @ np.array([0.0, 1.0, 0.0]))
-        arms.append(replace(arm, labels=dict(arm.labels, performer=performer),
+        arms.append(replace(arm, labels=dict(arm.labels, performer="p", take=performer),
                             context={"up": up_world, "up_world": up_world}))
-    out = data.with_up_all(arms, "calibrated")
+    out = data.with_up_all(arms, "calibrated-take")  # one turn per take (one performer, two takes)
+    same = data.with_up_all([replace(a, labels=dict(a.labels, performer=a.labels["take"])) for a in arms],
+                            "calibrated")
+    for b, c in zip(out, same):
+        np.testing.assert_array_equal(b.context["up"], c.context["up"])
     for a, b in zip(arms, out):
         mean = b.context["up"].mean(axis=0)
         np.testing.assert_allclose(mean / np.linalg.norm(mean), [0.0, 1.0, 0.0], atol=1e-12)
