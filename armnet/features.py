@@ -24,10 +24,20 @@ Layouts
     inputs. At run time the predictor keeps the recent frames itself (a fixed window of history), so the ONNX
     graph stays a plain per-frame function.
 
-Both ``hand6d`` layouts take ``params["arm_frame"]`` (default false): six more per-frame columns after the
-upper-arm share, the hand rotation seen from the arm's swivel frame (:func:`arm_frame_columns`). They are a
+Context inputs (``hand6d`` and ``hand6d-window``)
+    ``params["context"]``, a list of names from ``CONTEXT``, appends 3 per-frame columns per name to the ``hand6d``
+    base (after the upper-arm share, before any lag columns; the lags still differentiate only the hand's 9
+    moving columns). ``"up"``: the room's up direction seen in the torso frame (a unit vector: live, the
+    calibrated torso rotation's transpose applied to the transmitter's up; in mocap, the torso's own Y axis at
+    the take's start seen in the current torso frame). ``"other_hand"``: the other wrist's position relative to
+    this arm's shoulder divided by this arm's ``l_ua + l_la``, in this arm's (mirrored) right-arm torso frame.
+    :func:`encode` takes the per-frame arrays as ``context={name: (N,3)}`` (the ``"other_hand"`` array is the
+    wrist position in the torso frame, metres). Without the key the inputs are exactly those of before.
+
+Both ``hand6d`` layouts also take ``params["arm_frame"]`` (default false): six more per-frame columns right after
+the upper-arm share, the hand rotation seen from the arm's swivel frame (:func:`arm_frame_columns`). They are a
 function of the other columns, written out because the elbow's swivel is nearly linear in them: the swivel that
-lines the forearm up with the hand's +Y axis is ``atan2(q.y, r.y)``.
+lines the forearm up with the hand's +Y axis is ``atan2(q.y, r.y)``. Measured, not shipped (docs/training.md).
 """
 
 from __future__ import annotations
@@ -39,6 +49,10 @@ import numpy as np
 from armnet import rotations
 
 DEFAULT_LAGS_S = (1 / 30, 2 / 30, 4 / 30, 8 / 30)
+CONTEXT = {"up": "the room's up direction in the torso frame (unit vector)",
+           "other_hand": "the other wrist relative to this shoulder / (l_ua + l_la), torso frame"}
+N_HAND = 10  # the hand6d columns before any arm-frame and context columns
+N_ARM_FRAME = 6  # the arm_frame columns (arm_frame_columns)
 
 LAYOUTS = {
     ("thesis-6", 1): "thesis 2.5.1 inputs (armnet.armspec)",
@@ -66,7 +80,19 @@ def check_layout(name: str, version: int, params: dict | None = None) -> dict:
         if not lags or any(float(x) <= 0 for x in lags):
             raise ValueError(f"input layout hand6d-window needs positive lags_s, got {lags!r}")
         params["lags_s"] = [float(x) for x in lags]
+    if "context" in params:
+        ctx = params["context"]
+        if name == "thesis-6" or not isinstance(ctx, (list, tuple)) or any(c not in CONTEXT for c in ctx) \
+                or len(set(ctx)) != len(ctx):
+            raise ValueError(f"input layout {name} context {ctx!r}: a list of distinct names of {sorted(CONTEXT)}"
+                             f"{' (thesis-6 takes none)' if name == 'thesis-6' else ''}")
+        params["context"] = [str(c) for c in ctx]
     return params
+
+
+def context_names(name: str, version: int = 1, params: dict | None = None) -> list[str]:
+    """The context inputs a layout declares (``params["context"]``; [] for none)."""
+    return list(check_layout(name, version, params).get("context", []))
 
 
 def input_size(name: str, version: int = 1, params: dict | None = None) -> int:
@@ -74,14 +100,10 @@ def input_size(name: str, version: int = 1, params: dict | None = None) -> int:
     params = check_layout(name, version, params)
     if name == "thesis-6":
         return 6
+    base = N_HAND + (N_ARM_FRAME if params.get("arm_frame") else 0) + 3 * len(params.get("context", []))
     if name == "hand6d":
-        return base_size(params)
-    return base_size(params) + 9 * len(params["lags_s"])
-
-
-def base_size(params: dict) -> int:
-    """Per-frame columns of a ``hand6d`` layout: 10, and 6 more with ``arm_frame``."""
-    return 16 if params.get("arm_frame") else 10
+        return base
+    return base + 9 * len(params["lags_s"])
 
 
 def history_s(name: str, version: int = 1, params: dict | None = None) -> float:
@@ -91,16 +113,25 @@ def history_s(name: str, version: int = 1, params: dict | None = None) -> float:
 
 
 def frame_features(hand_pos: np.ndarray, hand_rot: np.ndarray, shoulder: np.ndarray, upper_arm_m: float,
-                   forearm_m: float, arm_frame: bool = False) -> np.ndarray:
-    """The ``hand6d`` inputs (N,10), or (N,16) with ``arm_frame``, of right-arm hand poses in the torso frame (m)."""
+                   forearm_m: float, context_names=(), context: dict | None = None,
+                   arm_frame: bool = False) -> np.ndarray:
+    """The ``hand6d`` inputs (N,10) of right-arm hand poses in the torso frame (metres), then with ``arm_frame``
+    the 6 :func:`arm_frame_columns`, then 3 columns per name of ``context_names`` from ``context`` (see the
+    module docstring)."""
     reach = float(upper_arm_m) + float(forearm_m)
     p = (np.asarray(hand_pos, float).reshape(-1, 3) - np.asarray(shoulder, float).reshape(1, 3)) / reach
     rot = np.asarray(hand_rot, float).reshape(-1, 3, 3)
     r6 = rotations.sixd_from_matrix(rot)
     share = np.full((len(p), 1), float(upper_arm_m) / reach)
-    if not arm_frame:
-        return np.concatenate([p, r6, share], axis=1)
-    return np.concatenate([p, r6, share, arm_frame_columns(p, rot)], axis=1)
+    parts = [p, r6, share] + ([arm_frame_columns(p, rot)] if arm_frame else [])
+    for c in context_names:
+        if context is None or context.get(c) is None:
+            raise ValueError(f"the input layout needs the context input {c!r} ({CONTEXT.get(c, '?')}) per frame")
+        v = np.asarray(context[c], float).reshape(-1, 3)
+        if len(v) != len(p):
+            raise ValueError(f"context {c!r}: {len(v)} rows for {len(p)} frames")
+        parts.append((v - np.asarray(shoulder, float).reshape(1, 3)) / reach if c == "other_hand" else v)
+    return np.concatenate(parts, axis=1)
 
 
 def arm_frame_columns(hand_rel: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
@@ -154,21 +185,31 @@ def window_rows(t: np.ndarray, base: np.ndarray, lags_s, n: int) -> np.ndarray:
     return np.concatenate([base[-n:], vel.transpose(1, 0, 2).reshape(n, -1)], axis=1)
 
 
-def frame_features_one(hand_pos, hand_rot, shoulder, upper_arm_m: float, forearm_m: float,
-                       arm_frame: bool = False) -> list:
-    """:func:`frame_features` of one frame in plain floats (hand_pos, shoulder: 3 floats; hand_rot: rows)."""
+def frame_features_one(hand_pos, hand_rot, shoulder, upper_arm_m: float, forearm_m: float, context_names=(),
+                       context: dict | None = None, arm_frame: bool = False) -> list:
+    """:func:`frame_features` of one frame in plain floats (hand_pos, shoulder: 3 floats; hand_rot: rows;
+    ``context``: name -> 3 floats)."""
     reach = float(upper_arm_m) + float(forearm_m)
     r = hand_rot
-    p = ((hand_pos[0] - shoulder[0]) / reach, (hand_pos[1] - shoulder[1]) / reach, (hand_pos[2] - shoulder[2]) / reach)
-    out = [p[0], p[1], p[2], r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1], float(upper_arm_m) / reach]
+    out = [(hand_pos[0] - shoulder[0]) / reach, (hand_pos[1] - shoulder[1]) / reach,
+           (hand_pos[2] - shoulder[2]) / reach, r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1],
+           float(upper_arm_m) / reach]
     if arm_frame:
         from armnet import small_arm
 
-        a = small_arm.normalize(p)
+        a = small_arm.normalize((out[0], out[1], out[2]))
         rr, q = small_arm.swivel_basis(a)
         x, y = (r[0][0], r[1][0], r[2][0]), (r[0][1], r[1][1], r[2][1])
         out += [small_arm.dot(rr, x), small_arm.dot(q, x), small_arm.dot(a, x),
                 small_arm.dot(rr, y), small_arm.dot(q, y), small_arm.dot(a, y)]
+    for c in context_names:
+        if context is None or context.get(c) is None:
+            raise ValueError(f"the input layout needs the context input {c!r} ({CONTEXT.get(c, '?')}) per frame")
+        v = context[c]
+        if c == "other_hand":
+            out += [(v[0] - shoulder[0]) / reach, (v[1] - shoulder[1]) / reach, (v[2] - shoulder[2]) / reach]
+        else:
+            out += [float(v[0]), float(v[1]), float(v[2])]
     return out
 
 
@@ -193,11 +234,12 @@ def window_row_one(t: list, base: list, lags_s) -> list:
 
 
 def encode(name: str, version: int, params: dict | None, hand_pos: np.ndarray, hand_rot: np.ndarray,
-           measurements, t: np.ndarray | None = None) -> np.ndarray:
+           measurements, t: np.ndarray | None = None, context: dict | None = None) -> np.ndarray:
     """Network inputs (N,D) float32 for N consecutive right-arm frames in the torso frame.
 
     ``measurements`` is an :class:`armnet.body.Measurements` (its ``shoulder`` is the right shoulder in the torso
-    frame); ``t`` (N,) seconds, needed by temporal layouts (consecutive frames, oldest first)."""
+    frame); ``t`` (N,) seconds, needed by temporal layouts (consecutive frames, oldest first); ``context``
+    ``{name: (N,3)}`` the layout's context inputs (ignored by a layout without them)."""
     params = check_layout(name, version, params)
     hand_pos = np.asarray(hand_pos, float).reshape(-1, 3)
     hand_rot = np.asarray(hand_rot, float).reshape(-1, 3, 3)
@@ -206,7 +248,7 @@ def encode(name: str, version: int, params: dict | None, hand_pos: np.ndarray, h
 
         return np.asarray(armspec.thesis_inputs(hand_pos, hand_rot, measurements), np.float32)
     base = frame_features(hand_pos, hand_rot, measurements.shoulder, measurements.upper_arm_m, measurements.forearm_m,
-                          bool(params.get("arm_frame")))
+                          params.get("context", ()), context, bool(params.get("arm_frame")))
     if name == "hand6d":
         return base.astype(np.float32)
     if t is None:

@@ -69,10 +69,36 @@ VARIANTS: dict[str, dict] = {
 }
 # every row above was measured on the recipe before v4 and v5: no source balancing, no input noise, unless it says so
 VARIANTS = {k: {"balance": None, **v, "train": {"input_noise": 0.0, **v.get("train", {})}} for k, v in VARIANTS.items()}
-# v5 (the shipped recipe: sensor augmentation, half source balancing, input noise 0.1) and one change each
+# context inputs (docs/training.md "Context inputs"): each one change against the v5 recipe (the defaults of
+# training.default_model: source balancing at power 0.5, input noise 0.1); "augment" is explicit so every row trains
+# on half the real frames plus one augmented copy each, as the other rows
 V5: dict = {"augment": {"sensors": 1}}
 VARIANTS.update({
-    "v5 recipe (the arm-frame rows' reference)": V5,
+    "v5 recipe (the context rows' reference)": V5,
+    "+ up in the torso frame (world up)": {**V5, "context": ["up"], "up": "world"},
+    "+ up in the torso frame (torso up at the take's start)": {**V5, "context": ["up"]},
+    "+ other hand (relative to this shoulder / reach)": {**V5, "context": ["other_hand"]},
+    "+ up (world) and other hand": {**V5, "context": ["up", "other_hand"], "up": "world"},
+    "+ up (start) and other hand": {**V5, "context": ["up", "other_hand"]},
+    "+ up (start), 5 deg up tilt per augmented take": {"augment": {"sensors": 1, "up_tilt_deg": 5.0},
+                                                      "context": ["up"]},
+    "+ up in the torso frame (world up, one upright turn per performer)": {**V5, "context": ["up"],
+                                                                           "up": "calibrated"},
+    "+ other hand, window members only": {**V5, "context": ["other_hand"], "context_members": "window"},
+    "+ other hand, per-frame members only": {**V5, "context": ["other_hand"], "context_members": "frame"},
+    "+ up (one upright turn per performer), window members only": {**V5, "context": ["up"], "up": "calibrated",
+                                                                     "context_members": "window"},
+    "+ up (one upright turn per performer) and other hand, window members only": {
+        **V5, "context": ["up", "other_hand"], "up": "calibrated", "context_members": "window"},
+    "+ up (start) and other hand, window members only": {**V5, "context": ["up", "other_hand"],
+                                                         "context_members": "window"},
+    "+ up (one upright turn per take) and other hand, window members only": {
+        **V5, "context": ["up", "other_hand"], "up": "calibrated-take", "context_members": "window"},
+    "+ other hand, context noise 0.5 sd": {**V5, "context": ["other_hand"], "context_noise": 0.5},
+    "+ up (start), context noise 0.5 sd": {**V5, "context": ["up"], "context_noise": 0.5},
+    "+ other hand, context noise 1 sd": {**V5, "context": ["other_hand"], "context_noise": 1.0},
+    "+ other hand, window members only, context noise 0.5 sd": {**V5, "context": ["other_hand"],
+                                                                "context_members": "window", "context_noise": 0.5},
     "+ hand rotation in the arm's swivel frame (6 inputs)": {**V5, "arm_frame": True},
     "+ hand sensor turned by 16 deg sd in augmentation (v5: 8)": {"augment": {"sensors": 1, "hand_rot_sd_deg": 16}},
     "+ arm frame, hand sensor turned by 16 deg sd": {"augment": {"sensors": 1, "hand_rot_sd_deg": 16}, "arm_frame": True},
@@ -124,6 +150,7 @@ def run(mocap_dirs, out: Path, variants=None, fold_names=FOLDS, epochs: int = 6,
         n_epochs = int(recipe.pop("epochs", epochs))
         sessions = recipe.pop("sessions", None)  # training.data.session_arms: remounted / self-calibrated takes
         fold_arms = data.session_arms(arms, sessions, np.random.default_rng(0)) if sessions else arms
+        fold_arms = data.with_up_all(fold_arms, recipe.pop("up", "start"))  # held-out arms included
         results = crossval.run_folds(fold_arms, fold_list, recipe_predictor(seeds=seeds, max_epochs=n_epochs, **recipe),
                                      max_train_frames=max_frames // (1 + copies), out_dir=out / "models", log=log)
         report["variants"][name] = {"recipe": {k: (list(v) if isinstance(v, tuple) else v)
@@ -171,6 +198,44 @@ def warm_call_ms(path: Path, calls: int = 500, warmup: int = 50) -> float:
         session.run(None, feed)
         times.append(time.thread_time() - c0)
     return float(np.median(times)) * 1e3
+
+
+def over_seeds(reports: list[dict]) -> str:
+    """One table of several runs of :func:`run` that differ only in their seeds (each a report, as
+    ``ablation.json``): per variant measured in every run, the LOPO and LOSO mean (p95) cm of each run and their
+    mean over the runs, then the per-source and per-fold means averaged over the runs."""
+    names = [n for n in reports[0]["variants"] if all(n in r["variants"] for r in reports)]
+    seeds = ["+".join(str(s) for s in r.get("seeds", [0])) for r in reports]
+    head = ("| variant | " + " | ".join(f"{p} seed {s}" for p in ("LOPO", "LOSO") for s in seeds)
+            + " | LOPO mean over seeds (p95) | LOSO mean over seeds (p95) |")
+    lines = [head, "|" + "---|" * (2 * len(seeds) + 3)]
+    detail_keys: list[tuple[str, str, str]] = []
+    for name in names:
+        sums = [r["variants"][name]["summary"] for r in reports]
+        cells = [f"{s[p]['overall']['mean_cm']:.2f} ({s[p]['overall']['p95_cm']:.1f})" for p in ("lopo", "loso")
+                 for s in sums]
+        for p in ("lopo", "loso"):
+            mean = np.mean([s[p]["overall"]["mean_cm"] for s in sums])
+            p95 = np.mean([s[p]["overall"]["p95_cm"] for s in sums])
+            cells.append(f"{mean:.3f} ({p95:.2f})")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        for p in ("lopo", "loso"):
+            for what in ("per_source", "per_fold"):
+                for k in sums[0][p][what]:
+                    if (p, what, k) not in detail_keys and not (p == "loso" and what == "per_fold"):
+                        detail_keys.append((p, what, k))
+    head2 = "| variant | " + " | ".join(f"{p} {k}" for p, _, k in detail_keys) + " |"
+    lines += ["", "Mean (p95) cm over the seeds, per source and per fold (a LOSO fold is its source):", "",
+              head2, "|" + "---|" * (len(detail_keys) + 1)]
+    for name in names:
+        sums = [r["variants"][name]["summary"] for r in reports]
+        cells = []
+        for p, what, k in detail_keys:
+            vals = [s[p][what].get(k) for s in sums]
+            cells.append("-" if any(v is None for v in vals) else
+                         f"{np.mean([v['mean_cm'] for v in vals]):.2f} ({np.mean([v['p95_cm'] for v in vals]):.1f})")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def live_costs(names=None, calls: int = 500, out: Path = Path("out/ablation/live_cost")) -> dict[str, float]:

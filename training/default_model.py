@@ -17,9 +17,9 @@ from pathlib import Path
 from armnet import features as feats
 from armnet import model as armodel
 
-from training import evaluate, pipeline
+from training import data, evaluate, pipeline
 from training.data import CleanReport
-from training.nets import Ensemble, FirstInputs
+from training.nets import Ensemble, FirstInputs, SomeInputs
 from training.train import plot_curves
 
 KIND = "window"
@@ -40,6 +40,10 @@ ARM_FRAME = False                  # True: inputs gain the hand rotation in the 
 VAL_PERFORMERS = 0.0               # > 0: that share of frames, as whole performers, validates (picks the best epoch)
 TRAIN: dict = {"input_noise": 0.1}  # training.train.TrainConfig fields: Gaussian noise of 0.1 sd on the normalised
                                     # inputs in training (v5; v4 none): better on other sources, same on performers
+CONTEXT: tuple[str, ...] = ()      # per-frame context inputs (armnet.features CONTEXT: "up", "other_hand"); none in v5
+UP = "start"                       # the "up" context's definition in mocap (training.data.with_up_all)
+CONTEXT_MEMBERS = "both"           # which members read the context inputs: "both", "window" or "frame"
+CONTEXT_NOISE: float | None = None  # training input noise on the context columns (None: TRAIN's input_noise)
 NAME = "armnet-default-window-v5"
 FOLD_EPOCHS = 6                    # the recipe's LOPO/LOSO folds at benchmark size (crossval_figures, bench_accuracy)
 FOLD_MAX_FRAMES = 20000            # real training frames per fold (both arms), plus the recipe's augmented copies
@@ -49,7 +53,9 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
                  frame_members: bool = FRAME_MEMBERS, desc: str = "default model", lags_s=LAGS_S,
                  mixture: int = MIXTURE, loss: str = LOSS, arch: str = ARCH, hidden=HIDDEN, balance=BALANCE,
                  balance_power: float = BALANCE_POWER, train: dict | None = None, frame_hidden=None,
-                 val_performers: float = VAL_PERFORMERS, arm_frame: bool = ARM_FRAME):
+                 val_performers: float = VAL_PERFORMERS, context=CONTEXT, up: str = UP,
+                 context_members: str = CONTEXT_MEMBERS, context_noise: float | None = CONTEXT_NOISE,
+                 arm_frame: bool = ARM_FRAME):
     """The default model's recipe on ``train_arms``: the ``window`` ensemble (one member per seed, ``arch``
     networks of ``hidden`` sizes) plus, with ``frame_members``, as many per-frame MLP members (``frame_hidden``
     sizes; None: the kind's); ``max_epochs`` shortens training (benchmarks). ``train``:
@@ -57,9 +63,16 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     None: the recipe's ``TRAIN``, {}: none); with
     ``val_performers`` > 0, about that share of the training frames, as whole performers
     (:func:`performer_split`), is the validation set that picks each member's best epoch, instead of random
-    one-second blocks of every performer. ``arm_frame``: both kinds' inputs gain the hand rotation seen from the
-    arm's swivel frame (:func:`armnet.features.arm_frame_columns`). Returns (ensemble, kind, histories, summary)."""
+    one-second blocks of every performer. ``context``: per-frame context inputs of both kinds' layouts
+    (:mod:`armnet.features`, e.g. ``["up", "other_hand"]``), ``up`` the up vector's definition on the training arms
+    (:func:`training.data.with_up_all`; held-out arms need the same); ``context_members`` which members see them
+    (``"both"``, ``"window"`` or ``"frame"``; the others read the file's inputs without the context columns);
+    ``context_noise``: the training input noise (sd, normalised) on the context columns instead of
+    ``input_noise``. ``arm_frame``: both kinds' inputs gain the hand rotation seen from the arm's swivel frame
+    (:func:`armnet.features.arm_frame_columns`; not with ``context``). Returns (ensemble, kind, histories,
+    summary)."""
     augment = AUGMENT if augment is None else augment
+    train_arms = data.with_up_all(train_arms, up)
     config: dict = dict({"max_epochs": max_epochs} if max_epochs else {}, loss=loss,
                         **(TRAIN if train is None else train))
     val_arms = None
@@ -68,13 +81,32 @@ def train_recipe(train_arms, seeds=SEEDS, augment=None, max_epochs: int | None =
     kind = pipeline.get_kind(KIND, tuple(hidden) if hidden else None, mixture=mixture, arch=arch, **config)
     if lags_s is not None:
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], {"lags_s": [float(x) for x in lags_s]}))
+    if arm_frame and context:
+        raise ValueError("the recipe's arm_frame and context options are not measured together")
     if arm_frame:
         kind = replace(kind, layout=(kind.layout[0], kind.layout[1], dict(kind.layout[2], arm_frame=True)))
+    n_hand = feats.input_size("hand6d")
+    noise_cols = ((n_hand, n_hand + 3 * len(context), float(context_noise)),) if context_noise is not None else ()
+    with_context = (lambda k: replace(k, layout=(k.layout[0], k.layout[1], dict(k.layout[2], context=list(context))),
+                                      config=replace(k.config, noise_columns=noise_cols))
+                    ) if context else (lambda k: k)
+    if context_members not in ("both", "window", "frame"):
+        raise ValueError(f"context_members {context_members!r} is not 'both', 'window' or 'frame'")
+    file_kind = with_context(kind)  # the file's layout: context columns when any member reads them
+    if context_members != "frame":
+        kind = file_kind
     net, hists, summary = pipeline.train_ensemble(kind, train_arms, val_arms=val_arms, seeds=seeds, augment=augment,
                                                   progress=progress, desc=desc, balance=balance,
                                                   balance_power=balance_power)
+    if kind is not file_kind:  # window members without the context columns in a layout that has them
+        n_base, n_all = feats.input_size("hand6d"), feats.input_size(*file_kind.layout)
+        skip = feats.input_size("hand6d", 1, {"context": list(context)})
+        net = Ensemble([SomeInputs(m, [*range(n_base), *range(skip, n_all)]) for m in net.members]).eval()
+        kind = file_kind
     if frame_members:
-        frame_kind = pipeline.get_kind("frame", tuple(frame_hidden) if frame_hidden else None, mixture=mixture, **config)
+        frame_kind = pipeline.get_kind("frame", tuple(frame_hidden) if frame_hidden else None, mixture=mixture,
+                                       **config)
+        frame_kind = frame_kind if context_members == "window" else with_context(frame_kind)
         if arm_frame:
             frame_kind = replace(frame_kind, layout=("hand6d", 1, {"arm_frame": True}))
         n_frame = feats.input_size(*frame_kind.layout)
@@ -133,6 +165,7 @@ def crossval_figures(every, report_dir: Path, epochs: int = FOLD_EPOCHS, max_fra
 
     from training import crossval
 
+    every = data.with_up_all(every, UP)  # the held-out arms' up context as the training arms' (train_recipe)
     fold_list = crossval.folds(every)
     results = crossval.run_folds(every, fold_list, recipe_predictor(seeds=(0,), max_epochs=epochs),
                                  {"heuristic": armodel.HeuristicPredictor()}, max_train_frames=max_frames,
@@ -168,7 +201,7 @@ def train_default(mocap_dirs, out: Path | None = None, report_dir: Path = Path("
     t0 = time.time()
     clean = CleanReport()
     dirs = [mocap_dirs] if isinstance(mocap_dirs, (str, Path)) else [d for d in mocap_dirs if d]
-    every = crossval.load_arms(dirs, report=clean)
+    every = data.with_up_all(crossval.load_arms(dirs, report=clean), UP)  # held-out groups' up as the training's
     train_arms = [a for a in every if a.labels["performer"] not in held_out]
     test_arms = {g: [a for a in every if a.labels["performer"] == g] for g in held_out}
     if not train_arms:
