@@ -293,23 +293,15 @@ def test_a_live_frame_with_a_context_model_equals_its_batch_row(context_model):
     import sys
     from pathlib import Path
 
-    from armnet.rig_pose import solve_body
-
     sys.path.insert(0, str(Path(__file__).parent))
-    from test_small_body import _assert_same
+    from test_small_body import live_frames_equal_batch
     from test_spine import _rig_of
 
     from armnet.body import THESIS_USERS
 
     solver = _rig_of(THESIS_USERS["B"])
     sensors, cal, t = _capture()
-    p = armodel.OnnxPredictor(context_model)
-    batch = solve_body(solver, sensors, cal, p, t=t)
-    p.reset()
-    for k in range(len(t)):
-        one = solve_body(solver, {s: q[k:k + 1] for s, q in sensors.items()}, cal, p, anchor=batch.anchor,
-                         t=t[k:k + 1])
-        _assert_same(one, batch, k, 1e-6)
+    live_frames_equal_batch(solver, sensors, cal, armodel.OnnxPredictor(context_model), t)
 
 
 def test_take_arms_carry_the_context_the_body_solve_feeds(tmp_path):

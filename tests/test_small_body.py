@@ -123,14 +123,23 @@ def test_one_frame_with_the_shipped_network_equals_its_row(proportions, smoothin
     sensors, cal, t = _capture(("torso", "right_hand", "left_hand"), n=12)
     predictor = load_predictor()
     predictor.smoothing = smoothing
+    for one in live_frames_equal_batch(solver, sensors, cal, predictor, t):
+        if proportions == "user":
+            assert one.rig.arms["left"].elbow is one.arms["left"].elbow
+
+
+def live_frames_equal_batch(solver, sensors, cal, predictor, t, atol=1e-6):
+    """Solve the frames as one batch, then one by one from a reset predictor (the live path); assert every frame
+    equals its batch row and return the one-frame results."""
     batch = solve_body(solver, sensors, cal, predictor, t=t)
     predictor.reset()
+    ones = []
     for k in range(len(t)):
         one = solve_body(solver, {s: p[k:k + 1] for s, p in sensors.items()}, cal, predictor, anchor=batch.anchor,
                          t=t[k:k + 1])
-        _assert_same(one, batch, k, 1e-6)
-        if proportions == "user":
-            assert one.rig.arms["left"].elbow is one.arms["left"].elbow
+        _assert_same(one, batch, k, atol)
+        ones.append(one)
+    return ones
 
 
 @pytest.mark.parametrize("codes", [(2, 11), (2, 5, 6, 7), (2, 4), (11,)])
