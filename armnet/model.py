@@ -318,10 +318,7 @@ class OnnxPredictor:
         # new frame costs its own features only; rows equal those of encoding the whole stream at once
         n = len(hand_pos)
         past_t, past_base = self._history.get(stream, ([], []))
-        if t is None:
-            start = past_t[-1] + 1.0 / self.frame_rate_hz if past_t else 0.0
-            t = start + np.arange(n) / self.frame_rate_hz
-        t = np.asarray(t, float).reshape(-1)
+        t = self.frame_times(stream, n, t)
         if len(t) != n:
             raise ValueError(f"{len(t)} frame times for {n} frames")
         if n > 1 and np.any(np.diff(t) < 0):
