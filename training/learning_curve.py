@@ -1,0 +1,328 @@
+"""Learning curve by number of training performers: ``python -m training.learning_curve --mocap DIR --mocap-extra DIR
+--out out/curve``.
+
+Would more people's motion reach the issue's goals, and about how many? For each leave-one-performer-out fold of
+:func:`training.crossval.folds` the recipe is trained exactly as the benchmark trains it
+(:func:`training.default_model.recipe_predictor`, one seed, :data:`~training.default_model.FOLD_EPOCHS` epochs,
+at most :data:`~training.default_model.FOLD_MAX_FRAMES` real training frames plus the recipe's augmented copy,
+capped by :func:`training.crossval.run_folds`), but on only ``k`` of the fold's training performer groups
+(``armnet.mocap.labels_from_name`` groups), drawn by :func:`draw_order`: the same frame budget at every ``k``, so
+only the number of people changes (a small ``k`` whose people hold fewer frames than the cap trains on all of
+theirs: the table says how many). Every held-out frame is measured once (IK elbow error, cm); the folds pool per
+``k`` (and per source), and :func:`fit_power` / :func:`fit_log` extrapolate the pooled mean in ``k``.
+
+Writes ``<out>/curve.json`` (resumable: fold results already there with the same settings are kept),
+``<out>/curve.md`` (the tables and fits) and, with ``--plot``, the figure; prints progress to stderr and
+``name=value`` lines and the tables to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from training import crossval, data
+from training import default_model as dm
+
+KS = (2, 3, 4, 5, 7, 9, 0)  # numbers of training performer groups; 0: all of the fold's
+GOAL_CM = 1.0      # the issue's LOPO mean goal
+
+
+def draw_order(groups: dict[str, str], rng: np.random.Generator) -> list[str]:
+    """The performer groups (``{group: source}``) in draw order: first one group of each source (the sources in
+    random order, a random group of each), then the other groups in random order. The first ``k`` are the
+    ``k``-subset: nested in ``k`` (a larger subset adds people to a smaller one), and every source is represented
+    once ``k`` reaches the number of sources (below that, ``k`` different sources)."""
+    by_source: dict[str, list[str]] = {}
+    for g in sorted(groups):
+        by_source.setdefault(groups[g], []).append(g)
+    first = [str(rng.choice(by_source[s])) for s in rng.permutation(sorted(by_source))]
+    rest = [str(g) for g in rng.permutation(sorted(set(groups) - set(first)))]
+    return first + rest
+
+
+def subset(groups: dict[str, str], k: int, rng: np.random.Generator) -> list[str]:
+    """The sorted ``k``-subset of :func:`draw_order` (``k`` <= 0 or more than there are: every group)."""
+    order = draw_order(groups, rng)
+    return sorted(order if k <= 0 else order[:k])
+
+
+def fold_groups(fold: crossval.Fold, arms) -> dict[str, str]:
+    """``{performer group: source}`` of a fold's training arms."""
+    return {a.labels["performer"]: a.labels["source"] for a in fold.split(arms)[0]}
+
+
+def draw_rng(draw: int, fold_index: int) -> np.random.Generator:
+    """The subset draw's generator of one fold: the same for every ``k`` (so the subsets are nested)."""
+    return np.random.default_rng([draw, fold_index])
+
+
+def run(mocap_dirs, out: Path, ks=KS, draws=(0,), seeds=(0,), epochs: int = dm.FOLD_EPOCHS,
+        max_frames: int = dm.FOLD_MAX_FRAMES, log=sys.stderr) -> dict:
+    """Train and measure every (draw, k, LOPO fold); returns the report (also ``<out>/curve.json``), each entry
+    ``"<draw>|<k>|<fold>"`` with the groups, the training frames and the held-out IK distances per source (in
+    ``<out>/dist/``). A subset equal to one already measured in the same fold (every group: the same for every
+    draw) is not trained again."""
+    from training.default_model import recipe_predictor
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    arms = data.with_up_all(crossval.load_arms(mocap_dirs, log=log), dm.UP)  # as crossval_figures
+    fold_list = crossval.folds(arms, protocols=("lopo",))
+    report: dict = {"folds": [f.name for f in fold_list], "epochs": epochs, "max_frames": max_frames,
+                    "seeds": list(seeds), "entries": {}}
+    path = out / "curve.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        if all(old.get(k) == report[k] for k in ("folds", "epochs", "max_frames", "seeds")):
+            report["entries"] = old.get("entries", {})
+    train_fn = recipe_predictor(seeds=tuple(seeds), max_epochs=epochs)
+    for draw in draws:
+        for k in ks:
+            for i, fold in enumerate(fold_list):
+                key = f"{draw}|{k}|{fold.name}"
+                groups = fold_groups(fold, arms)
+                chosen = subset(groups, k, draw_rng(draw, i))
+                if key in report["entries"]:
+                    continue
+                same = next((v for v in report["entries"].values()
+                             if v["fold"] == fold.name and v["groups"] == chosen), None)
+                if same is not None:
+                    report["entries"][key] = dict(same, draw=draw, k=k, reused=True)
+                    path.write_text(json.dumps(report, indent=1))
+                    continue
+                print(f"draw {draw}, k={k or 'all'} ({len(chosen)}), fold {fold.name}: {', '.join(chosen)}",
+                      file=log, flush=True)
+                t0 = time.time()
+                fold_arms = [a for a in arms if a.labels["performer"] in chosen or a.labels["performer"] in fold.held_out]
+                (fr,) = crossval.run_folds(fold_arms, [fold], train_fn, max_train_frames=max_frames,
+                                           out_dir=out / "models" / f"draw{draw}_k{k}", log=log)
+                dist_file = out / "dist" / f"draw{draw}_k{k}_{fold.name}.npz"
+                dist_file.parent.mkdir(parents=True, exist_ok=True)
+                res = fr.results["model"]
+                by_source = {s: crossval.distances([r for r in res if r.arm.labels["source"] == s]).astype(np.float32)
+                             for s in sorted({r.arm.labels["source"] for r in res})}
+                np.savez_compressed(dist_file, **by_source)
+                report["entries"][key] = {
+                    "draw": draw, "k": k, "fold": fold.name, "groups": chosen, "n_groups": len(chosen),
+                    "available_groups": len(groups),
+                    "sources": sorted({groups[g] for g in chosen}), "train_frames": fr.train_frames,
+                    "available_frames": data.n_frames([a for a in arms if a.labels["performer"] in chosen]),
+                    "dist": str(dist_file.relative_to(out)), "seconds": round(time.time() - t0, 1)}
+                path.write_text(json.dumps(report, indent=1))
+    return report
+
+
+def pooled(report: dict, out: Path) -> dict:
+    """``{draw: {k: {"overall": summary, "per_source": {...}, "n_groups": mean over folds, "frames": total,
+    "folds": n}}}`` of the entries measured, every held-out frame of the folds once (``k`` as a string)."""
+    from armnet.metrics import error_summary
+
+    acc: dict = {}
+    for v in report["entries"].values():
+        cell = acc.setdefault(v["draw"], {}).setdefault(str(v["k"]), {"dist": {}, "groups": [], "frames": [],
+                                                                         "short": 0, "folds": []})
+        with np.load(Path(out) / v["dist"]) as z:
+            for s in z.files:
+                cell["dist"].setdefault(s, []).append(z[s])
+        cell["groups"].append(v["n_groups"])
+        cell["frames"].append(v["train_frames"])
+        cell["short"] += v["train_frames"] < report["max_frames"] * 0.99
+        cell["folds"].append(v["fold"])
+    res: dict = {}
+    for draw, by_k in sorted(acc.items()):
+        for k, c in by_k.items():
+            every = np.concatenate([d for ds in c["dist"].values() for d in ds])
+            res.setdefault(str(draw), {})[k] = {
+                "overall": error_summary(every),
+                "per_source": {s: error_summary(np.concatenate(ds)) for s, ds in sorted(c["dist"].items())},
+                "n_groups": float(np.mean(c["groups"])), "min_frames": int(min(c["frames"])),
+                "mean_frames": float(np.mean(c["frames"])), "folds_short_of_cap": int(c["short"]),
+                "folds": len(c["folds"])}
+    return res
+
+
+def fit_power(k, err, cs=np.linspace(0.05, 4.0, 400)) -> dict:
+    """Least-squares ``err ~ a + b * k**(-c)`` (``c`` on a grid, ``a``, ``b`` linear for each); the ``k`` where
+    it reaches :data:`GOAL_CM` (None when the asymptote ``a`` is above it)."""
+    k, err = np.asarray(k, float), np.asarray(err, float)
+    best = None
+    for c in cs:
+        x = np.stack([np.ones_like(k), k ** -c], 1)
+        coef, *_ = np.linalg.lstsq(x, err, rcond=None)
+        sse = float(((x @ coef - err) ** 2).sum())
+        if best is None or sse < best[0]:
+            best = (sse, float(coef[0]), float(coef[1]), float(c))
+    assert best is not None
+    sse, a, b, c = best
+    k_goal = (b / (GOAL_CM - a)) ** (1 / c) if GOAL_CM > a and b > 0 else None
+    return {"a": a, "b": b, "c": c, "rms_cm": (sse / len(k)) ** 0.5, "k_goal": k_goal}
+
+
+def fit_log(k, err) -> dict:
+    """Least-squares ``err ~ alpha + beta * ln k``; the ``k`` where it reaches :data:`GOAL_CM` (None: not falling)."""
+    k, err = np.asarray(k, float), np.asarray(err, float)
+    x = np.stack([np.ones_like(k), np.log(k)], 1)
+    (alpha, beta), *_ = np.linalg.lstsq(x, err, rcond=None)
+    rms = float(np.sqrt(((x @ [alpha, beta] - err) ** 2).mean()))
+    k_goal = float(np.exp((GOAL_CM - alpha) / beta)) if beta < 0 else None
+    return {"alpha": float(alpha), "beta": float(beta), "rms_cm": rms, "k_goal": k_goal}
+
+
+def curve_points(pool: dict, draw: str | None = None) -> tuple[list[float], list[float], list[float]]:
+    """(mean number of groups, pooled mean cm, pooled p95 cm) per ``k``, sorted by the number of groups; with
+    ``draw`` None the points of every draw."""
+    pts = [(v["n_groups"], v["overall"]["mean_cm"], v["overall"]["p95_cm"])
+           for d, by_k in pool.items() if draw is None or d == draw for v in by_k.values()]
+    pts.sort()
+    return [p[0] for p in pts], [p[1] for p in pts], [p[2] for p in pts]
+
+
+def fits(pool: dict) -> dict:
+    """The power and log fits of the pooled LOPO mean: on every draw's points together (``all``) and per draw."""
+    out = {}
+    for name in ["all", *sorted(pool)]:
+        n, mean, _ = curve_points(pool, None if name == "all" else name)
+        if len(set(n)) >= 3:
+            out[name] = {"power": fit_power(n, mean), "log": fit_log(n, mean)}
+    return out
+
+
+def _k_label(k: str) -> str:
+    return "all" if k == "0" else k
+
+
+def markdown(report: dict, pool: dict, fit: dict, out: Path) -> str:
+    """The curve's tables: per draw and ``k`` the pooled LOPO mean (p95) and per source, the groups and frames;
+    the per-fold means; the fits."""
+    sources = sorted({s for by_k in pool.values() for v in by_k.values() for s in v["per_source"]})
+    head = (["draw", "k (groups)", "LOPO mean (p95)"] + [f"LOPO {s}" for s in sources]
+            + ["training frames per fold (min / mean)", "folds below the cap"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for draw, by_k in pool.items():
+        for k, v in sorted(by_k.items(), key=lambda kv: kv[1]["n_groups"]):
+            cells = [draw, f"{_k_label(k)} ({v['n_groups']:.1f})",
+                     f"{v['overall']['mean_cm']:.2f} ({v['overall']['p95_cm']:.2f})"]
+            cells += [f"{v['per_source'][s]['mean_cm']:.2f}" if s in v["per_source"] else "-" for s in sources]
+            cells += [f"{v['min_frames']} / {v['mean_frames']:.0f}", f"{v['folds_short_of_cap']} of {v['folds']}"]
+            lines.append("| " + " | ".join(cells) + " |")
+    folds = report["folds"]
+    lines += ["", "Per fold, mean cm (training groups):", "",
+              "| draw | k | " + " | ".join(folds) + " |", "|" + "---|" * (len(folds) + 2)]
+    cells_by: dict = {}
+    for v in report["entries"].values():
+        with np.load(Path(out) / v["dist"]) as z:
+            d = np.concatenate([z[s] for s in z.files])
+        cells_by.setdefault((v["draw"], v["k"]), {})[v["fold"]] = f"{100 * d.mean():.2f} ({v['n_groups']})"
+    for (draw, k), row in sorted(cells_by.items(), key=lambda kv: (kv[0][0], kv[0][1] or 99)):
+        lines.append(f"| {draw} | {_k_label(str(k))} | " + " | ".join(row.get(f, "-") for f in folds) + " |")
+    lines += ["", "Fits of the pooled LOPO mean (cm) against the number of training groups k (a fold's 'all' at its "
+              "own count; the points at their mean over the folds):", ""]
+    for name, f in fit.items():
+        p, lg = f["power"], f["log"]
+        kp = f"{p['k_goal']:.0f}" if p["k_goal"] else "never (asymptote above the goal)"
+        kl = f"{lg['k_goal']:.0f}" if lg["k_goal"] else "never"
+        lines.append(f"- draw {name}: power `{p['a']:.2f} + {p['b']:.2f} k^-{p['c']:.2f}` (rms {p['rms_cm']:.3f}; "
+                     f"1.0 cm at k = {kp}); log `{lg['alpha']:.2f} {lg['beta']:+.3f} ln k` (rms {lg['rms_cm']:.3f}; "
+                     f"1.0 cm at k = {kl})")
+    return "\n".join(lines) + "\n"
+
+
+def print_figures(pool: dict, fit: dict, file=sys.stdout) -> None:
+    """``name=value`` lines: ``curve_lopo_cm_d<draw>_k<k>`` (+ ``_p95``, per source ``_<source>``), the fits."""
+    for draw, by_k in pool.items():
+        for k, v in sorted(by_k.items(), key=lambda kv: kv[1]["n_groups"]):
+            key = f"d{draw}_k{_k_label(k)}"
+            print(f"curve_lopo_cm_{key}={v['overall']['mean_cm']:.3f}", file=file)
+            print(f"curve_lopo_p95_cm_{key}={v['overall']['p95_cm']:.3f}", file=file)
+            for s, x in v["per_source"].items():
+                print(f"curve_lopo_cm_{key}_{s}={x['mean_cm']:.3f}", file=file)
+            print(f"curve_groups_{key}={v['n_groups']:.1f}", file=file)
+            print(f"curve_min_train_frames_{key}={v['min_frames']}", file=file)
+    for name, f in fit.items():
+        for what, d in f.items():
+            for k, x in d.items():
+                print(f"curve_fit_{what}_{name}_{k}={'none' if x is None else f'{x:.3f}'}", file=file)
+
+
+def plot(pool: dict, fit: dict, path: Path) -> Path:
+    """Pooled LOPO mean and p95 against the number of training groups (log axis), per source, every draw, the
+    power fit of all draws and the goal."""
+    from training.experiment_plots import pyplot, save_figure
+
+    plt = pyplot()
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    markers = "osd^v"
+    for i, draw in enumerate(pool):
+        n, mean, p95 = curve_points(pool, draw)
+        ax[0].plot(n, mean, "-" + markers[i % 5], color="C0", alpha=0.8, label=f"pooled LOPO mean, draw {draw}")
+        ax[1].plot(n, p95, "-" + markers[i % 5], color="C3", alpha=0.8, label=f"pooled LOPO p95, draw {draw}")
+        srcs = sorted({s for v in pool[draw].values() for s in v["per_source"]})
+        for j, s in enumerate(srcs):
+            pts = sorted((v["n_groups"], v["per_source"][s]["mean_cm"]) for v in pool[draw].values())
+            ax[0].plot(*zip(*pts), ":" + markers[i % 5], color=f"C{j + 1}", alpha=0.6, ms=4,
+                       label=f"held-out {s}" if i == 0 else None)
+    if "all" in fit:
+        p = fit["all"]["power"]
+        kk = np.geomspace(1.5, 100, 200)
+        ax[0].plot(kk, p["a"] + p["b"] * kk ** -p["c"], "--", color="k", lw=1,
+                   label=f"fit {p['a']:.2f} + {p['b']:.2f} k^-{p['c']:.2f}")
+    ax[0].axhline(GOAL_CM, color="g", lw=1, label="goal: mean 1.0 cm")
+    ax[1].axhline(3.0, color="g", lw=1, label="goal: p95 3 cm")
+    for a, t in zip(ax, ("elbow error with IK, mean (cm)", "elbow error with IK, p95 (cm)")):
+        a.set_xscale("log")
+        a.set_xlabel("training performer groups k (same frame budget)")
+        a.set_ylabel(t)
+        a.set_ylim(bottom=0)
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=7)
+    fig.suptitle("v5 recipe at benchmark size, LOPO folds pooled, by number of training performers", fontsize=10)
+    return save_figure(fig, path)
+
+
+def main(argv=None) -> int:
+    import os
+
+    import torch
+
+    torch.set_num_threads(1)
+    p = argparse.ArgumentParser(prog="python -m training.learning_curve", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
+    p.add_argument("--mocap-extra", default=os.environ.get("ARMNET_MOCAP_EXTRA_DIR"))
+    p.add_argument("--out", default="out/curve")
+    p.add_argument("--k", nargs="+", type=int, default=list(KS), help="numbers of training groups (0: all)")
+    p.add_argument("--draws", nargs="+", type=int, default=[0], help="subset draws (rng seeds; default 0)")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0], help="the members' seeds (default: 0)")
+    p.add_argument("--epochs", type=int, default=dm.FOLD_EPOCHS)
+    p.add_argument("--max-frames", type=int, default=dm.FOLD_MAX_FRAMES,
+                   help="real training frames per fold (plus the recipe's augmented copy)")
+    p.add_argument("--plot", help="write the figure here (e.g. docs/learning_curve.png)")
+    p.add_argument("--table-only", action="store_true", help="no training: the tables of what curve.json holds")
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    if a.table_only:
+        report = json.loads((out / "curve.json").read_text())
+    else:
+        if not a.mocap:
+            raise SystemExit("learning_curve: give --mocap DIR (or set ARMNET_MOCAP_DIR)")
+        report = run([a.mocap, a.mocap_extra], out, a.k, a.draws, a.seeds, a.epochs, a.max_frames)
+    pool = pooled(report, out)
+    fit = fits(pool)
+    print_figures(pool, fit)
+    table = markdown(report, pool, fit, out)
+    (out / "curve.md").write_text(table)
+    (out / "pooled.json").write_text(json.dumps({"pooled": pool, "fits": fit}, indent=1))
+    print(table)
+    if a.plot:
+        print(f"plot: {plot(pool, fit, Path(a.plot))}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
