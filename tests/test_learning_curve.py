@@ -39,7 +39,7 @@ def test_draws_are_reproducible_and_differ_between_draws_and_folds():
     assert all(abs(counts[f"cmu{i}"] - 400 / 6) < 30 for i in (3, 7, 8, 9, 10, 12))
 
 
-def test_pooling_counts_every_held_out_frame_once(tmp_path):
+def test_pooling_counts_every_held_out_frame_once_and_only_complete_folds(tmp_path):
     rng = np.random.default_rng(0)
     entries, every = {}, {}
     for k in (2, 0):
@@ -57,6 +57,7 @@ def test_pooling_counts_every_held_out_frame_once(tmp_path):
         assert np.isclose(pool[str(k)]["overall"]["mean_cm"], 100 * allv.mean())
         bandai = np.concatenate([d["bandai"] for d in ds])
         assert np.isclose(pool[str(k)]["per_source"]["bandai"]["p95_cm"], 100 * np.percentile(bandai, 95))
+    assert lc.pooled({"entries": entries, "max_frames": 20000, "folds": ["f1", "f2", "f3"]}, tmp_path) == {}
     assert pool["0"]["n_groups"] == 9.5 and pool["2"]["folds_short_of_cap"] == 2 and pool["0"]["folds_short_of_cap"] == 0
 
 

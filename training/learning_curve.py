@@ -120,7 +120,8 @@ def run(mocap_dirs, out: Path, ks=KS, draws=(0,), seeds=(0,), epochs: int = dm.F
 
 def pooled(report: dict, out: Path) -> dict:
     """``{draw: {k: {"overall": summary, "per_source": {...}, "n_groups": mean over folds, "frames": total,
-    "folds": n}}}`` of the entries measured, every held-out frame of the folds once (``k`` as a string)."""
+    "folds": n}}}`` of the (draw, k) measured on every fold, every held-out frame of the folds once (``k`` as a
+    string)."""
     from armnet.metrics import error_summary
 
     acc: dict = {}
@@ -137,6 +138,8 @@ def pooled(report: dict, out: Path) -> dict:
     res: dict = {}
     for draw, by_k in sorted(acc.items()):
         for k, c in by_k.items():
+            if len(c["folds"]) < len(report.get("folds", c["folds"])):
+                continue  # a (draw, k) not measured on every fold yet
             every = np.concatenate([d for ds in c["dist"].values() for d in ds])
             res.setdefault(str(draw), {})[k] = {
                 "overall": error_summary(every),
@@ -147,8 +150,10 @@ def pooled(report: dict, out: Path) -> dict:
     return res
 
 
-def fit_power(k, err, cs=np.linspace(0.05, 4.0, 400)) -> dict:
-    """Least-squares ``err ~ a + b * k**(-c)`` (``c`` on a grid, ``a``, ``b`` linear for each); the ``k`` where
+def fit_power(k, err, cs=np.linspace(0.2, 3.0, 281)) -> dict:
+    """Least-squares ``err ~ a + b * k**(-c)`` (``c`` on a grid of 0.2-3, ``a``, ``b`` linear for each; a
+    smaller exponent is a straight line in ln k with an asymptote far below, which the points cannot tell from
+    ``log``); the ``k`` where
     it reaches :data:`GOAL_CM` (None when the asymptote ``a`` is above it)."""
     k, err = np.asarray(k, float), np.asarray(err, float)
     best = None
@@ -183,13 +188,37 @@ def curve_points(pool: dict, draw: str | None = None) -> tuple[list[float], list
     return [p[0] for p in pts], [p[1] for p in pts], [p[2] for p in pts]
 
 
-def fits(pool: dict) -> dict:
-    """The power and log fits of the pooled LOPO mean: on every draw's points together (``all``) and per draw."""
+def fits(pool: dict, min_groups: float = 0.0) -> dict:
+    """Fits of the pooled LOPO mean against the mean number of groups, on every draw's points together
+    (``all``) and per draw, only points of at least ``min_groups``: ``power`` (free exponent), ``power_c1`` and
+    ``power_c0.5`` (the exponent fixed: the asymptote for a given shape) and ``log``."""
     out = {}
-    for name in ["all", *sorted(pool)]:
+    for name in ["all", *sorted(pool, key=int)]:
         n, mean, _ = curve_points(pool, None if name == "all" else name)
+        n, mean = [x for x in n if x >= min_groups], [m for x, m in zip(n, mean) if x >= min_groups]
         if len(set(n)) >= 3:
-            out[name] = {"power": fit_power(n, mean), "log": fit_log(n, mean)}
+            out[name] = {"power": fit_power(n, mean), "power_c1": fit_power(n, mean, [1.0]),
+                         "power_c0.5": fit_power(n, mean, [0.5]), "log": fit_log(n, mean)}
+    return out
+
+
+def over_draws(pool: dict) -> dict:
+    """Per ``k``: the pooled figures' mean, standard deviation, min and max over the draws (``mean_cm``,
+    ``p95_cm``, ``<source>_cm``), the mean number of groups and the fewest training frames of any fold."""
+    by_k: dict = {}
+    for by in pool.values():
+        for k, v in by.items():
+            c = by_k.setdefault(k, {"n_groups": v["n_groups"], "min_frames": v["min_frames"], "vals": {}})
+            c["min_frames"] = min(c["min_frames"], v["min_frames"])
+            c["vals"].setdefault("mean_cm", []).append(v["overall"]["mean_cm"])
+            c["vals"].setdefault("p95_cm", []).append(v["overall"]["p95_cm"])
+            for s, x in v["per_source"].items():
+                c["vals"].setdefault(f"{s}_cm", []).append(x["mean_cm"])
+    out = {}
+    for k, c in sorted(by_k.items(), key=lambda kv: kv[1]["n_groups"]):
+        out[k] = {"n_groups": c["n_groups"], "min_frames": c["min_frames"], "draws": len(c["vals"]["mean_cm"]),
+                  **{name: {"mean": float(np.mean(x)), "sd": float(np.std(x, ddof=1)) if len(x) > 1 else 0.0,
+                            "min": float(np.min(x)), "max": float(np.max(x))} for name, x in c["vals"].items()}}
     return out
 
 
@@ -197,13 +226,37 @@ def _k_label(k: str) -> str:
     return "all" if k == "0" else k
 
 
-def markdown(report: dict, pool: dict, fit: dict, out: Path) -> str:
-    """The curve's tables: per draw and ``k`` the pooled LOPO mean (p95) and per source, the groups and frames;
-    the per-fold means; the fits."""
+def _fit_text(f: dict) -> str:
+    parts = []
+    for what in ("power", "power_c1", "power_c0.5"):
+        p = f[what]
+        goal = f"{p['k_goal']:.0f}" if p["k_goal"] else "never"
+        parts.append(f"`{p['a']:.2f} + {p['b']:.2f} k^-{p['c']:.2f}` (rms {p['rms_cm']:.3f}; 1.0 cm at k = {goal})")
+    lg = f["log"]
+    goal = f"{lg['k_goal']:.0f}" if lg["k_goal"] else "never"
+    parts.append(f"log `{lg['alpha']:.2f} {lg['beta']:+.3f} ln k` (rms {lg['rms_cm']:.3f}; 1.0 cm at k = {goal})")
+    return "; ".join(parts)
+
+
+def markdown(report: dict, pool: dict, fit: dict, out: Path, fit_k3: dict | None = None) -> str:
+    """The curve's tables: per ``k`` the pooled LOPO figures over the draws; per draw and ``k`` the pooled LOPO
+    mean (p95) and per source, the groups and frames; the per-fold means; the fits."""
     sources = sorted({s for by_k in pool.values() for v in by_k.values() for s in v["per_source"]})
+    summary = over_draws(pool)
+    head = (["k (mean groups per fold)", "draws", "LOPO mean over draws (sd; min-max)", "LOPO p95 (sd)"]
+            + [f"LOPO {s}" for s in sources] + ["fewest training frames of a fold"])
+    lines = ["Pooled LOPO figures per k over the subset draws (cm, IK, every held-out frame once per draw):", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for k, v in summary.items():
+        m, p = v["mean_cm"], v["p95_cm"]
+        cells = [f"{_k_label(k)} ({v['n_groups']:.1f})", str(v["draws"]),
+                 f"{m['mean']:.2f} ({m['sd']:.2f}; {m['min']:.2f}-{m['max']:.2f})", f"{p['mean']:.2f} ({p['sd']:.2f})"]
+        cells += [f"{v[f'{s}_cm']['mean']:.2f}" if f"{s}_cm" in v else "-" for s in sources]
+        cells.append(str(v["min_frames"]))
+        lines.append("| " + " | ".join(cells) + " |")
     head = (["draw", "k (groups)", "LOPO mean (p95)"] + [f"LOPO {s}" for s in sources]
             + ["training frames per fold (min / mean)", "folds below the cap"])
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["", "Per draw:", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for draw, by_k in pool.items():
         for k, v in sorted(by_k.items(), key=lambda kv: kv[1]["n_groups"]):
             cells = [draw, f"{_k_label(k)} ({v['n_groups']:.1f})",
@@ -212,76 +265,99 @@ def markdown(report: dict, pool: dict, fit: dict, out: Path) -> str:
             cells += [f"{v['min_frames']} / {v['mean_frames']:.0f}", f"{v['folds_short_of_cap']} of {v['folds']}"]
             lines.append("| " + " | ".join(cells) + " |")
     folds = report["folds"]
-    lines += ["", "Per fold, mean cm (training groups):", "",
+    lines += ["", "Per fold, mean cm (training groups; training frames):", "",
               "| draw | k | " + " | ".join(folds) + " |", "|" + "---|" * (len(folds) + 2)]
     cells_by: dict = {}
     for v in report["entries"].values():
         with np.load(Path(out) / v["dist"]) as z:
             d = np.concatenate([z[s] for s in z.files])
-        cells_by.setdefault((v["draw"], v["k"]), {})[v["fold"]] = f"{100 * d.mean():.2f} ({v['n_groups']})"
+        cells_by.setdefault((v["draw"], v["k"]), {})[v["fold"]] = (f"{100 * d.mean():.2f} ({v['n_groups']}; "
+                                                                   f"{v['train_frames']})")
     for (draw, k), row in sorted(cells_by.items(), key=lambda kv: (kv[0][0], kv[0][1] or 99)):
         lines.append(f"| {draw} | {_k_label(str(k))} | " + " | ".join(row.get(f, "-") for f in folds) + " |")
-    lines += ["", "Fits of the pooled LOPO mean (cm) against the number of training groups k (a fold's 'all' at its "
-              "own count; the points at their mean over the folds):", ""]
-    for name, f in fit.items():
-        p, lg = f["power"], f["log"]
-        kp = f"{p['k_goal']:.0f}" if p["k_goal"] else "never (asymptote above the goal)"
-        kl = f"{lg['k_goal']:.0f}" if lg["k_goal"] else "never"
-        lines.append(f"- draw {name}: power `{p['a']:.2f} + {p['b']:.2f} k^-{p['c']:.2f}` (rms {p['rms_cm']:.3f}; "
-                     f"1.0 cm at k = {kp}); log `{lg['alpha']:.2f} {lg['beta']:+.3f} ln k` (rms {lg['rms_cm']:.3f}; "
-                     f"1.0 cm at k = {kl})")
+    for title, fset in (("every k", fit), ("k >= 3 only", fit_k3 or {})):
+        if not fset:
+            continue
+        lines += ["", f"Fits of the pooled LOPO mean (cm) against the number of training groups k ({title}; a "
+                  "fold's 'all' at its own count, the points at their mean over the folds): free exponent, exponent "
+                  "1, exponent 0.5, log-linear:", ""]
+        lines += [f"- draw {name}: {_fit_text(f)}" for name, f in fset.items()]
+        per_draw = [f["power"]["a"] for name, f in fset.items() if name != "all"]
+        if len(per_draw) > 1:
+            lines.append(f"- asymptote a of the free fits over the draws: mean {np.mean(per_draw):.2f}, sd "
+                         f"{np.std(per_draw, ddof=1):.2f}, min {np.min(per_draw):.2f}, max {np.max(per_draw):.2f}")
     return "\n".join(lines) + "\n"
 
 
-def print_figures(pool: dict, fit: dict, file=sys.stdout) -> None:
-    """``name=value`` lines: ``curve_lopo_cm_d<draw>_k<k>`` (+ ``_p95``, per source ``_<source>``), the fits."""
+def print_figures(pool: dict, fit: dict, fit_k3: dict | None = None, file=sys.stdout) -> None:
+    """``name=value`` lines: per ``k`` the figures over the draws (``curve_lopo_cm_k<k>_mean``, ``_sd``, p95, per
+    source), each draw's pooled mean (``curve_lopo_cm_d<draw>_k<k>``), the fits (``curve_fit_<fit>_<draw>_<x>``)."""
+    for k, v in over_draws(pool).items():
+        key = f"k{_k_label(k)}"
+        print(f"curve_groups_{key}={v['n_groups']:.1f}", file=file)
+        print(f"curve_draws_{key}={v['draws']}", file=file)
+        print(f"curve_min_train_frames_{key}={v['min_frames']}", file=file)
+        for name, x in v.items():
+            if isinstance(x, dict):
+                print(f"curve_lopo_{name}_{key}_mean={x['mean']:.3f}", file=file)
+                if name in ("mean_cm", "p95_cm"):
+                    print(f"curve_lopo_{name}_{key}_sd={x['sd']:.3f}", file=file)
     for draw, by_k in pool.items():
         for k, v in sorted(by_k.items(), key=lambda kv: kv[1]["n_groups"]):
-            key = f"d{draw}_k{_k_label(k)}"
-            print(f"curve_lopo_cm_{key}={v['overall']['mean_cm']:.3f}", file=file)
-            print(f"curve_lopo_p95_cm_{key}={v['overall']['p95_cm']:.3f}", file=file)
-            for s, x in v["per_source"].items():
-                print(f"curve_lopo_cm_{key}_{s}={x['mean_cm']:.3f}", file=file)
-            print(f"curve_groups_{key}={v['n_groups']:.1f}", file=file)
-            print(f"curve_min_train_frames_{key}={v['min_frames']}", file=file)
-    for name, f in fit.items():
-        for what, d in f.items():
-            for k, x in d.items():
-                print(f"curve_fit_{what}_{name}_{k}={'none' if x is None else f'{x:.3f}'}", file=file)
+            print(f"curve_lopo_cm_d{draw}_k{_k_label(k)}={v['overall']['mean_cm']:.3f}", file=file)
+    for suffix, fset in (("", fit), ("_k3", fit_k3 or {})):
+        for name, f in fset.items():
+            for what, d in f.items():
+                keys = list(d) if name == "all" else ["a", "k_goal"] if what == "power" else []
+                for k in keys:
+                    x = d[k]
+                    print(f"curve_fit{suffix}_{what}_{name}_{k}={'none' if x is None else f'{x:.3f}'}", file=file)
 
 
-def plot(pool: dict, fit: dict, path: Path) -> Path:
-    """Pooled LOPO mean and p95 against the number of training groups (log axis), per source, every draw, the
-    power fit of all draws and the goal."""
+def plot(pool: dict, fit: dict, path: Path, title: str = "") -> Path:
+    """Pooled LOPO mean (left) and p95 (right) against the number of training groups (log axis): every draw
+    (faint), their mean, per held-out source (mean over the draws), the power fit of all draws and the goals."""
     from training.experiment_plots import pyplot, save_figure
 
     plt = pyplot()
+    summary = over_draws(pool)
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    markers = "osd^v"
     for i, draw in enumerate(pool):
         n, mean, p95 = curve_points(pool, draw)
-        ax[0].plot(n, mean, "-" + markers[i % 5], color="C0", alpha=0.8, label=f"pooled LOPO mean, draw {draw}")
-        ax[1].plot(n, p95, "-" + markers[i % 5], color="C3", alpha=0.8, label=f"pooled LOPO p95, draw {draw}")
-        srcs = sorted({s for v in pool[draw].values() for s in v["per_source"]})
-        for j, s in enumerate(srcs):
-            pts = sorted((v["n_groups"], v["per_source"][s]["mean_cm"]) for v in pool[draw].values())
-            ax[0].plot(*zip(*pts), ":" + markers[i % 5], color=f"C{j + 1}", alpha=0.6, ms=4,
-                       label=f"held-out {s}" if i == 0 else None)
+        ax[0].plot(n, mean, "-", color="C0", alpha=0.2, lw=0.8, label="one subset draw" if i == 0 else None)
+        ax[1].plot(n, p95, "-", color="C3", alpha=0.2, lw=0.8, label="one subset draw" if i == 0 else None)
+    n = [v["n_groups"] for v in summary.values()]
+    ax[0].errorbar(n, [v["mean_cm"]["mean"] for v in summary.values()], [v["mean_cm"]["sd"] for v in summary.values()],
+                   fmt="-o", color="C0", capsize=3, label="pooled LOPO mean, mean (sd) over draws")
+    ax[1].errorbar(n, [v["p95_cm"]["mean"] for v in summary.values()], [v["p95_cm"]["sd"] for v in summary.values()],
+                   fmt="-o", color="C3", capsize=3, label="pooled LOPO p95, mean (sd) over draws")
+    sources = sorted({s for by in pool.values() for v in by.values() for s in v["per_source"]})
+    for j, s in enumerate(sources):
+        ax[0].plot(n, [v[f"{s}_cm"]["mean"] for v in summary.values()], ":s", color=f"C{j + 1}", ms=4,
+                   label=f"held-out {s} performers")
     if "all" in fit:
         p = fit["all"]["power"]
-        kk = np.geomspace(1.5, 100, 200)
+        kk = np.geomspace(1.8, 100, 200)
         ax[0].plot(kk, p["a"] + p["b"] * kk ** -p["c"], "--", color="k", lw=1,
                    label=f"fit {p['a']:.2f} + {p['b']:.2f} k^-{p['c']:.2f}")
+        lg = fit["all"]["log"]
+        ax[0].plot(kk, lg["alpha"] + lg["beta"] * np.log(kk), "-.", color="0.5", lw=1,
+                   label=f"log fit {lg['alpha']:.2f} {lg['beta']:+.2f} ln k")
     ax[0].axhline(GOAL_CM, color="g", lw=1, label="goal: mean 1.0 cm")
     ax[1].axhline(3.0, color="g", lw=1, label="goal: p95 3 cm")
     for a, t in zip(ax, ("elbow error with IK, mean (cm)", "elbow error with IK, p95 (cm)")):
         a.set_xscale("log")
+        a.set_xlim(1.8, 110)
+        a.set_xticks([2, 3, 4, 5, 7, 10, 20, 30, 50, 100])
+        a.set_xticklabels(["2", "3", "4", "5", "7", "10", "20", "30", "50", "100"])
+        a.minorticks_off()
         a.set_xlabel("training performer groups k (same frame budget)")
         a.set_ylabel(t)
         a.set_ylim(bottom=0)
         a.grid(alpha=0.3, which="both")
         a.legend(fontsize=7)
-    fig.suptitle("v5 recipe at benchmark size, LOPO folds pooled, by number of training performers", fontsize=10)
+    fig.suptitle(title or "v5 recipe at benchmark size, LOPO folds pooled, by number of training performers",
+                 fontsize=10)
     return save_figure(fig, path)
 
 
@@ -303,6 +379,7 @@ def main(argv=None) -> int:
     p.add_argument("--max-frames", type=int, default=dm.FOLD_MAX_FRAMES,
                    help="real training frames per fold (plus the recipe's augmented copy)")
     p.add_argument("--plot", help="write the figure here (e.g. docs/learning_curve.png)")
+    p.add_argument("--title", default="", help="the figure's title")
     p.add_argument("--table-only", action="store_true", help="no training: the tables of what curve.json holds")
     a = p.parse_args(argv)
     out = Path(a.out)
@@ -313,14 +390,15 @@ def main(argv=None) -> int:
             raise SystemExit("learning_curve: give --mocap DIR (or set ARMNET_MOCAP_DIR)")
         report = run([a.mocap, a.mocap_extra], out, a.k, a.draws, a.seeds, a.epochs, a.max_frames)
     pool = pooled(report, out)
-    fit = fits(pool)
-    print_figures(pool, fit)
-    table = markdown(report, pool, fit, out)
+    fit, fit_k3 = fits(pool), fits(pool, min_groups=3)
+    print_figures(pool, fit, fit_k3)
+    table = markdown(report, pool, fit, out, fit_k3)
     (out / "curve.md").write_text(table)
-    (out / "pooled.json").write_text(json.dumps({"pooled": pool, "fits": fit}, indent=1))
+    (out / "curve_pooled.json").write_text(json.dumps({"pooled": pool, "over_draws": over_draws(pool), "fits": fit,
+                                                       "fits_k3": fit_k3}, indent=1))
     print(table)
     if a.plot:
-        print(f"plot: {plot(pool, fit, Path(a.plot))}", file=sys.stderr)
+        print(f"plot: {plot(pool, fit, Path(a.plot), a.title)}", file=sys.stderr)
     return 0
 
 
