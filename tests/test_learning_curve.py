@@ -70,3 +70,25 @@ def test_fits_recover_a_known_curve_and_its_goal():
     lg = lc.fit_log(k, 3.0 - 0.5 * np.log(k))
     assert abs(lg["beta"] + 0.5) < 1e-9 and abs(lg["k_goal"] - np.exp(4.0)) < 1e-6
     assert lc.fit_log(k, 1.5 + 0.0 * k)["k_goal"] is None
+
+
+def test_same_source_table_and_fit_recover_which_people_help(tmp_path):
+    # fold "fb" holds out a bandai performer, "fc" a cmu one; a subset's error falls with its same-source groups
+    # for "fb" (-1 cm per ln(1 + n)) and with its other-source groups for "fc" (-0.5 cm per ln(1 + n))
+    src = {"b1": "bandai", "b2": "bandai", "b3": "bandai", "c1": "cmu", "c2": "cmu", "c3": "cmu"}
+    entries = {}
+    subsets = [["b1"], ["c1"], ["b1", "c1"], ["b1", "b2", "c1"], ["b1", "c1", "c2"], ["b1", "b2", "b3", "c1"],
+               ["b1", "c1", "c2", "c3"], ["b2", "b3"], ["c2", "c3"]]
+    for fold, held in (("fb", "bandai"), ("fc", "cmu")):
+        for i, groups in enumerate(subsets):
+            same = sum(src[g] == held for g in groups)
+            other = len(groups) - same
+            cm = 3.0 - (np.log1p(same) if fold == "fb" else 0.5 * np.log1p(other))
+            np.savez(tmp_path / f"{fold}{i}.npz", **{held: np.full(10, cm / 100)})
+            entries[f"0|{i}|{fold}"] = {"draw": 0, "k": i, "fold": fold, "groups": groups, "dist": f"{fold}{i}.npz"}
+    entries["1|0|fb"] = dict(entries["0|0|fb"], draw=1)  # the same subset again: counted once
+    report = {"entries": entries, "group_sources": src, "held_out_sources": {"fb": ["bandai"], "fc": ["cmu"]}}
+    same = lc.by_same_source(report, tmp_path)
+    assert same["table"]["fb"][1][1] == 4 and np.isclose(same["table"]["fb"][0][0], 3.0)
+    assert np.isclose(same["fit"]["bandai"]["same"], -1.0) and abs(same["fit"]["bandai"]["other"]) < 1e-9
+    assert np.isclose(same["fit"]["cmu"]["other"], -0.5) and abs(same["fit"]["cmu"]["same"]) < 1e-9

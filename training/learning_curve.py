@@ -81,6 +81,8 @@ def run(mocap_dirs, out: Path, ks=KS, draws=(0,), seeds=(0,), epochs: int = dm.F
         old = json.loads(path.read_text())
         if all(old.get(k) == report[k] for k in ("folds", "epochs", "max_frames", "seeds")):
             report["entries"] = old.get("entries", {})
+    report["group_sources"] = {a.labels["performer"]: a.labels["source"] for a in arms}
+    report["held_out_sources"] = {f.name: sorted({a.labels["source"] for a in f.split(arms)[1]}) for f in fold_list}
     train_fn = recipe_predictor(seeds=tuple(seeds), max_epochs=epochs)
     for draw in draws:
         for k in ks:
@@ -222,6 +224,38 @@ def over_draws(pool: dict) -> dict:
     return out
 
 
+def by_same_source(report: dict, out: Path) -> dict:
+    """Which people help: every measured (draw, k, fold) subset by how many of its groups share the held-out
+    performers' source. ``{"table": {fold: {n_same: [mean cm of the subsets, count]}}, "fit": {source: {"same",
+    "other"}}}``: per held-out source, least squares of a subset's fold mean (cm) on ``ln(1 + same-source
+    groups)`` and ``ln(1 + other-source groups)`` with one intercept per fold."""
+    src, held = report["group_sources"], report["held_out_sources"]
+    table: dict = {}
+    rows = []
+    seen = set()
+    for v in report["entries"].values():
+        if (v["fold"], tuple(v["groups"])) in seen:
+            continue  # the same subset measured once (every group: one training for every draw)
+        seen.add((v["fold"], tuple(v["groups"])))
+        with np.load(Path(out) / v["dist"]) as z:
+            cm = 100 * float(np.concatenate([z[s] for s in z.files]).mean())
+        same = sum(src[g] in held[v["fold"]] for g in v["groups"])
+        table.setdefault(v["fold"], {}).setdefault(same, []).append(cm)
+        rows.append((v["fold"], same, len(v["groups"]) - same, cm))
+    fit = {}
+    for source in sorted({s for ss in held.values() for s in ss}):
+        folds = [f for f in held if held[f] == [source]]
+        r = [x for x in rows if x[0] in folds]
+        if len(r) <= len(folds) + 2:
+            continue
+        x = np.array([[np.log1p(n_same), np.log1p(n_other)] + [float(f == g) for g in folds]
+                      for f, n_same, n_other, _ in r])
+        coef, *_ = np.linalg.lstsq(x, np.array([c for *_, c in r]), rcond=None)
+        fit[source] = {"same": float(coef[0]), "other": float(coef[1]), "subsets": len(r)}
+    return {"table": {f: {n: [float(np.mean(c)), len(c)] for n, c in sorted(t.items())} for f, t in table.items()},
+            "fit": fit}
+
+
 def _k_label(k: str) -> str:
     return "all" if k == "0" else k
 
@@ -275,6 +309,19 @@ def markdown(report: dict, pool: dict, fit: dict, out: Path, fit_k3: dict | None
                                                                    f"{v['train_frames']})")
     for (draw, k), row in sorted(cells_by.items(), key=lambda kv: (kv[0][0], kv[0][1] or 99)):
         lines.append(f"| {draw} | {_k_label(str(k))} | " + " | ".join(row.get(f, "-") for f in folds) + " |")
+    if "group_sources" in report:
+        same = by_same_source(report, out)
+        n_max = max(n for t in same["table"].values() for n in t)
+        lines += ["", "Per fold, mean cm (number of distinct subsets) by how many training groups share the held-out "
+                  "performers' source:", "", "| fold | " + " | ".join(f"{n} same-source" for n in range(n_max + 1))
+                  + " |", "|" + "---|" * (n_max + 2)]
+        for f, t in same["table"].items():
+            lines.append(f"| {f} | " + " | ".join(f"{t[n][0]:.2f} ({t[n][1]})" if n in t else "-"
+                                                  for n in range(n_max + 1)) + " |")
+        lines += ["", "Least squares per held-out source, a subset's fold mean (cm) on ln(1 + same-source groups) and "
+                  "ln(1 + other-source groups), one intercept per fold:", ""]
+        lines += [f"- held-out {s}: {v['same']:+.2f} cm per ln(1 + same-source groups), {v['other']:+.2f} cm per "
+                  f"ln(1 + other-source groups) ({v['subsets']} subsets)" for s, v in same["fit"].items()]
     for title, fset in (("every k", fit), ("k >= 3 only", fit_k3 or {})):
         if not fset:
             continue
@@ -289,7 +336,8 @@ def markdown(report: dict, pool: dict, fit: dict, out: Path, fit_k3: dict | None
     return "\n".join(lines) + "\n"
 
 
-def print_figures(pool: dict, fit: dict, fit_k3: dict | None = None, file=sys.stdout) -> None:
+def print_figures(pool: dict, fit: dict, fit_k3: dict | None = None, report: dict | None = None,
+                  out: Path = Path("."), file=sys.stdout) -> None:
     """``name=value`` lines: per ``k`` the figures over the draws (``curve_lopo_cm_k<k>_mean``, ``_sd``, p95, per
     source), each draw's pooled mean (``curve_lopo_cm_d<draw>_k<k>``), the fits (``curve_fit_<fit>_<draw>_<x>``)."""
     for k, v in over_draws(pool).items():
@@ -305,6 +353,10 @@ def print_figures(pool: dict, fit: dict, fit_k3: dict | None = None, file=sys.st
     for draw, by_k in pool.items():
         for k, v in sorted(by_k.items(), key=lambda kv: kv[1]["n_groups"]):
             print(f"curve_lopo_cm_d{draw}_k{_k_label(k)}={v['overall']['mean_cm']:.3f}", file=file)
+    if report is not None and "group_sources" in report:
+        for s, v in by_same_source(report, out).get("fit", {}).items():
+            print(f"curve_same_source_cm_per_ln_{s}={v['same']:.3f}", file=file)
+            print(f"curve_other_source_cm_per_ln_{s}={v['other']:.3f}", file=file)
     for suffix, fset in (("", fit), ("_k3", fit_k3 or {})):
         for name, f in fset.items():
             for what, d in f.items():
@@ -391,7 +443,7 @@ def main(argv=None) -> int:
         report = run([a.mocap, a.mocap_extra], out, a.k, a.draws, a.seeds, a.epochs, a.max_frames)
     pool = pooled(report, out)
     fit, fit_k3 = fits(pool), fits(pool, min_groups=3)
-    print_figures(pool, fit, fit_k3)
+    print_figures(pool, fit, fit_k3, report, out)
     table = markdown(report, pool, fit, out, fit_k3)
     (out / "curve.md").write_text(table)
     (out / "curve_pooled.json").write_text(json.dumps({"pooled": pool, "over_draws": over_draws(pool), "fits": fit,
