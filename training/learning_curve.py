@@ -204,6 +204,21 @@ def fits(pool: dict, min_groups: float = 0.0) -> dict:
     return out
 
 
+def fits_by_source(pool: dict) -> dict:
+    """``{source: {"power", "power_c1", "power_c0.5", "log"}}``: the fits of each held-out source's pooled mean
+    (averaged over the draws) against the mean number of groups."""
+    summary = over_draws(pool)
+    sources = sorted({s for by in pool.values() for v in by.values() for s in v["per_source"]})
+    out = {}
+    for s in sources:
+        pts = [(v["n_groups"], v[f"{s}_cm"]["mean"]) for v in summary.values() if f"{s}_cm" in v]
+        if len({n for n, _ in pts}) >= 3:
+            n, err = [p[0] for p in pts], [p[1] for p in pts]
+            out[s] = {"power": fit_power(n, err), "power_c1": fit_power(n, err, [1.0]),
+                      "power_c0.5": fit_power(n, err, [0.5]), "log": fit_log(n, err)}
+    return out
+
+
 def over_draws(pool: dict) -> dict:
     """Per ``k``: the pooled figures' mean, standard deviation, min and max over the draws (``mean_cm``,
     ``p95_cm``, ``<source>_cm``), the mean number of groups and the fewest training frames of any fold."""
@@ -329,6 +344,9 @@ def markdown(report: dict, pool: dict, fit: dict, out: Path, fit_k3: dict | None
                   "fold's 'all' at its own count, the points at their mean over the folds): free exponent, exponent "
                   "1, exponent 0.5, log-linear:", ""]
         lines += [f"- draw {name}: {_fit_text(f)}" for name, f in fset.items()]
+        if title == "every k":
+            lines += [f"- held-out {src} performers (means over the draws): {_fit_text(f)}"
+                      for src, f in fits_by_source(pool).items()]
         per_draw = [f["power"]["a"] for name, f in fset.items() if name != "all"]
         if len(per_draw) > 1:
             lines.append(f"- asymptote a of the free fits over the draws: mean {np.mean(per_draw):.2f}, sd "
@@ -357,6 +375,10 @@ def print_figures(pool: dict, fit: dict, fit_k3: dict | None = None, report: dic
         for s, v in by_same_source(report, out).get("fit", {}).items():
             print(f"curve_same_source_cm_per_ln_{s}={v['same']:.3f}", file=file)
             print(f"curve_other_source_cm_per_ln_{s}={v['other']:.3f}", file=file)
+    for src, f in fits_by_source(pool).items():
+        for what, d in f.items():
+            for k in ("a", "c", "k_goal") if what.startswith("power") else ("alpha", "beta", "k_goal"):
+                print(f"curve_fit_{src}_{what}_{k}={'none' if d[k] is None else f'{d[k]:.3f}'}", file=file)
     for suffix, fset in (("", fit), ("_k3", fit_k3 or {})):
         for name, f in fset.items():
             for what, d in f.items():
