@@ -221,12 +221,17 @@ def fits_by_source(pool: dict) -> dict:
 
 def over_draws(pool: dict) -> dict:
     """Per ``k``: the pooled figures' mean, standard deviation, min and max over the draws (``mean_cm``,
-    ``p95_cm``, ``<source>_cm``), the mean number of groups and the fewest training frames of any fold."""
+    ``p95_cm``, ``<source>_cm``), the mean number of groups, the fewest and the mean training frames of a fold and
+    how many fold trainings (``short`` of ``fold_runs``) had fewer frames than the cap."""
     by_k: dict = {}
     for by in pool.values():
         for k, v in by.items():
-            c = by_k.setdefault(k, {"n_groups": v["n_groups"], "min_frames": v["min_frames"], "vals": {}})
+            c = by_k.setdefault(k, {"n_groups": v["n_groups"], "min_frames": v["min_frames"], "vals": {}, "short": 0,
+                                    "fold_runs": 0, "frames": []})
             c["min_frames"] = min(c["min_frames"], v["min_frames"])
+            c["short"] += v["folds_short_of_cap"]
+            c["fold_runs"] += v["folds"]
+            c["frames"].append(v["mean_frames"])
             c["vals"].setdefault("mean_cm", []).append(v["overall"]["mean_cm"])
             c["vals"].setdefault("p95_cm", []).append(v["overall"]["p95_cm"])
             for s, x in v["per_source"].items():
@@ -234,6 +239,7 @@ def over_draws(pool: dict) -> dict:
     out = {}
     for k, c in sorted(by_k.items(), key=lambda kv: kv[1]["n_groups"]):
         out[k] = {"n_groups": c["n_groups"], "min_frames": c["min_frames"], "draws": len(c["vals"]["mean_cm"]),
+                  "mean_frames": float(np.mean(c["frames"])), "short": c["short"], "fold_runs": c["fold_runs"],
                   **{name: {"mean": float(np.mean(x)), "sd": float(np.std(x, ddof=1)) if len(x) > 1 else 0.0,
                             "min": float(np.min(x)), "max": float(np.max(x))} for name, x in c["vals"].items()}}
     return out
@@ -293,7 +299,7 @@ def markdown(report: dict, pool: dict, fit: dict, out: Path, fit_k3: dict | None
     sources = sorted({s for by_k in pool.values() for v in by_k.values() for s in v["per_source"]})
     summary = over_draws(pool)
     head = (["k (mean groups per fold)", "draws", "LOPO mean over draws (sd; min-max)", "LOPO p95 (sd)"]
-            + [f"LOPO {s}" for s in sources] + ["fewest training frames of a fold"])
+            + [f"LOPO {s}" for s in sources] + ["training frames of a fold: fewest / mean", "folds below the cap"])
     lines = ["Pooled LOPO figures per k over the subset draws (cm, IK, every held-out frame once per draw):", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for k, v in summary.items():
@@ -301,7 +307,7 @@ def markdown(report: dict, pool: dict, fit: dict, out: Path, fit_k3: dict | None
         cells = [f"{_k_label(k)} ({v['n_groups']:.1f})", str(v["draws"]),
                  f"{m['mean']:.2f} ({m['sd']:.2f}; {m['min']:.2f}-{m['max']:.2f})", f"{p['mean']:.2f} ({p['sd']:.2f})"]
         cells += [f"{v[f'{s}_cm']['mean']:.2f}" if f"{s}_cm" in v else "-" for s in sources]
-        cells.append(str(v["min_frames"]))
+        cells += [f"{v['min_frames']} / {v['mean_frames']:.0f}", f"{v['short']} of {v['fold_runs']}"]
         lines.append("| " + " | ".join(cells) + " |")
     head = (["draw", "k (groups)", "LOPO mean (p95)"] + [f"LOPO {s}" for s in sources]
             + ["training frames per fold (min / mean)", "folds below the cap"])
