@@ -152,11 +152,11 @@ def pooled(report: dict, out: Path) -> dict:
     return res
 
 
-def fit_power(k, err, cs=np.linspace(0.2, 3.0, 281)) -> dict:
+def fit_power(k, err, cs=np.linspace(0.2, 3.0, 281), goal: float = GOAL_CM) -> dict:
     """Least-squares ``err ~ a + b * k**(-c)`` (``c`` on a grid of 0.2-3, ``a``, ``b`` linear for each; a
     smaller exponent is a straight line in ln k with an asymptote far below, which the points cannot tell from
     ``log``); the ``k`` where
-    it reaches :data:`GOAL_CM` (None when the asymptote ``a`` is above it)."""
+    it reaches ``goal`` (None when the asymptote ``a`` is above it)."""
     k, err = np.asarray(k, float), np.asarray(err, float)
     best = None
     for c in cs:
@@ -167,17 +167,17 @@ def fit_power(k, err, cs=np.linspace(0.2, 3.0, 281)) -> dict:
             best = (sse, float(coef[0]), float(coef[1]), float(c))
     assert best is not None
     sse, a, b, c = best
-    k_goal = (b / (GOAL_CM - a)) ** (1 / c) if GOAL_CM > a and b > 0 else None
+    k_goal = (b / (goal - a)) ** (1 / c) if goal > a and b > 0 else None
     return {"a": a, "b": b, "c": c, "rms_cm": (sse / len(k)) ** 0.5, "k_goal": k_goal}
 
 
-def fit_log(k, err) -> dict:
-    """Least-squares ``err ~ alpha + beta * ln k``; the ``k`` where it reaches :data:`GOAL_CM` (None: not falling)."""
+def fit_log(k, err, goal: float = GOAL_CM) -> dict:
+    """Least-squares ``err ~ alpha + beta * ln k``; the ``k`` where it reaches ``goal`` (None: not falling)."""
     k, err = np.asarray(k, float), np.asarray(err, float)
     x = np.stack([np.ones_like(k), np.log(k)], 1)
     (alpha, beta), *_ = np.linalg.lstsq(x, err, rcond=None)
     rms = float(np.sqrt(((x @ [alpha, beta] - err) ** 2).mean()))
-    k_goal = float(np.exp((GOAL_CM - alpha) / beta)) if beta < 0 else None
+    k_goal = float(np.exp((goal - alpha) / beta)) if beta < 0 else None
     return {"alpha": float(alpha), "beta": float(beta), "rms_cm": rms, "k_goal": k_goal}
 
 
@@ -217,6 +217,17 @@ def fits_by_source(pool: dict) -> dict:
             out[s] = {"power": fit_power(n, err), "power_c1": fit_power(n, err, [1.0]),
                       "power_c0.5": fit_power(n, err, [0.5]), "log": fit_log(n, err)}
     return out
+
+
+def fits_p95(pool: dict, goal_cm: float = 3.0) -> dict:
+    """The fits of the pooled LOPO p95 (averaged over the draws) against the mean number of groups, the ``k``
+    where each reaches ``goal_cm`` (the issue's p95 goal)."""
+    summary = over_draws(pool)
+    n, err = [v["n_groups"] for v in summary.values()], [v["p95_cm"]["mean"] for v in summary.values()]
+    if len(set(n)) < 3:
+        return {}
+    return {"power": fit_power(n, err, goal=goal_cm), "power_c1": fit_power(n, err, [1.0], goal_cm),
+            "power_c0.5": fit_power(n, err, [0.5], goal_cm), "log": fit_log(n, err, goal_cm)}
 
 
 def over_draws(pool: dict) -> dict:
@@ -353,6 +364,9 @@ def markdown(report: dict, pool: dict, fit: dict, out: Path, fit_k3: dict | None
         if title == "every k":
             lines += [f"- held-out {src} performers (means over the draws): {_fit_text(f)}"
                       for src, f in fits_by_source(pool).items()]
+            if fits_p95(pool):
+                lines.append(f"- the pooled p95 (means over the draws; 3.0 cm instead of 1.0): "
+                             f"{_fit_text(fits_p95(pool)).replace('1.0 cm at', '3.0 cm at')}")
         per_draw = [f["power"]["a"] for name, f in fset.items() if name != "all"]
         if len(per_draw) > 1:
             lines.append(f"- asymptote a of the free fits over the draws: mean {np.mean(per_draw):.2f}, sd "
@@ -381,7 +395,7 @@ def print_figures(pool: dict, fit: dict, fit_k3: dict | None = None, report: dic
         for s, v in by_same_source(report, out).get("fit", {}).items():
             print(f"curve_same_source_cm_per_ln_{s}={v['same']:.3f}", file=file)
             print(f"curve_other_source_cm_per_ln_{s}={v['other']:.3f}", file=file)
-    for src, f in fits_by_source(pool).items():
+    for src, f in [*fits_by_source(pool).items(), ("p95", fits_p95(pool))]:
         for what, d in f.items():
             for k in ("a", "c", "k_goal") if what.startswith("power") else ("alpha", "beta", "k_goal"):
                 print(f"curve_fit_{src}_{what}_{k}={'none' if d[k] is None else f'{d[k]:.3f}'}", file=file)
