@@ -341,6 +341,13 @@ def markdown(report: dict, pool: dict, fit: dict, out: Path, fit_k3: dict | None
                                                                    f"{v['train_frames']})")
     for (draw, k), row in sorted(cells_by.items(), key=lambda kv: (kv[0][0], kv[0][1] or 99)):
         lines.append(f"| {draw} | {_k_label(str(k))} | " + " | ".join(row.get(f, "-") for f in folds) + " |")
+    lines += ["", "Per fold, mean cm over the draws (min-max):", "", "| k | " + " | ".join(folds) + " |",
+              "|" + "---|" * (len(folds) + 1)]
+    for k in sorted({k for _, k in cells_by}, key=lambda k: k or 99):
+        vals = {f: [float(row[f].split()[0]) for (d, kk), row in cells_by.items() if kk == k and f in row]
+                for f in folds}
+        lines.append(f"| {_k_label(str(k))} | " + " | ".join(
+            f"{np.mean(v):.2f} ({min(v):.2f}-{max(v):.2f})" if v else "-" for v in vals.values()) + " |")
     if "group_sources" in report:
         same = by_same_source(report, out)
         n_max = max(n for t in same["table"].values() for n in t)
