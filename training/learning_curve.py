@@ -415,9 +415,10 @@ def print_figures(pool: dict, fit: dict, fit_k3: dict | None = None, report: dic
                     print(f"curve_fit{suffix}_{what}_{name}_{k}={'none' if x is None else f'{x:.3f}'}", file=file)
 
 
-def plot(pool: dict, fit: dict, path: Path, title: str = "") -> Path:
+def plot(pool: dict, fit: dict, path: Path, title: str = "", others: dict | None = None) -> Path:
     """Pooled LOPO mean (left) and p95 (right) against the number of training groups (log axis): every draw
-    (faint), their mean, per held-out source (mean over the draws), the power fit of all draws and the goals."""
+    (faint), their mean, per held-out source (mean over the draws), the power fit of all draws and the goals;
+    ``others`` (``{label: pool}``, e.g. another frame budget) as their draws' means."""
     from training.experiment_plots import pyplot, save_figure
 
     plt = pyplot()
@@ -436,6 +437,11 @@ def plot(pool: dict, fit: dict, path: Path, title: str = "") -> Path:
     for j, s in enumerate(sources):
         ax[0].plot(n, [v[f"{s}_cm"]["mean"] for v in summary.values()], ":s", color=f"C{j + 1}", ms=4,
                    label=f"held-out {s} performers")
+    for j, (label, other) in enumerate((others or {}).items()):
+        o = over_draws(other)
+        for a, key in ((ax[0], "mean_cm"), (ax[1], "p95_cm")):
+            a.plot([v["n_groups"] for v in o.values()], [v[key]["mean"] for v in o.values()], "-^",
+                   color=f"C{j + 4}", ms=4, label=label)
     if "all" in fit:
         p = fit["all"]["power"]
         kk = np.geomspace(1.8, 100, 200)
@@ -457,8 +463,7 @@ def plot(pool: dict, fit: dict, path: Path, title: str = "") -> Path:
         a.set_ylim(bottom=0)
         a.grid(alpha=0.3, which="both")
         a.legend(fontsize=7)
-    fig.suptitle(title or "v5 recipe at benchmark size, LOPO folds pooled, by number of training performers",
-                 fontsize=10)
+    fig.suptitle(title, fontsize=10)
     return save_figure(fig, path)
 
 
@@ -481,6 +486,8 @@ def main(argv=None) -> int:
                    help="real training frames per fold (plus the recipe's augmented copy)")
     p.add_argument("--plot", help="write the figure here (e.g. docs/learning_curve.png)")
     p.add_argument("--title", default="", help="the figure's title")
+    p.add_argument("--compare", nargs="*", default=[], metavar="OUT=LABEL",
+                   help="other runs' --out folders (curve.json) drawn in the figure as their draws' means")
     p.add_argument("--table-only", action="store_true", help="no training: the tables of what curve.json holds")
     a = p.parse_args(argv)
     out = Path(a.out)
@@ -499,7 +506,13 @@ def main(argv=None) -> int:
                                                        "fits_k3": fit_k3}, indent=1))
     print(table)
     if a.plot:
-        print(f"plot: {plot(pool, fit, Path(a.plot), a.title)}", file=sys.stderr)
+        others = {}
+        for spec in a.compare:
+            d, _, label = spec.partition("=")
+            others[label or d] = pooled(json.loads((Path(d) / "curve.json").read_text()), Path(d))
+        title = a.title or (f"v5 recipe, {report['max_frames']:,} real training frames per fold (+ augmented copy), "
+                            f"{report['epochs']} epochs: LOPO folds pooled, by number of training performer groups")
+        print(f"plot: {plot(pool, fit, Path(a.plot), title, others)}", file=sys.stderr)
     return 0
 
 
