@@ -83,6 +83,7 @@ def run(mocap_dirs, out: Path, ks=KS, draws=(0,), seeds=(0,), epochs: int = dm.F
             report["entries"] = old.get("entries", {})
     report["group_sources"] = {a.labels["performer"]: a.labels["source"] for a in arms}
     report["held_out_sources"] = {f.name: sorted({a.labels["source"] for a in f.split(arms)[1]}) for f in fold_list}
+    path.write_text(json.dumps(report, indent=1))
     train_fn = recipe_predictor(seeds=tuple(seeds), max_epochs=epochs)
     for draw in draws:
         for k in ks:
