@@ -90,3 +90,24 @@ def test_take_halves_of_every_benchmark_fold():
         for p in {x.labels["performer"] for x in a + b}:  # every performer with two takes on both sides
             if len({x.labels["take"] for x in a + b if x.labels["performer"] == p}) >= 2:
                 assert any(x.labels["performer"] == p for x in a) and any(x.labels["performer"] == p for x in b)
+        a, b = take_halves(fold.split(arms)[1], "content")
+        assert not ({(x.labels["performer"], x.labels["content"]) for x in a}
+                    & {(x.labels["performer"], x.labels["content"]) for x in b})
+        assert a and b and len(a) + len(b) == len(fold.split(arms)[1])
+
+
+def test_content_halves_keep_a_performers_content_on_one_side():
+    arms = group()
+    a, b = take_halves(arms, "content")
+    units_a = {(x.labels["performer"], x.labels["content"]) for x in a}
+    units_b = {(x.labels["performer"], x.labels["content"]) for x in b}
+    assert not units_a & units_b
+    assert units_a | units_b == {(x.labels["performer"], x.labels["content"]) for x in arms}
+    assert len(a) + len(b) == len(arms)
+    # p1's two contents split, p2's one-take trials as the take split deals them
+    assert {("p1", "bow"), ("p1", "wave")} & units_a and {("p1", "bow"), ("p1", "wave")} & units_b
+    take_a = {x.labels["take"] for x in take_halves(arms)[0] if x.labels["performer"] == "p2"}
+    content_a = {x.labels["take"] for x in a if x.labels["performer"] == "p2"}
+    assert content_a in (take_a, {x.labels["take"] for x in arms if x.labels["performer"] == "p2"} - take_a)
+    with pytest.raises(ValueError):
+        take_halves(arms, "style")

@@ -1,10 +1,12 @@
 """A ceiling study: how good is the recipe on a held-out group when it HAS seen some of that group's takes?
 
 ``python -m training.ceiling_study --mocap DIR --mocap-extra DIR --out out/ceiling [--seeds 0] [--epochs 6]
-[--max-frames 20000] [--conditions unseen seen seen_weighted in_sample] [--folds PROTOCOL:NAME ...]``
+[--max-frames 20000] [--conditions unseen seen seen_weighted in_sample] [--folds PROTOCOL:NAME ...]
+[--split take|content]``
 
 For every fold of :func:`training.crossval.folds` (the benchmark's five LOPO and three LOSO folds) the held-out
-group's arms are split by TAKE into two halves A and B (:func:`take_halves`), and the v5 recipe is trained as the
+group's arms are split by TAKE (``--split content``: by whole (performer, content) units) into two halves A and B
+(:func:`take_halves`), and the v5 recipe is trained as the
 benchmark protocol trains it (``benchmarks/bench_accuracy.py``, :func:`training.default_model.crossval_figures`:
 :func:`training.default_model.recipe_predictor`, ``FOLD_EPOCHS`` epochs, ``FOLD_MAX_FRAMES`` real training frames
 plus the recipe's augmented copy, the cap drawn by :func:`training.crossval.cap_frames` with rng 0) on four training
@@ -20,7 +22,8 @@ ONNX file):
 
 ``--seeds`` are the members' seeds as in ``python -m training ablation`` (default 0, the benchmark's one member of
 each kind); a seed set is another run with another ``--out``. ``--max-frames`` is the benchmark's real-frame budget
-(``bench_accuracy.py --max-frames``; the augmented copies come on top). Progress goes to stderr; ``name=value`` lines
+(``bench_accuracy.py --max-frames``; the augmented copies come on top; 0: every frame, where ``seen`` and
+``seen_weighted`` are the same training set and ``in_sample`` trains on every arm). Progress goes to stderr; ``name=value`` lines
 (:func:`training.crossval.print_figures` with the condition as suffix, ``..._b`` for "measured on half B") and the
 markdown table to stdout and ``<out>/ceiling.md``; ``<out>/ceiling.json`` (resumable: conditions already measured
 with the same settings are kept) and the per-frame errors ``<out>/errors/<protocol>_<fold>_<condition>.npz``.
@@ -48,6 +51,7 @@ CONDITIONS: dict[str, str] = {
     "in_sample": "all of half B + training arms and half A capped to the rest (>= half the budget)",
 }
 GOALS_CM = {"lopo": 1.0, "loso": 2.0}  # issue #14's mean goals
+SPLITS = ("take", "content")  # take_halves's units
 
 
 def _natural(text: str) -> list:
@@ -55,19 +59,27 @@ def _natural(text: str) -> list:
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
 
 
-def take_halves(arms: list[Arm]) -> tuple[list[Arm], list[Arm]]:
+def take_halves(arms: list[Arm], by: str = "take") -> tuple[list[Arm], list[Arm]]:
     """(half A, half B) of a held-out group's arms, split by take (both arms of a take, right and mirrored left,
     on the same side): the takes ordered by (performer, content, take name), numbers by value, then dealt
     alternately to A and B, so every performer and every content of the group lands on both sides when it has two
-    takes or more, and an odd count puts its extra take in A or B in turn. Deterministic; covers every arm."""
-    takes: dict[str, tuple] = {}
+    takes or more, and an odd count puts its extra take in A or B in turn. ``by="content"`` deals whole
+    (performer, content) units instead (all of a performer's takes of one content on one side: B's motions are
+    then never seen from this performer, only from others; CMU trials are one take each, so the same split).
+    Deterministic; covers every arm."""
+    if by not in SPLITS:
+        raise ValueError(f"unknown split {by!r} (known: {', '.join(SPLITS)})")
+    units: dict[tuple, tuple] = {}
+    unit_of = {}
     for a in arms:
         lab = a.labels
-        takes.setdefault(lab["take"], (_natural(str(lab.get("performer", ""))), _natural(str(lab.get("content", ""))),
-                                       _natural(lab["take"])))
-    order = sorted(takes, key=lambda t: takes[t])
-    in_a = {t for i, t in enumerate(order) if i % 2 == 0}
-    return [a for a in arms if a.labels["take"] in in_a], [a for a in arms if a.labels["take"] not in in_a]
+        unit = (lab["take"],) if by == "take" else (str(lab.get("performer", "")), str(lab.get("content", "")))
+        unit_of[id(a)] = unit
+        units.setdefault(unit, (_natural(str(lab.get("performer", ""))), _natural(str(lab.get("content", ""))),
+                                _natural(lab["take"] if by == "take" else "")))
+    order = sorted(units, key=lambda u: units[u])
+    in_a = {u for i, u in enumerate(order) if i % 2 == 0}
+    return [a for a in arms if unit_of[id(a)] in in_a], [a for a in arms if unit_of[id(a)] not in in_a]
 
 
 def training_set(condition: str, train: list[Arm], half_a: list[Arm], half_b: list[Arm],
@@ -119,8 +131,9 @@ def gap_closed(unseen_cm: float, other_cm: float, goal_cm: float) -> float:
 
 
 def run(mocap_dirs, out: Path, conditions=tuple(CONDITIONS), fold_names=None, epochs: int | None = None,
-        max_frames: int | None = None, seeds=(0,), log=sys.stderr) -> dict:
-    """Train and measure ``conditions`` on the folds named ``fold_names`` (``protocol:name``; None: every fold);
+        max_frames: int | None = None, seeds=(0,), split_by: str = "take", log=sys.stderr) -> dict:
+    """Train and measure ``conditions`` on the folds named ``fold_names`` (``protocol:name``; None: every fold),
+    the held-out groups split by :func:`take_halves` ``by=split_by``;
     returns the report (also ``<out>/ceiling.json``), prints the ``name=value`` lines and the table."""
     import torch
 
@@ -134,18 +147,20 @@ def run(mocap_dirs, out: Path, conditions=tuple(CONDITIONS), fold_names=None, ep
     arms = data.with_up_all(crossval.load_arms(mocap_dirs, log=log), dm.UP)  # as crossval_figures
     fold_list = [f for f in crossval.folds(arms) if fold_names is None or f"{f.protocol}:{f.name}" in fold_names]
     report: dict = {"folds": [f"{f.protocol}:{f.name}" for f in fold_list], "epochs": epochs,
-                    "max_frames": max_frames, "seeds": list(seeds), "conditions": CONDITIONS, "split": {},
+                    "max_frames": max_frames, "seeds": list(seeds), "split_by": split_by, "conditions": CONDITIONS,
+                    "split": {},
                     "measured": {}}
     path = out / "ceiling.json"
     if path.exists():  # resume: keep what was measured with the same settings
         old = json.loads(path.read_text())
-        if all(old.get(k) == report[k] for k in ("epochs", "max_frames", "seeds")):
+        if all(old.get(k, "take" if k == "split_by" else None) == report[k]
+               for k in ("epochs", "max_frames", "seeds", "split_by")):
             report["measured"] = old.get("measured", {})
     train_fn = dm.recipe_predictor(seeds=tuple(seeds), max_epochs=epochs)
     for fold in fold_list:
         key = f"{fold.protocol}:{fold.name}"
         train, test = fold.split(arms)
-        half_a, half_b = take_halves(test)
+        half_a, half_b = take_halves(test, split_by)
         report["split"][key] = {h: {"takes": sorted({a.labels["take"] for a in x}, key=_natural),
                                     "frames": data.n_frames(x)} for h, x in (("A", half_a), ("B", half_b))}
     for condition in conditions:
@@ -156,7 +171,7 @@ def run(mocap_dirs, out: Path, conditions=tuple(CONDITIONS), fold_names=None, ep
                 continue
             t0 = time.time()
             train, test = fold.split(arms)
-            half_a, half_b = take_halves(test)
+            half_a, half_b = take_halves(test, split_by)
             tarms, n_whole = training_set(condition, train, half_a, half_b, max_frames)
             tarms = [replace(a, labels=dict(a.labels)) for a in tarms]
             pred = train_fn(tarms, out / "models" / f"{stem}.onnx")
@@ -283,6 +298,40 @@ def markdown(report: dict, errors: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def over_seeds(outs) -> str:
+    """One table of several runs (their ``--out`` folders) that differ only in their seeds: per condition the LOPO and
+    LOSO pooled half-B mean (p95) cm of each run and their mean, then the per-fold means averaged over the runs and
+    the share of the unseen gap to the goal those averages close."""
+    runs = []
+    for o in outs:
+        report = json.loads((Path(o) / "ceiling.json").read_text())
+        errors = load_errors(report, Path(o))
+        runs.append((report, {c: summarise(report, errors, c) for c in CONDITIONS}))
+    conds = [c for c in CONDITIONS if all(r[1][c] for r in runs)]
+    seeds = ["+".join(map(str, r[0]["seeds"])) for r in runs]
+    head = (["condition"] + [f"{p.upper()} seed {s}" for p in GOALS_CM for s in seeds]
+            + [f"{p.upper()} mean over seeds (p95)" for p in GOALS_CM])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for c in conds:
+        cells = [f"{r[1][c][p]['overall']['mean_cm']:.2f} ({r[1][c][p]['overall']['p95_cm']:.1f})"
+                 for p in GOALS_CM for r in runs]
+        cells += [f"{np.mean([r[1][c][p]['overall']['mean_cm'] for r in runs]):.3f} "
+                  f"({np.mean([r[1][c][p]['overall']['p95_cm'] for r in runs]):.2f})" for p in GOALS_CM]
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    folds = runs[0][0]["folds"]
+    lines += ["", "Per fold, mean cm on half B averaged over the seeds (gap closed against unseen):", "",
+              "| fold | " + " | ".join(conds) + " |", "|" + "---|" * (len(conds) + 1)]
+    for key in folds:
+        protocol, name = key.split(":")
+        mean = {c: float(np.mean([r[1][c][protocol]["per_fold"][name]["mean_cm"] for r in runs])) for c in conds}
+        cells = []
+        for c in conds:
+            share = "" if c == "unseen" else f" ({_share(gap_closed(mean['unseen'], mean[c], GOALS_CM[protocol]))})"
+            cells.append(f"{mean[c]:.2f}{share}")
+        lines.append(f"| {protocol} {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     import os
 
@@ -297,10 +346,18 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", nargs="+", type=int, default=[0], help="the members' seeds (default: 0)")
     p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), default=list(CONDITIONS))
     p.add_argument("--folds", nargs="*", metavar="PROTOCOL:NAME", help="default: every LOPO and LOSO fold")
+    p.add_argument("--over-seeds", nargs="+", metavar="OUT",
+                   help="print one table of finished runs (their --out folders) that differ in their seeds; no training")
+    p.add_argument("--split", choices=SPLITS, default="take",
+                   help="the halves' unit: takes (default) or whole (performer, content) units")
     a = p.parse_args(argv)
+    if a.over_seeds:
+        print(over_seeds(a.over_seeds))
+        return 0
     if not a.mocap:
         raise SystemExit("ceiling_study: give --mocap DIR (or set ARMNET_MOCAP_DIR)")
-    run([a.mocap, a.mocap_extra], Path(a.out), a.conditions, a.folds or None, a.epochs, a.max_frames, tuple(a.seeds))
+    run([a.mocap, a.mocap_extra], Path(a.out), a.conditions, a.folds or None, a.epochs, a.max_frames, tuple(a.seeds),
+        a.split)
     return 0
 
 
