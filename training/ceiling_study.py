@@ -329,6 +329,11 @@ def over_seeds(outs) -> str:
             share = "" if c == "unseen" else f" ({_share(gap_closed(mean['unseen'], mean[c], GOALS_CM[protocol]))})"
             cells.append(f"{mean[c]:.2f}{share}")
         lines.append(f"| {protocol} {name} | " + " | ".join(cells) + " |")
+    for src in runs[0][1]["unseen"].get("lopo", {}).get("per_source", {}):
+        mean = {c: float(np.mean([r[1][c]["lopo"]["per_source"][src]["mean_cm"] for r in runs])) for c in conds}
+        p95 = {c: float(np.mean([r[1][c]["lopo"]["per_source"][src]["p95_cm"] for r in runs])) for c in conds}
+        lines.append(f"| LOPO {src} (pooled; mean (p95)) | "
+                     + " | ".join(f"{mean[c]:.2f} ({p95[c]:.1f})" for c in conds) + " |")
     return "\n".join(lines) + "\n"
 
 
