@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from training import crossval, data, evaluate
+from training.crossval import GOALS_CM
 from training.data import Arm
 
 CONDITIONS: dict[str, str] = {
@@ -50,7 +51,6 @@ CONDITIONS: dict[str, str] = {
     "seen_weighted": "all of half A + training arms capped to the rest (>= half the budget)",
     "in_sample": "all of half B + training arms and half A capped to the rest (>= half the budget)",
 }
-GOALS_CM = {"lopo": 1.0, "loso": 2.0}  # issue #14's mean goals
 SPLITS = ("take", "content")  # take_halves's units
 
 

@@ -24,6 +24,10 @@ LOPO_FOLDS: dict[str, tuple[str, ...]] = {
     "cmu13_14": ("cmu13", "cmu14"), "cmu3_7_8_9_10_12": ("cmu3", "cmu7", "cmu8", "cmu9", "cmu10", "cmu12"),
 }
 
+# Issue #14's goals for these protocols, cm with IK: the mean elbow error, and the LOPO p95.
+GOALS_CM: dict[str, float] = {"lopo": 1.0, "loso": 2.0}
+GOAL_P95_CM_LOPO = 3.0
+
 
 def source_of(root: Path, path: Path) -> str:
     """The capture source of a file: its first folder under ``root`` (the file's name-parsed source otherwise)."""

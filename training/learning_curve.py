@@ -30,7 +30,7 @@ from training import crossval, data
 from training import default_model as dm
 
 KS = (2, 3, 4, 5, 7, 9, 0)  # numbers of training performer groups; 0: all of the fold's
-GOAL_CM = 1.0      # the issue's LOPO mean goal
+GOAL_CM = crossval.GOALS_CM["lopo"]  # the issue's LOPO mean goal
 
 
 def draw_order(groups: dict[str, str], rng: np.random.Generator) -> list[str]:
@@ -220,7 +220,7 @@ def fits_by_source(pool: dict) -> dict:
     return out
 
 
-def fits_p95(pool: dict, goal_cm: float = 3.0) -> dict:
+def fits_p95(pool: dict, goal_cm: float = crossval.GOAL_P95_CM_LOPO) -> dict:
     """The fits of the pooled LOPO p95 (averaged over the draws) against the mean number of groups, the ``k``
     where each reaches ``goal_cm`` (the issue's p95 goal)."""
     summary = over_draws(pool)
