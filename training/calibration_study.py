@@ -1,7 +1,7 @@
 """A short supervised calibration: how many seconds of a new person / source with the upper-arm sensor reach the goals?
 
 ``python -m training.calibration_study --mocap DIR --mocap-extra DIR --out out/calib [--seconds 2 10 30 60]
-[--folds PROTOCOL:NAME ...] [--epochs 6] [--max-frames 20000]``
+[--folds PROTOCOL:NAME ...] [--epochs 6] [--max-frames 20000] [--personalise-seed 0]``
 
 For every fold of :func:`training.crossval.folds` (the benchmark's five LOPO and three LOSO folds; ``--folds``
 picks some, in the order given):
@@ -109,9 +109,10 @@ def _cond(s: float) -> str:
 
 
 def run(mocap_dirs, out: Path, seconds=SECONDS, fold_names=None, epochs: int | None = None,
-        max_frames: int | None = None, log=sys.stderr) -> dict:
-    """Train each fold's unseen model, personalise it on each calibration length, measure on half B; returns the
-    report (also ``<out>/calibration.json``), prints the ``name=value`` lines and the table."""
+        max_frames: int | None = None, personalise_seed: int = 0, log=sys.stderr) -> dict:
+    """Train each fold's unseen model, personalise it on each calibration length (the default
+    :class:`~training.personalise.PersonaliseConfig`, its ``seed`` = ``personalise_seed``: the fine-tuning's
+    held-out blocks and batch order), measure on half B; returns the report (also ``<out>/calibration.json``), prints the ``name=value`` lines and the table."""
     import torch
 
     from armnet import model as armodel
@@ -132,7 +133,7 @@ def run(mocap_dirs, out: Path, seconds=SECONDS, fold_names=None, epochs: int | N
         if unknown:
             raise SystemExit(f"calibration_study: unknown folds {unknown} (known: {', '.join(by_key)})")
     fold_list = [by_key[k] for k in fold_names] if fold_names else every
-    cfg = PersonaliseConfig()
+    cfg = PersonaliseConfig(seed=personalise_seed)
     report: dict = {"folds": [f"{f.protocol}:{f.name}" for f in fold_list], "epochs": epochs,
                     "max_frames": max_frames, "seconds": [float(s) for s in seconds],
                     "personalise": vars(cfg), "guard_frames": GUARD_FRAMES, "split": {}, "measured": {}}
@@ -302,6 +303,8 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, help="most epochs per network (default: the benchmark's FOLD_EPOCHS)")
     p.add_argument("--max-frames", type=int,
                    help="real training frames per model (default: the benchmark's FOLD_MAX_FRAMES)")
+    p.add_argument("--personalise-seed", type=int, default=0,
+                   help="PersonaliseConfig.seed (default 0, the default config): a variance check of the fine-tuning")
     p.add_argument("--table", action="store_true", help="print the lines and table of <out> again; no training")
     a = p.parse_args(argv)
     if a.table:
@@ -312,7 +315,8 @@ def main(argv=None) -> int:
         return 0
     if not a.mocap:
         raise SystemExit("calibration_study: give --mocap DIR (or set ARMNET_MOCAP_DIR)")
-    run([a.mocap, a.mocap_extra], Path(a.out), tuple(a.seconds), a.folds or None, a.epochs, a.max_frames)
+    run([a.mocap, a.mocap_extra], Path(a.out), tuple(a.seconds), a.folds or None, a.epochs, a.max_frames,
+        a.personalise_seed)
     return 0
 
 
