@@ -1,7 +1,8 @@
 """A short supervised calibration: how many seconds of a new person / source with the upper-arm sensor reach the goals?
 
 ``python -m training.calibration_study --mocap DIR --mocap-extra DIR --out out/calib [--seconds 2 10 30 60]
-[--folds PROTOCOL:NAME ...] [--epochs 6] [--max-frames 20000] [--personalise-seed 0]``
+[--folds PROTOCOL:NAME ...] [--epochs 6] [--max-frames 20000] [--personalise-seed 0]
+[--split take|content]``
 
 For every fold of :func:`training.crossval.folds` (the benchmark's five LOPO and three LOSO folds; ``--folds``
 picks some, in the order given):
@@ -9,7 +10,8 @@ picks some, in the order given):
 1. the fold's unseen model is trained as the benchmark trains it (:mod:`training.ceiling_study`'s ``unseen``
    condition: :func:`training.ceiling_study.training_set`, :func:`training.default_model.recipe_predictor`, members'
    seed 0, ``FOLD_EPOCHS`` / ``FOLD_MAX_FRAMES``);
-2. the held-out group is split into halves A and B by take (:func:`training.ceiling_study.take_halves`);
+2. the held-out group is split into halves A and B by take (:func:`training.ceiling_study.take_halves`;
+   ``--split content``: by whole (performer, content) units, so B's motions are never in the calibration);
 3. for each S of ``--seconds``, the calibration set (:func:`calibration_arms`) is the first S seconds of half A per
    performer of the group, both arms, and the unseen model is personalised on it
    (:func:`training.personalise.personalise`, the default :class:`~training.personalise.PersonaliseConfig`); the
@@ -109,10 +111,12 @@ def _cond(s: float) -> str:
 
 
 def run(mocap_dirs, out: Path, seconds=SECONDS, fold_names=None, epochs: int | None = None,
-        max_frames: int | None = None, personalise_seed: int = 0, log=sys.stderr) -> dict:
+        max_frames: int | None = None, personalise_seed: int = 0, split_by: str = "take", log=sys.stderr) -> dict:
     """Train each fold's unseen model, personalise it on each calibration length (the default
     :class:`~training.personalise.PersonaliseConfig`, its ``seed`` = ``personalise_seed``: the fine-tuning's
-    held-out blocks and batch order), measure on half B; returns the report (also ``<out>/calibration.json``), prints the ``name=value`` lines and the table."""
+    held-out blocks and batch order), measure on half B (the halves: :func:`training.ceiling_study.take_halves`
+    ``by=split_by``); returns the report (also ``<out>/calibration.json``), prints the ``name=value`` lines and the
+    table."""
     import torch
 
     from armnet import model as armodel
@@ -136,11 +140,13 @@ def run(mocap_dirs, out: Path, seconds=SECONDS, fold_names=None, epochs: int | N
     cfg = PersonaliseConfig(seed=personalise_seed)
     report: dict = {"folds": [f"{f.protocol}:{f.name}" for f in fold_list], "epochs": epochs,
                     "max_frames": max_frames, "seconds": [float(s) for s in seconds],
-                    "personalise": vars(cfg), "guard_frames": GUARD_FRAMES, "split": {}, "measured": {}}
+                    "personalise": vars(cfg), "guard_frames": GUARD_FRAMES, "split_by": split_by,
+                    "split": {}, "measured": {}}
     path = out / "calibration.json"
     if path.exists():  # resume: keep what was measured with the same settings (and its folds)
         old = json.loads(path.read_text())
-        if all(old.get(k) == report[k] for k in ("epochs", "max_frames", "personalise", "guard_frames")):
+        if all(old.get(k, "take" if k == "split_by" else None) == report[k]
+               for k in ("epochs", "max_frames", "personalise", "guard_frames", "split_by")):
             report["measured"] = old.get("measured", {})
             report["split"] = old.get("split", {})
             report["folds"] = [k for k in old.get("folds", []) if k not in report["folds"]] + report["folds"]
@@ -149,7 +155,7 @@ def run(mocap_dirs, out: Path, seconds=SECONDS, fold_names=None, epochs: int | N
         key = f"{fold.protocol}:{fold.name}"
         stem = f"{fold.protocol}_{fold.name}"
         train, test = fold.split(arms)
-        half_a, half_b = take_halves(test)
+        half_a, half_b = take_halves(test, split_by)
         calibrated = {str(a.labels.get("performer", "")) for a in half_a}
         report["split"][key] = {
             "A": {"takes": len({a.labels["take"] for a in half_a}), "frames": data.n_frames(half_a)},
@@ -289,6 +295,42 @@ def markdown(report: dict, out: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def over_seeds(outs) -> str:
+    """One table of several runs (their ``--out`` folders, e.g. ``--personalise-seed`` 0 and 1): per condition the
+    LOPO and LOSO pooled half-B mean (p95) cm of each run and their mean, over the folds every run measured."""
+    runs = []
+    for o in outs:
+        report = json.loads((Path(o) / "calibration.json").read_text())
+        errors = _errors(report, Path(o))
+        conds = _conditions(report)
+        runs.append((report, {c: ceiling_study.summarise(report, errors, c) for c in conds}))
+    conds = [c for c in _conditions(runs[0][0]) if all(c in r[1] for r in runs)]
+    seeds = [str(r[0]["personalise"]["seed"]) for r in runs]
+    protocols = [p for p in GOALS_CM if all(r[1]["unseen"].get(p) for r in runs)]
+    head = (["condition"] + [f"{p.upper()} seed {s}" for p in protocols for s in seeds]
+            + [f"{p.upper()} mean over seeds (p95)" for p in protocols])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for c in conds:
+        if not all(r[1][c].get(p) for r in runs for p in protocols):
+            continue
+        cells = [f"{r[1][c][p]['overall']['mean_cm']:.2f} ({r[1][c][p]['overall']['p95_cm']:.1f})"
+                 for p in protocols for r in runs]
+        cells += [f"{np.mean([r[1][c][p]['overall']['mean_cm'] for r in runs]):.3f} "
+                  f"({np.mean([r[1][c][p]['overall']['p95_cm'] for r in runs]):.2f})" for p in protocols]
+        lines.append(f"| {'unseen' if c == 'unseen' else c[1:] + ' s'} | " + " | ".join(cells) + " |")
+    lines += ["", "Per fold, mean cm on half B averaged over the runs:", "",
+              "| fold | " + " | ".join("unseen" if c == "unseen" else f"{c[1:]} s" for c in conds) + " |",
+              "|" + "---|" * (len(conds) + 1)]
+    for key in runs[0][0]["folds"]:
+        protocol, name = key.split(":")
+        vals = []
+        for c in conds:
+            got = [r[1][c].get(protocol, {}).get("per_fold", {}).get(name) for r in runs]
+            vals.append(f"{np.mean([g['mean_cm'] for g in got]):.2f}" if all(got) else "-")
+        lines.append(f"| {protocol} {name} | " + " | ".join(vals) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     import os
 
@@ -305,8 +347,15 @@ def main(argv=None) -> int:
                    help="real training frames per model (default: the benchmark's FOLD_MAX_FRAMES)")
     p.add_argument("--personalise-seed", type=int, default=0,
                    help="PersonaliseConfig.seed (default 0, the default config): a variance check of the fine-tuning")
+    p.add_argument("--split", choices=ceiling_study.SPLITS, default="take",
+                   help="the halves' unit (take_halves): takes (default) or whole (performer, content) units")
     p.add_argument("--table", action="store_true", help="print the lines and table of <out> again; no training")
+    p.add_argument("--over-seeds", nargs="+", metavar="OUT",
+                   help="print one table of finished runs (their --out folders); no training")
     a = p.parse_args(argv)
+    if a.over_seeds:
+        print(over_seeds(a.over_seeds))
+        return 0
     if a.table:
         report = json.loads((Path(a.out) / "calibration.json").read_text())
         for line in figure_lines(report, Path(a.out)):
@@ -316,7 +365,7 @@ def main(argv=None) -> int:
     if not a.mocap:
         raise SystemExit("calibration_study: give --mocap DIR (or set ARMNET_MOCAP_DIR)")
     run([a.mocap, a.mocap_extra], Path(a.out), tuple(a.seconds), a.folds or None, a.epochs, a.max_frames,
-        a.personalise_seed)
+        a.personalise_seed, a.split)
     return 0
 
 
