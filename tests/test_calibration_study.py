@@ -69,3 +69,38 @@ def test_takes_are_used_in_a_order_and_lengths_follow_each_arms_rate():
     assert data.n_frames(calibration_arms(a, 1000.0)) == data.n_frames(a)
     with pytest.raises(ValueError):
         calibration_arms(a, 0.0)
+
+
+def test_figures_pool_every_b_frame_once_and_name_the_calibration_length(tmp_path):
+    from training.calibration_study import figure_lines, markdown
+
+    rng = np.random.default_rng(0)
+    (tmp_path / "errors").mkdir()
+    report = {"folds": ["loso:x", "loso:y"], "split": {}, "measured": {}}
+    dist = {}
+    for fold, n in (("x", 50), ("y", 150)):
+        report["split"][f"loso:{fold}"] = {"A": {"takes": 1, "frames": 10}, "B": {"takes": 1, "frames": n}}
+        for cond, scale in (("unseen", 0.03), ("s10", 0.01)):
+            d = rng.uniform(0, 2 * scale, n)
+            dist[(fold, cond)] = d.astype(np.float32).astype(float)
+            np.savez_compressed(tmp_path / "errors" / f"loso_{fold}_{cond}.npz", dist=d.astype(np.float32),
+                                source=np.array([fold] * n))
+            entry = {"fold": f"loso:{fold}", "condition": cond}
+            if cond != "unseen":
+                entry.update(personalise_seconds=2.0 if fold == "x" else 4.0, guard_increase_cm=0.5,
+                             calib_seconds_total=10.0, calib_frames=600, kept_original=False)
+            report["measured"][f"loso:{fold}|{cond}"] = entry
+    lines = dict(x.split("=") for x in figure_lines(report, tmp_path))
+    pooled = np.concatenate([dist[("x", "s10")], dist[("y", "s10")]]) * 100
+    assert float(lines["calib_elbow_err_cm_loso_s10"]) == pytest.approx(pooled.mean(), abs=0.006)
+    assert float(lines["calib_elbow_err_p95_cm_loso_s10"]) == pytest.approx(np.percentile(pooled, 95), abs=0.006)
+    assert float(lines["calib_elbow_err_cm_loso_s10_fold_y"]) == pytest.approx(dist[("y", "s10")].mean() * 100,
+                                                                               abs=0.006)
+    assert "calib_elbow_err_cm_loso_unseen" in lines and lines["calib_personalise_seconds_loso_s10"] == "3.0"
+    table = markdown(report, tmp_path)
+    assert "| 10 s on B |" in table and "**LOSO pooled** (goal 2.0; 2 of 2 folds)" in table
+    # a fold without the calibration: its cell is empty and the pooled row is not claimed
+    del report["measured"]["loso:y|s10"]
+    table = markdown(report, tmp_path)
+    pooled_row = next(r for r in table.splitlines() if r.startswith("| **LOSO pooled**"))
+    assert pooled_row.rstrip(" |").endswith("-")
