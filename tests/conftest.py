@@ -11,7 +11,8 @@ collect_ignore = []
 if importlib.util.find_spec("torch") is None:
     collect_ignore += ["test_training.py", "test_model.py", "test_experiments.py", "test_accuracy_tools.py",
                        "test_train_takes.py", "test_lag_nets.py", "test_regularisation.py",
-                       "test_context_inputs.py", "test_learning_curve.py"]
+                       "test_context_inputs.py", "test_learning_curve.py", "test_ceiling_split.py",
+                       "test_calibration_study.py"]
 if importlib.util.find_spec("bpy") is None:
     collect_ignore += ["blender"]
 
