@@ -332,23 +332,11 @@ def over_seeds(outs) -> str:
 
 
 def main(argv=None) -> int:
-    import os
-
-    p = argparse.ArgumentParser(prog="python -m training.calibration_study", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
-    p.add_argument("--mocap-extra", default=os.environ.get("ARMNET_MOCAP_EXTRA_DIR"))
-    p.add_argument("--out", default="out/calib")
+    p = ceiling_study.study_parser("python -m training.calibration_study", __doc__, "out/calib")
     p.add_argument("--seconds", nargs="+", type=float, default=list(SECONDS),
                    help="calibration lengths per performer (default: 2 10 30 60)")
-    p.add_argument("--folds", nargs="*", metavar="PROTOCOL:NAME", help="default: every LOPO and LOSO fold")
-    p.add_argument("--epochs", type=int, help="most epochs per network (default: the benchmark's FOLD_EPOCHS)")
-    p.add_argument("--max-frames", type=int,
-                   help="real training frames per model (default: the benchmark's FOLD_MAX_FRAMES)")
     p.add_argument("--personalise-seed", type=int, default=0,
                    help="PersonaliseConfig.seed (default 0, the default config): a variance check of the fine-tuning")
-    p.add_argument("--split", choices=ceiling_study.SPLITS, default="take",
-                   help="the halves' unit (take_halves): takes (default) or whole (performer, content) units")
     p.add_argument("--table", action="store_true", help="print the lines and table of <out> again; no training")
     p.add_argument("--over-seeds", nargs="+", metavar="OUT",
                    help="print one table of finished runs (their --out folders); no training")

@@ -337,24 +337,30 @@ def over_seeds(outs) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv=None) -> int:
+def study_parser(prog: str, doc: str | None, out: str) -> argparse.ArgumentParser:
+    """The options every half-A / half-B fold study shares (this one, :mod:`training.calibration_study`): the
+    mocap folders, ``--out``, the benchmark's training size, the folds and the halves' unit."""
     import os
 
-    p = argparse.ArgumentParser(prog="python -m training.ceiling_study", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog=prog, description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--mocap", default=os.environ.get("ARMNET_MOCAP_DIR"))
     p.add_argument("--mocap-extra", default=os.environ.get("ARMNET_MOCAP_EXTRA_DIR"))
-    p.add_argument("--out", default="out/ceiling")
+    p.add_argument("--out", default=out)
     p.add_argument("--epochs", type=int, help="most epochs per network (default: the benchmark's FOLD_EPOCHS)")
     p.add_argument("--max-frames", type=int,
                    help="real training frames per model (default: the benchmark's FOLD_MAX_FRAMES)")
-    p.add_argument("--seeds", nargs="+", type=int, default=[0], help="the members' seeds (default: 0)")
-    p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), default=list(CONDITIONS))
     p.add_argument("--folds", nargs="*", metavar="PROTOCOL:NAME", help="default: every LOPO and LOSO fold")
-    p.add_argument("--over-seeds", nargs="+", metavar="OUT",
-                   help="print one table of finished runs (their --out folders) that differ in their seeds; no training")
     p.add_argument("--split", choices=SPLITS, default="take",
                    help="the halves' unit: takes (default) or whole (performer, content) units")
+    return p
+
+
+def main(argv=None) -> int:
+    p = study_parser("python -m training.ceiling_study", __doc__, "out/ceiling")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0], help="the members' seeds (default: 0)")
+    p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), default=list(CONDITIONS))
+    p.add_argument("--over-seeds", nargs="+", metavar="OUT",
+                   help="print one table of finished runs (their --out folders) that differ in their seeds; no training")
     a = p.parse_args(argv)
     if a.over_seeds:
         print(over_seeds(a.over_seeds))
