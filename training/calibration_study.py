@@ -205,13 +205,8 @@ def run(mocap_dirs, out: Path, seconds=SECONDS, fold_names=None, epochs: int | N
                 "held_out_calib_cm": {k: v["with_ik"]["mean_cm"]
                                       for k, v in rep["errors"]["held_out_takes"].items()},
                 "guard_increase_cm": rep["errors"]["forgetting_guard"]["increase_cm"]}, t0)
-    path.write_text(json.dumps(report, indent=1))
-    for line in figure_lines(report, out):
-        print(line)
-    table = markdown(report, out)
-    (out / "calibration.md").write_text(table)
-    print(table)
-    return report
+    return ceiling_study.write_report(report, path, figure_lines(report, out), markdown(report, out),
+                                      out / "calibration.md")
 
 
 def _conditions(report: dict) -> list[str]:
@@ -338,8 +333,6 @@ def main(argv=None) -> int:
     p.add_argument("--personalise-seed", type=int, default=0,
                    help="PersonaliseConfig.seed (default 0, the default config): a variance check of the fine-tuning")
     p.add_argument("--table", action="store_true", help="print the lines and table of <out> again; no training")
-    p.add_argument("--over-seeds", nargs="+", metavar="OUT",
-                   help="print one table of finished runs (their --out folders); no training")
     a = p.parse_args(argv)
     if a.over_seeds:
         print(over_seeds(a.over_seeds))

@@ -190,16 +190,21 @@ def run(mocap_dirs, out: Path, conditions=tuple(CONDITIONS), fold_names=None, ep
                   f"of the group), B {entry['b']['n']} frames {entry['b']['mean_cm']:.2f} cm, {entry['seconds']} s",
                   file=log, flush=True)
             path.write_text(json.dumps(report, indent=1))
-    path.write_text(json.dumps(report, indent=1))
     errors = load_errors(report, out)
     for condition in CONDITIONS:
         summary = summarise(report, errors, condition)
         if summary:
             crossval.print_figures(summary, suffix=f"_{condition}_b")
-    for line in gap_lines(report, errors):
+    return write_report(report, path, gap_lines(report, errors), markdown(report, errors), out / "ceiling.md")
+
+
+def write_report(report: dict, path: Path, lines, table: str, table_path: Path) -> dict:
+    """A study's last step: ``report`` as json to ``path``, the ``name=value`` ``lines`` and the markdown ``table``
+    to stdout, the table to ``table_path``; returns ``report``."""
+    path.write_text(json.dumps(report, indent=1))
+    for line in lines:
         print(line)
-    table = markdown(report, errors)
-    (out / "ceiling.md").write_text(table)
+    table_path.write_text(table)
     print(table)
     return report
 
@@ -309,14 +314,15 @@ def over_seeds(outs) -> str:
         runs.append((report, {c: summarise(report, errors, c) for c in CONDITIONS}))
     conds = [c for c in CONDITIONS if all(r[1][c] for r in runs)]
     seeds = ["+".join(map(str, r[0]["seeds"])) for r in runs]
-    head = (["condition"] + [f"{p.upper()} seed {s}" for p in GOALS_CM for s in seeds]
-            + [f"{p.upper()} mean over seeds (p95)" for p in GOALS_CM])
+    protocols = [p for p in GOALS_CM if all(p in r[1][c] for r in runs for c in conds)]  # runs of some folds only
+    head = (["condition"] + [f"{p.upper()} seed {s}" for p in protocols for s in seeds]
+            + [f"{p.upper()} mean over seeds (p95)" for p in protocols])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for c in conds:
         cells = [f"{r[1][c][p]['overall']['mean_cm']:.2f} ({r[1][c][p]['overall']['p95_cm']:.1f})"
-                 for p in GOALS_CM for r in runs]
+                 for p in protocols for r in runs]
         cells += [f"{np.mean([r[1][c][p]['overall']['mean_cm'] for r in runs]):.3f} "
-                  f"({np.mean([r[1][c][p]['overall']['p95_cm'] for r in runs]):.2f})" for p in GOALS_CM]
+                  f"({np.mean([r[1][c][p]['overall']['p95_cm'] for r in runs]):.2f})" for p in protocols]
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
     folds = runs[0][0]["folds"]
     lines += ["", "Per fold, mean cm on half B averaged over the seeds (gap closed against unseen):", "",
@@ -339,7 +345,7 @@ def over_seeds(outs) -> str:
 
 def study_parser(prog: str, doc: str | None, out: str) -> argparse.ArgumentParser:
     """The options every half-A / half-B fold study shares (this one, :mod:`training.calibration_study`): the
-    mocap folders, ``--out``, the benchmark's training size, the folds and the halves' unit."""
+    mocap folders, ``--out``, the benchmark's training size, the folds, the halves' unit and ``--over-seeds``."""
     import os
 
     p = argparse.ArgumentParser(prog=prog, description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -352,6 +358,8 @@ def study_parser(prog: str, doc: str | None, out: str) -> argparse.ArgumentParse
     p.add_argument("--folds", nargs="*", metavar="PROTOCOL:NAME", help="default: every LOPO and LOSO fold")
     p.add_argument("--split", choices=SPLITS, default="take",
                    help="the halves' unit: takes (default) or whole (performer, content) units")
+    p.add_argument("--over-seeds", nargs="+", metavar="OUT",
+                   help="print one table of finished runs (their --out folders) that differ in their seeds; no training")
     return p
 
 
@@ -359,8 +367,6 @@ def main(argv=None) -> int:
     p = study_parser("python -m training.ceiling_study", __doc__, "out/ceiling")
     p.add_argument("--seeds", nargs="+", type=int, default=[0], help="the members' seeds (default: 0)")
     p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), default=list(CONDITIONS))
-    p.add_argument("--over-seeds", nargs="+", metavar="OUT",
-                   help="print one table of finished runs (their --out folders) that differ in their seeds; no training")
     a = p.parse_args(argv)
     if a.over_seeds:
         print(over_seeds(a.over_seeds))
