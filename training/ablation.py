@@ -252,13 +252,10 @@ def live_costs(names=None, calls: int = 500, out: Path = Path("out/ablation/live
     from training.default_model import SEEDS
     from training.nets import Ensemble, FirstInputs
 
-    def call_ms(path: Path) -> float:
-        return warm_call_ms(path, calls)
-
     out = Path(out)
     chosen = {k: v for k, v in VARIANTS.items() if (k in names if names else "arch" in v and "balance" not in v)}
     chosen = {"v3 recipe": {}, **chosen}
-    costs = {"shipped": call_ms(armodel.default_model_path())}
+    costs = {"shipped": warm_call_ms(armodel.default_model_path(), calls)}
     for name, recipe in chosen.items():
         kind = pipeline.get_kind("window", tuple(recipe["hidden"]) if recipe.get("hidden") else None,
                                  arch=recipe.get("arch", "mlp"))
@@ -269,7 +266,7 @@ def live_costs(names=None, calls: int = 500, out: Path = Path("out/ablation/live
         lags = recipe.get("lags_s")
         key = f"{kind.arch}_{f'{max(lags):g}s' if lags else 'default'}_lags"
         path = pipeline.export_kind(net, kind, out / f"{key}.onnx", key)
-        costs[key] = call_ms(path)
+        costs[key] = warm_call_ms(path, calls)
         print(f"{key}: {net.shape}, {feats.input_size(*kind.layout)} inputs, {armspec.get_spec(*kind.spec).name}")
     for key, ms in costs.items():
         print(f"live_call_ms_{key}={ms:.4f}")
