@@ -104,6 +104,40 @@ def test_personalise_shipped_model_improves_held_out_and_reports_forgetting(take
     assert m["training"]["data"]["users"] == ["B"] and m["name"].endswith("-personal-B")
 
 
+@pytest.mark.parametrize("adapt", ["bias", "last"])
+def test_personalise_adapt_moves_only_the_chosen_parameters(takes, tmp_path, monkeypatch, adapt):
+    """--adapt bias / last: the personalised file's initializers differ from the shipped ones only in the biases /
+    each member's output layer, and the held-out takes are no worse."""
+    from training.personalise import load_torch
+
+    monkeypatch.delenv("ARMNET_MOCAP_DIR", raising=False)
+    out = tmp_path / f"{adapt}.onnx"
+    assert training_main(["train", "--takes", str(takes), "--select", "B-both-1,2,3", "--from-model", "--adapt",
+                          adapt, "--lr", "3e-3", "--epochs", "3", "--out", str(out)]) == 0
+    before = dict(load_torch(armodel.default_model_path())[0].named_parameters())
+    after = dict(load_torch(out)[0].named_parameters())
+    moved = {k for k in before if not np.array_equal(before[k].detach().numpy(), after[k].detach().numpy())}
+    m = armodel.OnnxPredictor(out).meta
+    assert m["training"]["fine_tune"]["adapt"] == adapt
+    if m["training"]["fine_tune"]["kept_original"]:
+        assert not moved
+    else:
+        assert moved
+    if adapt == "bias":
+        assert all(k.endswith(".bias") for k in moved)
+    else:  # the last Linear of each member: the highest-numbered layer of its Sequential
+        def layer(k):  # "members.0.net.4.weight" -> ("members.0.net", 4)
+            stem, i = k.rsplit(".", 1)[0].rsplit(".", 1)
+            return stem, int(i)
+
+        last: dict[str, int] = {}
+        for stem, i in map(layer, before):
+            last[stem] = max(last.get(stem, -1), i)
+        assert all(layer(k)[1] == last[layer(k)[0]] for k in moved)
+    held = m["errors"]["held_out_takes"]
+    assert held["after"]["with_ik"]["mean_cm"] <= held["before"]["with_ik"]["mean_cm"] + 1e-6
+
+
 def test_from_model_needs_takes_and_a_fine_tunable_file(tmp_path, takes):
     with pytest.raises(SystemExit, match="--takes"):
         training_main(["train", "--from-model", "--out", str(tmp_path / "x.onnx")])

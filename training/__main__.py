@@ -122,6 +122,8 @@ def main(argv=None) -> int:
     t.add_argument("--lr", type=float, help="learning rate (default: the kind's; 1e-3 when personalising)")
     t.add_argument("--anchor", type=float, default=0.0,
                    help="personalising: L2-SP weight pulling the weights back to the original ones (0: off)")
+    t.add_argument("--adapt", default="all", choices=["all", "bias", "last"],
+                   help="personalising: which parameters move (training.personalise.ADAPT; default all)")
     t.add_argument("--calibrate-upper-arm", action="store_true",
                    help="measure each take's upper-arm sensor offset from its motion (armnet.body."
                         "calibrate_upper_arm_offsets) instead of the recorded one; the takes stay raw")

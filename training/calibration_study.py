@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import shutil
 import sys
 import time
 from dataclasses import replace
@@ -111,12 +112,14 @@ def _cond(s: float) -> str:
 
 
 def run(mocap_dirs, out: Path, seconds=SECONDS, fold_names=None, epochs: int | None = None,
-        max_frames: int | None = None, personalise_seed: int = 0, split_by: str = "take", log=sys.stderr) -> dict:
+        max_frames: int | None = None, personalise_seed: int = 0, split_by: str = "take", adapt: str = "all",
+        lr: float | None = None, models_from: Path | None = None, log=sys.stderr) -> dict:
     """Train each fold's unseen model, personalise it on each calibration length (the default
     :class:`~training.personalise.PersonaliseConfig`, its ``seed`` = ``personalise_seed``: the fine-tuning's
-    held-out blocks and batch order), measure on half B (the halves: :func:`training.ceiling_study.take_halves`
-    ``by=split_by``); returns the report (also ``<out>/calibration.json``), prints the ``name=value`` lines and the
-    table."""
+    held-out blocks and batch order; ``adapt`` / ``lr``: which parameters move and how fast), measure on half B (the
+    halves: :func:`training.ceiling_study.take_halves` ``by=split_by``); returns the report (also
+    ``<out>/calibration.json``), prints the ``name=value`` lines and the table. ``models_from``: another run's
+    ``--out`` with the same training settings, whose unseen fold models are copied instead of trained again."""
     import torch
 
     from armnet import model as armodel
@@ -137,7 +140,7 @@ def run(mocap_dirs, out: Path, seconds=SECONDS, fold_names=None, epochs: int | N
         if unknown:
             raise SystemExit(f"calibration_study: unknown folds {unknown} (known: {', '.join(by_key)})")
     fold_list = [by_key[k] for k in fold_names] if fold_names else every
-    cfg = PersonaliseConfig(seed=personalise_seed)
+    cfg = PersonaliseConfig(seed=personalise_seed, adapt=adapt, **({"lr": lr} if lr else {}))
     report: dict = {"folds": [f"{f.protocol}:{f.name}" for f in fold_list], "epochs": epochs,
                     "max_frames": max_frames, "seconds": [float(s) for s in seconds],
                     "personalise": vars(cfg), "guard_frames": GUARD_FRAMES, "split_by": split_by,
@@ -179,10 +182,13 @@ def run(mocap_dirs, out: Path, seconds=SECONDS, fold_names=None, epochs: int | N
                   f"(p95 {entry['b']['p95_cm']:.2f}), {entry['seconds_total']} s", file=log, flush=True)
 
         t0 = time.time()
+        shared = Path(models_from) / "models" / model_path.name if models_from else None
+        if not model_path.exists() and shared is not None and shared.exists():
+            shutil.copyfile(shared, model_path)
         if not model_path.exists() or f"{key}|unseen" not in report["measured"]:
             tarms, _ = ceiling_study.training_set("unseen", train, half_a, half_b, max_frames)
-            tarms = [replace(a, labels=dict(a.labels)) for a in tarms]
-            pred = train_fn(tarms, model_path)
+            pred = (armodel.OnnxPredictor(model_path) if model_path.exists()
+                    else train_fn([replace(a, labels=dict(a.labels)) for a in tarms], model_path))
             measure(pred, "unseen", {"train_frames": data.n_frames(tarms)}, t0)
         guard = crossval.cap_frames(train, GUARD_FRAMES, np.random.default_rng(1))
         reference = (guard, [np.ones(len(a), bool) for a in guard],
@@ -332,6 +338,11 @@ def main(argv=None) -> int:
                    help="calibration lengths per performer (default: 2 10 30 60)")
     p.add_argument("--personalise-seed", type=int, default=0,
                    help="PersonaliseConfig.seed (default 0, the default config): a variance check of the fine-tuning")
+    p.add_argument("--adapt", default="all", choices=["all", "bias", "last"],
+                   help="PersonaliseConfig.adapt: which parameters move (default all, the default config)")
+    p.add_argument("--lr", type=float, help="PersonaliseConfig.lr (default 1e-3, the default config)")
+    p.add_argument("--models-from", metavar="OUT",
+                   help="copy the unseen fold models of this earlier run (same --epochs / --max-frames / --split)")
     p.add_argument("--table", action="store_true", help="print the lines and table of <out> again; no training")
     a = p.parse_args(argv)
     if a.over_seeds:
@@ -346,7 +357,7 @@ def main(argv=None) -> int:
     if not a.mocap:
         raise SystemExit("calibration_study: give --mocap DIR (or set ARMNET_MOCAP_DIR)")
     run([a.mocap, a.mocap_extra], Path(a.out), tuple(a.seconds), a.folds or None, a.epochs, a.max_frames,
-        a.personalise_seed, a.split)
+        a.personalise_seed, a.split, a.adapt, a.lr, a.models_from)
     return 0
 
 

@@ -52,6 +52,15 @@ class PersonaliseConfig:
     anchor: float = 0.0        # L2-SP weight: sum((w - w0)^2) * anchor added to the loss
     seed: int = 0
     threads: int = 1           # torch threads: one is ~10x faster than two on a busy two-core machine
+    adapt: str = "all"         # which parameters move: see ADAPT
+
+
+ADAPT = {
+    "all": "every weight and bias of every member",
+    "bias": "the biases only (BitFit, Ben Zaken et al. 2022): a shift of each layer's inputs; the first layer's is a "
+            "shift of the normalised inputs, the last one's a constant offset of the output",
+    "last": "the output layer of each member (weights and bias); the hidden features stay the general model's",
+}
 
 
 # --------------------------------------------------------------------------------------- ONNX back to PyTorch
@@ -181,10 +190,34 @@ def _param_anchor(net: torch.nn.Module):
     return [p.detach().clone() for p in net.parameters()]
 
 
+def trainable(net: torch.nn.Module, adapt: str) -> list[torch.nn.Parameter]:
+    """The parameters ``adapt`` (a key of :data:`ADAPT`) lets move; every other parameter of ``net`` gets
+    ``requires_grad = False``."""
+    if adapt not in ADAPT:
+        raise ValueError(f"personalise: adapt must be one of {', '.join(ADAPT)}, not {adapt!r}")
+    if adapt == "all":
+        chosen = list(net.parameters())
+    elif adapt == "bias":
+        chosen = [p for name, p in net.named_parameters() if name.endswith("bias")]
+    else:  # the last Linear of every MLP (each member's output layer)
+        chosen = []
+        for m in net.modules():
+            if isinstance(m, ArmMLP | ThesisMLP):
+                chosen += list([x for x in m.modules() if isinstance(x, torch.nn.Linear)][-1].parameters())
+    ids = {id(p) for p in chosen}
+    for p in net.parameters():
+        p.requires_grad_(id(p) in ids)
+    if not chosen:
+        raise ValueError(f"personalise: adapt={adapt!r} leaves no parameter to fine-tune in this network")
+    return chosen
+
+
 def fine_tune(net: torch.nn.Module, train_p: Patterns, val_p: Patterns, cfg: PersonaliseConfig, weighted: bool,
               progress: bool = True, on_epoch=None) -> tuple[History, float]:
-    """Fine-tune ``net`` in place (normalisation kept); returns (history, the original's held-out loss). Keeps the
-    original weights when no epoch beats them on the held-out patterns."""
+    """Fine-tune ``net`` in place (normalisation kept; only :func:`trainable`'s ``cfg.adapt`` parameters move);
+    returns (history, the original's held-out loss). Keeps the original weights when no epoch beats them on the
+    held-out patterns."""
+    trainable(net, cfg.adapt)
     wrapped = net if not hasattr(net, "set_normalisation") else Ensemble([net])  # fit() must not renormalise
     before = evaluate_loss(wrapped, val_p, weighted)
     original = copy.deepcopy(net.state_dict())
@@ -196,6 +229,8 @@ def fine_tune(net: torch.nn.Module, train_p: Patterns, val_p: Patterns, cfg: Per
 
     with torch_threads(cfg.threads):
         hist = fit(wrapped, train_p, val_p, tc, weighted=weighted, desc="personalise", on_epoch=on_epoch)
+    for p in net.parameters():
+        p.requires_grad_(True)
     if not hist.best_val < before:
         net.load_state_dict(original)
         hist.best_epoch = -1
@@ -211,7 +246,8 @@ class _L2SP(torch.nn.Module):
         self.net = net
         self._w0 = _param_anchor(net)
         for p, w0 in zip(net.parameters(), self._w0, strict=True):
-            p.register_hook(lambda g, p=p, w0=w0: g + 2.0 * anchor * (p.detach() - w0))
+            if p.requires_grad:  # parameters frozen by ``adapt`` have no gradient to add to
+                p.register_hook(lambda g, p=p, w0=w0: g + 2.0 * anchor * (p.detach() - w0))
 
     def forward(self, x):
         return self.net(x)
@@ -250,7 +286,7 @@ def personalise(model_path, arms: list[Arm], out, *, cfg: PersonaliseConfig | No
                               "training": {k: meta.get("training", {}).get(k) for k in ("performers", "held_out", "kind",
                                                                                          "shape", "command")}},
         "data": data_summary or {"frames": data.n_frames(arms)},
-        "fine_tune": {"lr": cfg.lr, "anchor": cfg.anchor, "max_epochs": cfg.max_epochs, "patience": cfg.patience,
+        "fine_tune": {"lr": cfg.lr, "anchor": cfg.anchor, "adapt": cfg.adapt, "max_epochs": cfg.max_epochs, "patience": cfg.patience,
                       "val_share": cfg.val_share, "seed": cfg.seed, "tune_patterns": len(tune_p),
                       "held_out_patterns": len(held_p), "epochs": len(hist.val), "best_epoch": hist.best_epoch,
                       "held_out_loss_before": loss_before, "held_out_loss_after": min(hist.best_val, loss_before),

@@ -71,7 +71,7 @@ def _run(args, events: Events) -> int:
     if args.from_model is not None:
         from training.personalise import PersonaliseConfig, personalise
 
-        cfg = PersonaliseConfig(seed=args.seed, anchor=args.anchor,
+        cfg = PersonaliseConfig(seed=args.seed, anchor=args.anchor, adapt=getattr(args, "adapt", "all"),
                                 **{k: v for k, v in (("lr", args.lr), ("max_epochs", args.epochs),
                                                      ("val_share", args.val_share)) if v is not None})
         model = None if args.from_model == "default" else args.from_model
