@@ -181,6 +181,7 @@ class ARMNET_PT_record(_Panel, bpy.types.Panel):
         col.prop(s, "take_task")
         col.prop(s, "take_session")
         col.prop(s, "take_run")
+        col.prop(s, "record_seconds")
         layout.operator("armnet.build_task", icon='MESH_UVSPHERE')
         layout.prop(s, "grasp", toggle=True)
         if STATE.recording is None:
@@ -189,7 +190,9 @@ class ARMNET_PT_record(_Panel, bpy.types.Panel):
             row.operator("armnet.record_start", icon='REC')
         else:
             layout.operator("armnet.record_stop", icon='SNAP_FACE')
-            layout.label(text=f"{STATE.recording.path.name}: {STATE.recording.rows} records")
+            rec = STATE.recording
+            length = f" of {rec.window.seconds:g}" if rec.window is not None and rec.window.seconds else ""
+            layout.label(text=f"{rec.path.name}: {rec.rows} records, {rec.seconds():.1f}{length} s")
         live = STATE.live
         if live is not None and live.elbow_error_cm:
             box = layout.box()

@@ -152,6 +152,10 @@ _annotations = {
     "take_task": EnumProperty(name="Task", items=TASKS, default="rand"),
     "take_session": IntProperty(name="Session", default=1, min=1),
     "take_run": IntProperty(name="Run", default=1, min=1),
+    "record_seconds": FloatProperty(
+        name="Stop after (s)", default=0.0, min=0.0, soft_max=600.0,
+        description="End the take by itself after this many seconds on the records' clock (0: at Stop). E.g. a "
+                    "calibration session: 60 s with the upper-arm sensor, then Train with Personalise"),
     "recording": BoolProperty(name="Recording", description="A take is being recorded (read-only)",
                               get=lambda self: _state().recording is not None),
     "data_folder": StringProperty(name="Data folder", subtype='DIR_PATH', default="",

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from armnet.fastrak.reader import FastrakReader
+from armnet.takes import RecordWindow
 
 DEFAULT_PARTS = ("torso", "head", "right_hand", "left_hand")  # stations 1..4 (armnet.virtual_sensors)
 
@@ -117,25 +118,6 @@ def run(args: argparse.Namespace) -> int:
     finally:
         reader.close()
     return 0
-
-
-class RecordWindow:
-    """The records of the first ``seconds`` (None: all) on the records' own clock (``Record.arrival_s``)."""
-
-    def __init__(self, seconds: float | None) -> None:
-        self.seconds = seconds
-        self.start: float | None = None
-        self.done = False
-
-    def keep(self, records: list) -> list:
-        if self.seconds is None or not records:
-            return records
-        if self.start is None:
-            self.start = records[0].arrival_s
-        end = self.start + self.seconds
-        kept = [r for r in records if r.arrival_s < end]
-        self.done = self.done or len(kept) < len(records)
-        return kept
 
 
 def _wait_for_setup(reader: FastrakReader, timeout_s: float):

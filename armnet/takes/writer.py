@@ -427,3 +427,24 @@ def _rows_from_values(values: dict[int, dict[int, np.ndarray]], track, codes, fi
         view["fields"] = bits
     stamp_crc(rows)
     return rows
+
+
+class RecordWindow:
+    """The records of the first ``seconds`` (None: all) on the records' own clock (``Record.arrival_s``), from the
+    first record given: a take of a fixed length however busy the host is (``armnet record --seconds``, the add-on's
+    *Stop after*). ``done`` once a record past the end has been seen."""
+
+    def __init__(self, seconds: float | None) -> None:
+        self.seconds = seconds
+        self.start: float | None = None
+        self.done = False
+
+    def keep(self, records: list) -> list:
+        if self.seconds is None or not records:
+            return records
+        if self.start is None:
+            self.start = records[0].arrival_s
+        end = self.start + self.seconds
+        kept = [r for r in records if r.arrival_s < end]
+        self.done = self.done or len(kept) < len(records)
+        return kept

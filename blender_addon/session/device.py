@@ -163,6 +163,8 @@ def live_tick(context=None) -> bool:
                     rec.append(records)
         elif live.worker is not None and live.worker.error is not None:
             raise live.worker.error
+        if STATE.recording is not None and STATE.recording.full:  # its Stop-after seconds are in
+            stop_recording()
         now = time.monotonic()
         frame = dev.reader.latest_frame()
         stats = dev.reader.stats

@@ -18,7 +18,7 @@ def takes_dir(context=None) -> Path:
 
 
 def start_recording(context) -> Recording:
-    from armnet.takes import TakeError, TakeLabels, TakeWriter
+    from armnet.takes import RecordWindow, TakeError, TakeLabels, TakeWriter
 
     dev = STATE.device
     if dev is None:
@@ -53,9 +53,9 @@ def start_recording(context) -> Recording:
     with STATE.rec_lock:
         if STATE.live is None:
             dev.reader.drain_records()  # the take starts now (while live, the solver thread drains)
-        STATE.recording = Recording(writer, path)
+        STATE.recording = Recording(writer, path, window=RecordWindow(float(s.record_seconds) or None))
     s.last_take = str(path)
-    notify("INFO", f"Recording {path.name}")
+    notify("INFO", f"Recording {path.name}" + (f" for {s.record_seconds:g} s" if s.record_seconds else ""))
     return STATE.recording
 
 

@@ -80,11 +80,28 @@ class Recording:
     rows: int = 0
     t0: float = field(default_factory=time.time)
     first_arrival_s: float | None = None   # the take's first record: events before it are not the take's
+    window: object | None = None           # armnet.takes.RecordWindow: the take's length (Stop after), or None
+    last_arrival_s: float | None = None
 
     def append(self, records) -> None:
+        if self.window is not None:
+            records = self.window.keep(records)
         if records and self.first_arrival_s is None:
             self.first_arrival_s = float(records[0].arrival_s)
-        self.rows = self.writer.append(records)
+        if records:
+            self.rows = self.writer.append(records)
+            self.last_arrival_s = float(records[-1].arrival_s)
+
+    @property
+    def full(self) -> bool:
+        """The take has its Stop-after seconds (on the records' clock): the main-thread tick stops it."""
+        return self.window is not None and bool(self.window.done)
+
+    def seconds(self) -> float:
+        """Seconds recorded so far on the records' clock (0 before the first record)."""
+        if self.first_arrival_s is None or self.last_arrival_s is None:
+            return 0.0
+        return self.last_arrival_s - self.first_arrival_s
 
 
 @dataclass

@@ -341,3 +341,32 @@ def recorded_compat():
     from conftest import ext
 
     return ext.submodule("compat")
+
+
+@pytest.mark.parametrize("live", [False, True])
+def test_stop_after_ends_the_take_by_itself_on_the_records_clock(scene, sess, live):
+    """*Stop after* (a calibration session of a fixed length): the take ends by itself, on the records' own clock,
+    while connected (and live) as it stays; every record it holds is within the seconds asked for, from its first."""
+    rig = mixamo_rig(THESIS_USERS["B"])
+    s = scene.armnet
+    s.armature = rig
+    s.take_user, s.take_task = "B", "rand"
+    s.model_path = "heuristic"
+    s.record_seconds = 1.5
+    assert bpy.ops.armnet.detect_bones() == {'FINISHED'}
+    assert bpy.ops.armnet.connect() == {'FINISHED'}
+    if live:
+        assert bpy.ops.armnet.live_start() == {'FINISHED'}
+    assert bpy.ops.armnet.record_start() == {'FINISHED'}
+    path = sess.STATE.recording.path
+    end = time.monotonic() + 120.0  # a safety net only: the take ends on the records' clock
+    while sess.STATE.recording is not None and time.monotonic() < end:
+        sess.live_tick(bpy.context)
+        tick_wait(sess)
+    assert sess.STATE.recording is None, "the take did not end by itself"
+    assert sess.STATE.device is not None and (sess.STATE.live is not None) == live
+    take = open_take(path)
+    assert take.complete and len(take) > 0
+    arrival = take.rows["arrival_s"]
+    assert 0.0 < arrival[-1] - arrival[0] < 1.5
+    assert np.all(np.diff(take.rows["seq"]) == 1)
