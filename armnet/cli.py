@@ -15,6 +15,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "record": ("armnet.commands.record", "record a take from a FASTRAK or the emulator"),
     "convert-bvh": ("armnet.commands.convert_bvh", "turn a BVH file into a take through virtual sensors"),
     "predict": ("armnet.commands.predict", "predict elbows for a BVH file and write them as CSV"),
+    "pivot": ("armnet.commands.pivot", "the hand sensor's offset to the wrist from a wrist-pivot take"),
 }
 
 

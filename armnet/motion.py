@@ -754,3 +754,58 @@ def _rot_events(motion: BodyMotion, keys: list[_Key], side: str, scene: dict) ->
             f = int(window[np.argmax(ok)])
             events.append({"t": float(motion.t[f]), "frame": f, "kind": k.event, "object": k.obj, "hand": side})
     return events
+
+
+PIVOT_FLEXION_DEG = 45.0     # the emulated wrist pivot: hand flexion/extension amplitude
+PIVOT_DEVIATION_DEG = 15.0   # radial/ulnar deviation amplitude
+PIVOT_PRONATION_DEG = 8.0    # a little forearm roll, which a resting forearm still allows
+
+
+def wrist_pivot_motion(user: Measurements, side: str = "right", seed: int = 0, duration_s: float = 8.0,
+                       rate_hz: float = 120.0, centre_offset_m: float = 0.005,
+                       forearm_drift_m: float = 0.002) -> BodyMotion:
+    """The calibration motion of :mod:`armnet.wrist_pivot`: seated, the ``side`` forearm resting still and its hand
+    waving about the wrist (flexion, deviation and a little roll, sums of slow sines), everything else at rest
+    (the first frame of the rand task). Not an ideal pivot, as no wrist is: the hand turns about a centre
+    ``centre_offset_m`` from the hand frame's origin (the wrist the calibration means; a random direction in hand
+    axes, fixed per ``seed``), and the forearm drifts by up to ``forearm_drift_m``. ``meta["pivot_centre_in_hand_m"]``
+    is that constant offset (hand axes)."""
+    if side not in SIDES:
+        raise ValueError(f"side must be one of {SIDES}, got {side!r}")
+    if not (duration_s > 0 and rate_hz > 0):
+        raise ValueError("wrist_pivot_motion: duration_s and rate_hz must be positive")
+    rest = task_motion("rand", user, seed=seed, duration_s=0.1, rate_hz=rate_hz)
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, duration_s, 1.0 / rate_hz)
+    n = len(t)
+
+    def still(x: np.ndarray) -> np.ndarray:
+        return np.repeat(x[:1], n, axis=0)
+
+    def waves(amplitude_deg: float, freqs_hz) -> np.ndarray:
+        phase = rng.uniform(0, 2 * np.pi, len(freqs_hz))
+        out = sum(np.sin(2 * np.pi * f * t + p) for f, p in zip(freqs_hz, phase, strict=True)) / len(freqs_hz)
+        return np.radians(amplitude_deg) * out * np.sqrt(2.0)
+
+    flex = waves(PIVOT_FLEXION_DEG, (0.45, 0.8))
+    dev = waves(PIVOT_DEVIATION_DEG, (0.3, 0.65))
+    pron = waves(PIVOT_PRONATION_DEG, (0.2, 0.35))
+    hand0 = rest.hand[side].rot[0]
+    turn = rot_x(flex) @ rot_z(dev) @ rot_y(pron)  # hand axes: X across the palm, Y along the forearm, Z its normal
+    hand_rot = hand0[None] @ turn
+    offset = normalize(rng.normal(size=3)) * centre_offset_m
+    drift = np.stack([np.sin(2 * np.pi * (0.1 + 0.05 * k) * t + rng.uniform(0, 2 * np.pi)) for k in range(3)], -1)
+    centre = rest.wrist[side][0] - apply(hand0, offset) + forearm_drift_m * drift
+    wrist = centre + apply(hand_rot, offset)
+    shift = wrist - rest.wrist[side][0]
+    hand = {k: Poses(still(v.pos), still(v.rot)) for k, v in rest.hand.items()}
+    hand[side] = Poses(wrist, hand_rot)
+    elbow = {k: still(v) + (forearm_drift_m * drift if k == side else 0.0) for k, v in rest.elbow.items()}
+    wrists = {k: still(v) for k, v in rest.wrist.items()}
+    wrists[side] = wrist
+    meta = {k: v for k, v in rest.meta.items() if k not in ("events", "scene")}
+    meta.update(task="wrist_pivot", side=side, pivot_centre_in_hand_m=offset.tolist(),
+                mean_wrist_shift_m=float(np.linalg.norm(shift, axis=1).mean()))
+    return BodyMotion(t, Poses(still(rest.torso.pos), still(rest.torso.rot)),
+                      Poses(still(rest.head.pos), still(rest.head.rot)),
+                      {k: still(v) for k, v in rest.shoulder.items()}, elbow, wrists, hand, meta)
