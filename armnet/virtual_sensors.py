@@ -192,7 +192,7 @@ def sensor_track(motion: BodyMotion, placement: Placement | None = None, imperfe
         dt = 1.0 / imp.rate_hz if imp.rate_hz else len(stations) / FASTRAK_RATE_HZ
         motion = resample_motion(motion, np.arange(motion.t[0], motion.t[-1] + 1e-9, dt))
     tx = transmitter_pose(motion, placement)
-    distortion = _distortion_field(rng, imp)
+    distortion = distortion_field(rng, imp)
 
     offsets, poses = {}, {}
     for station, part in stations.items():
@@ -241,7 +241,7 @@ def _small_rotation(rng: np.random.Generator, sigma_rad: float, n: int) -> np.nd
     return axis_angle_matrix(v, np.linalg.norm(v, axis=-1))
 
 
-def _distortion_field(rng: np.random.Generator, imp: Imperfections, k: int = 4):
+def distortion_field(rng: np.random.Generator, imp: Imperfections, k: int = 4):
     """A fixed smooth displacement field of the room, each axis a mean of ``k`` random plane waves, so every
     component stays within +-``distortion_m``."""
     if not imp.distortion_m:

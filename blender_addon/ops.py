@@ -90,6 +90,27 @@ class ARMNET_OT_calibrate_upright(bpy.types.Operator):
         return _run(self, lambda _: "Upright orientation taken", session.upright_from_device, context.scene.armnet)
 
 
+class ARMNET_OT_wrist_pivot(bpy.types.Operator):
+    """The hand sensor's offset to the wrist from the last take, recorded with the forearm resting and the hand
+    waving about the wrist for a few seconds"""
+    bl_idname = "armnet.wrist_pivot"
+    bl_label = "Wrist Pivot"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    side: EnumProperty(name="Hand", items=(("right", "Right", ""), ("left", "Left", "")), default="right")
+
+    def execute(self, context):
+        s = context.scene.armnet
+
+        def done(result) -> str:
+            part, fit = result
+            o = getattr(s, f"offset_{part}")
+            return (f"{part} offset from the wrist pivot: {', '.join(f'{x * 100:.1f}' for x in o)} cm "
+                    f"(wrist fixed to {fit.rms_m * 100:.2f} cm RMS over {fit.frames} samples)")
+
+        return _run(self, done, session.wrist_pivot_from_take, s, self.side, s.last_take)
+
+
 class ARMNET_OT_save_user(bpy.types.Operator):
     """Save this user's measurements and sensor offsets"""
     bl_idname = "armnet.save_user"
@@ -368,7 +389,7 @@ class ARMNET_OT_move_old_data(bpy.types.Operator):
         return {'FINISHED'}
 
 
-classes = (ARMNET_OT_report, ARMNET_OT_connect, ARMNET_OT_disconnect, ARMNET_OT_calibrate_upright,
+classes = (ARMNET_OT_report, ARMNET_OT_connect, ARMNET_OT_disconnect, ARMNET_OT_calibrate_upright, ARMNET_OT_wrist_pivot,
            ARMNET_OT_save_user, ARMNET_OT_load_user, ARMNET_OT_detect_bones, ARMNET_OT_scale_to_user,
            ARMNET_OT_check_model, ARMNET_OT_live_start, ARMNET_OT_live_stop, ARMNET_OT_build_task,
            ARMNET_OT_record_start, ARMNET_OT_record_stop, ARMNET_OT_bake, ARMNET_OT_move_old_data,

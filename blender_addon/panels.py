@@ -82,6 +82,10 @@ class ARMNET_PT_calibration(_Panel, bpy.types.Panel):
             r.prop(s, f"offset_{part}")
             r.prop(s, f"station_{part}", text="")
         row = layout.row(align=True)
+        row.label(text="Wrist pivot (last take):")
+        for side in ("right", "left"):
+            row.operator("armnet.wrist_pivot", text=side.title()).side = side
+        row = layout.row(align=True)
         row.operator("armnet.save_user", icon='FILE_TICK')
         row.operator("armnet.load_user", icon='FILE_FOLDER')
 

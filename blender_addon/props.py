@@ -15,6 +15,8 @@ BAUDS = ("9600", "19200", "38400", "57600", "115200")
 TASKS = (("rand", "rand: sphere grid", "Touch the spheres of a grid in random order (both hands)"),
          ("rot", "rot: cylinders", "Grasp, carry and turn five cylinders onto a sphere"),
          ("highrot", "highrot: raised cylinders", "The rot task with the cylinders raised"))
+EMULATOR_TASKS = TASKS + (("wrist_pivot", "wrist pivot: right hand",
+                           "The forearm resting, the right hand waving about the wrist (Calibration: Wrist Pivot)"),)
 
 _port_items_cache: list = []
 
@@ -118,7 +120,7 @@ def _bone_prop(role: str):
 
 _annotations = {
     # Device
-    "emulator_task": EnumProperty(name="Emulated task", items=TASKS, default="rand"),
+    "emulator_task": EnumProperty(name="Emulated task", items=EMULATOR_TASKS, default="rand"),
     "emulator_seed": IntProperty(name="Seed", default=0, min=0),
     "emulator_faults": StringProperty(name="Faults", default="",
                                       description="Emulator fault schedule, e.g. garbage@2:64,cable@5:1"),

@@ -21,6 +21,7 @@ AUG_CAL = {"sensors": 1, "calibrate": True}       # the augmented copies self-ca
 HAND_ONLY = {"torso_rot_sd_deg": 0.0, "torso_offset_sd_m": 0.0}
 OFFSETS_ONLY = {"hand_rot_sd_deg": 0.0, "torso_rot_sd_deg": 0.0}
 TURNS_ONLY = {"hand_offset_sd_m": 0.0, "torso_offset_sd_m": 0.0}
+PIVOT_OFFSET_SD_M = 0.0033  # per axis: what the wrist pivot leaves of the hand sensor's offset (bench_pivot)
 VARIANTS: dict[str, dict] = {
     "v2 recipe, takes as captured": {"augment": AUG},
     "+ hand mounting self-calibrated per take": {"augment": AUG_CAL, "sessions": {"calibrate": True}},
@@ -35,6 +36,10 @@ VARIANTS: dict[str, dict] = {
     "sensors re-attached, offsets only (no turns)": {"augment": AUG, "sessions": {"remount": OFFSETS_ONLY}},
     "sensors re-attached, turns only (no offsets)": {"augment": AUG, "sessions": {"remount": TURNS_ONLY}},
     "turns only + hand self-calibration": {"augment": AUG_CAL, "sessions": {"remount": TURNS_ONLY, "calibrate": True}},
+    # the hand offset a wrist pivot leaves (armnet.wrist_pivot; benchmarks/bench_pivot.py: 0.53 cm from the wrist,
+    # median over emulated sessions, against 2.26 cm re-attached; a 3-D normal of 0.33 cm per axis has that mean)
+    "re-attached + wrist pivot (hand offset left: 0.33 cm per axis)": {
+        "augment": AUG, "sessions": {"remount": {"hand_offset_sd_m": PIVOT_OFFSET_SD_M}}},
     "re-attached + hand self-calibration, wrist estimate too": {
         "augment": {"sensors": 1, "calibrate": "wrist"},
         "sessions": {"remount": {}, "calibrate": True, "calibrate_wrist": True}},
@@ -48,10 +53,15 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=6)
     p.add_argument("--max-frames", type=int, default=20000)
     p.add_argument("--out", default="out/mount_ablation")
+    p.add_argument("--variants", nargs="+", metavar="TEXT",
+                   help="only the variants whose names contain one of these (default: every variant)")
     args = p.parse_args(argv)
     if not args.mocap:
         p.error("--mocap (or ARMNET_MOCAP_DIR) is needed")
-    ablation.run([args.mocap, args.mocap_extra], Path(args.out), variants=VARIANTS, fold_names=FOLDS,
+    chosen = {k: v for k, v in VARIANTS.items() if not args.variants or any(t in k for t in args.variants)}
+    if not chosen:
+        p.error(f"no variant matches {args.variants}")
+    ablation.run([args.mocap, args.mocap_extra], Path(args.out), variants=chosen, fold_names=FOLDS,
                  epochs=args.epochs, max_frames=args.max_frames)
     return 0
 

@@ -7,7 +7,8 @@ of the add-on and the tests use it as one module: ``from . import session`` and 
 from __future__ import annotations
 
 from .calibration import (calibration_from_settings, calibration_to_settings, ensure_anchor, frame_poses, load_user,
-                          measurements_from_settings, save_user, upright_from_device, user_file, users_dir)
+                          measurements_from_settings, save_user, upright_from_device, user_file, users_dir,
+                          wrist_pivot_from_take)
 from .device import (TIMER_INTERVAL_S, _start_emulator, _timer_fn, connect, device_stats, disconnect,
                      emulated_stations, ensure_timer, live_tick, shutdown)
 from .live import (SolveThread, _apply_frame, build_solver, frame_detail, load_model, model_info, rebind_after_undo,
@@ -25,4 +26,4 @@ __all__ = [
     "measurements_from_settings", "model_info", "notify", "prefs", "rebind_after_undo", "Recording", "rig_alive",
     "rig_gone", "save_user", "SessionError", "shutdown", "solve_frame", "SolveThread", "start_live",
     "start_recording", "State", "STATE", "STATION_PARTS", "stop_live", "stop_recording", "swap_model", "TAKE_UNITS",
-    "takes_dir", "TIMER_INTERVAL_S", "UPPER_ARMS", "upright_from_device", "user_file", "users_dir", "write_result"]
+    "takes_dir", "TIMER_INTERVAL_S", "UPPER_ARMS", "upright_from_device", "user_file", "users_dir", "wrist_pivot_from_take", "write_result"]

@@ -119,6 +119,32 @@ def save_user(s) -> Path:
     return path
 
 
+def wrist_pivot_from_take(s, side: str, take_path) -> tuple[str, object]:
+    """The hand sensor's offset to the wrist from a wrist-pivot take (``armnet.wrist_pivot``: the forearm resting,
+    the hand waving about the wrist), written into the scene's offset for ``side``'s hand and into the running
+    session. Returns (part, the fit)."""
+    from armnet.takes import TakeError, open_take
+    from armnet.wrist_pivot import PivotError, fit_pivot, offset_from_pivot
+
+    part = f"{side}_hand"
+    if not take_path:
+        raise SessionError("wrist pivot: record a pivot take first (Record, e.g. Stop after 8 s)")
+    try:
+        take = open_take(take_path)
+        station = next((k for k, p in take.stations.items() if p == part), None)
+        if station is None:
+            raise SessionError(f"wrist pivot: take {take.name} has no {part} station")
+        _, poses = take.station_poses(station)
+        fit = fit_pivot(poses, what=f"take {take.name} station {station} ({part})")
+    except (TakeError, PivotError) as exc:
+        raise SessionError(str(exc)) from None
+    cal = offset_from_pivot(calibration_from_settings(s), part, fit)
+    setattr(s, f"offset_{part}", tuple(float(x) for x in cal.offset(part).offset_m))
+    if STATE.device is not None:  # the running session uses what the panel now shows
+        STATE.device.calibration = calibration_from_settings(s)
+    return part, fit
+
+
 def load_user(s) -> Path:
     name, path = user_file(s)
     if not path.is_file():

@@ -70,3 +70,38 @@ def test_a_user_name_cannot_write_outside_the_users_folder(scene, sess, bad):
     with pytest.raises(RuntimeError, match="user name"):
         bpy.ops.armnet.load_user()
     assert set(users.parent.rglob("*.json")) == before and not target.exists()
+
+
+def test_wrist_pivot_from_a_recorded_pivot_take_sets_the_hand_offset(scene, sess):
+    """Calibration → Wrist Pivot: the emulated subject rests the right forearm and waves the hand; a take of a few
+    seconds (Record, Stop after) gives the right hand's offset near where the emulated sensor really sits (the
+    emulator's placement, which the calibration the device reports has off by its re-attachment error); the
+    running session takes it. A take of other motion is refused with the reason, and nothing changes."""
+    import time
+
+    from armnet.virtual_sensors import Placement
+    from conftest import tick_wait
+
+    s = scene.armnet
+    s.last_take = ""
+    with pytest.raises(RuntimeError, match="record a pivot take first"):
+        bpy.ops.armnet.wrist_pivot(side="right")
+    s.emulator_task = "wrist_pivot"
+    s.record_seconds = 6.0
+    assert bpy.ops.armnet.connect() == {'FINISHED'}
+    assert bpy.ops.armnet.record_start() == {'FINISHED'}
+    end = time.monotonic() + 120.0  # a safety net only: the take ends on the records' clock
+    while sess.STATE.recording is not None and time.monotonic() < end:
+        sess.live_tick(bpy.context)
+        tick_wait(sess)
+    assert sess.STATE.recording is None and s.last_take
+    before = np.array(s.offset_right_hand)
+    truth = Placement().offsets["right_hand"]
+    assert bpy.ops.armnet.wrist_pivot(side="right") == {'FINISHED'}
+    after = np.array(s.offset_right_hand)
+    assert np.linalg.norm(after - truth) < 0.012 and not np.allclose(after, before)
+    np.testing.assert_allclose(sess.STATE.device.calibration.offset("right_hand").offset_m, after, atol=1e-6)
+    left = np.array(s.offset_left_hand)
+    with pytest.raises(RuntimeError, match="left_hand"):  # the left hand rested: it did not turn about two axes
+        bpy.ops.armnet.wrist_pivot(side="left")
+    np.testing.assert_array_equal(np.array(s.offset_left_hand), left)

@@ -54,7 +54,19 @@ class CheckingLayout:
         cls = getattr(bpy.types, f"{mod.upper()}_OT_{op}", None)
         assert cls is not None, f"operator {idname} is not registered"
         self.log.append(("operator", idname))
-        return None
+        return OperatorProps(cls, self.log)
+
+
+class OperatorProps:
+    """What ``layout.operator`` returns: setting a property the operator does not have is a typo."""
+
+    def __init__(self, cls, log):
+        object.__setattr__(self, "_names", set(getattr(cls, "__annotations__", {})))
+        object.__setattr__(self, "_log", log)
+
+    def __setattr__(self, name, value):
+        assert name in self._names, f"operator has no property {name!r}"
+        self._log.append(("operator property", name, value))
 
 
 def draw_all(context) -> list:
