@@ -76,6 +76,7 @@ def scene(addon, sess, tmp_path):
     s.rig_scaling = 'KEEP'
     s.drive_camera = False
     s.take_run = 1
+    s.record_seconds = 0.0  # a take runs until Stop unless a test asks for a length
     s.grasp = False
     s.data_folder = ""
     bpy.context.scene.render.fps = 30
