@@ -112,3 +112,26 @@ def test_armnet_pivot_names_the_take_when_it_cannot(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "B-rand-2.take station" in err and "left_hand" in err
     assert cli(["pivot", str(tmp_path / "missing.take")]) == 2
+
+
+def test_pivot_end_to_end_from_the_emulator_through_armnet_record(tmp_path, capsys):
+    """``armnet record`` from the in-process emulator doing the wrist pivot (``motion=wrist_pivot``, counted on the
+    device's clock), then ``armnet pivot`` with a saved calibration: the right hand's offset lands near where the
+    emulated sensor sits (its placement), from the default offset 1 cm+ away."""
+    from armnet.body import Calibration
+    from armnet.take_calibration import load_calibration_file
+    from armnet.virtual_sensors import Placement
+
+    start = Calibration(THESIS_USERS["B"], {1: "torso", 2: "head", 3: "right_hand", 4: "left_hand"},
+                        {"right_hand": SensorOffset(offset_m=np.array([0.01, 0.06, -0.02]))})
+    user = tmp_path / "B.json"
+    user.write_text(json.dumps({"user": "B", "calibration": start.to_dict()}))
+    take = tmp_path / "B-rand-1.take"
+    assert cli(["record", "--port", "fastrak://?stations=4&motion=wrist_pivot", "--seconds", "6", "--items",
+                "2,11,1", "--out", str(take)]) == 0
+    out = tmp_path / "B-pivot.json"
+    assert cli(["pivot", str(take), "--calibration", str(user), "--out", str(out)]) == 0
+    capsys.readouterr()
+    truth = Placement().offsets["right_hand"]
+    o = load_calibration_file(out).offset("right_hand").offset_m
+    assert np.linalg.norm(o - truth) < 0.012 < np.linalg.norm(start.offset("right_hand").offset_m - truth)

@@ -358,7 +358,8 @@ def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
     ``noise`` copies as before; ``sensors`` copies, each remounted (:func:`remount`), with room error
     (:func:`room_error`), at another frame rate with dropped samples (:func:`resample`) and with other bone
     proportions: the parts of that chain named in ``sensors_parts`` (default all of them), the hand sensor turned
-    by ``hand_rot_sd_deg`` (default :func:`remount`'s 8 degrees). ``calibrate``: every
+    by ``hand_rot_sd_deg`` (default :func:`remount`'s 8 degrees) and its wrist estimate moved by ``hand_offset_sd_m``
+    (default :func:`remount`'s 1.5 cm; a model for wrist-pivot calibrated sessions needs less). ``calibrate``: every
     copy then goes through :func:`calibrate_mount` (a model trained on self-calibrated arms; ``"wrist"``: the
     wrist estimate too)."""
     out = []
@@ -374,8 +375,8 @@ def augment(arms: list[Arm], spec: dict, rng: np.random.Generator) -> list[Arm]:
                 f_ua, f_la, f_s = 1 + rng.uniform(-0.12, 0.12, 3)
                 a = rescale_arm(a, a.measurements.upper_arm_m * f_ua, a.measurements.forearm_m * f_la, f_s)
             if "mount" in parts:
-                a = remount(a, rng, **({"hand_rot_sd_deg": float(spec["hand_rot_sd_deg"])}
-                                       if spec.get("hand_rot_sd_deg") is not None else {}))
+                a = remount(a, rng, **{k: float(spec[k]) for k in ("hand_rot_sd_deg", "hand_offset_sd_m")
+                                       if spec.get(k) is not None})
             if "room" in parts:
                 a = room_error(a, rng)
             if "rate" in parts:

@@ -22,6 +22,7 @@ HAND_ONLY = {"torso_rot_sd_deg": 0.0, "torso_offset_sd_m": 0.0}
 OFFSETS_ONLY = {"hand_rot_sd_deg": 0.0, "torso_rot_sd_deg": 0.0}
 TURNS_ONLY = {"hand_offset_sd_m": 0.0, "torso_offset_sd_m": 0.0}
 PIVOT_OFFSET_SD_M = 0.0033  # per axis: what the wrist pivot leaves of the hand sensor's offset (bench_pivot)
+AUG_PIVOT = {"sensors": 1, "hand_offset_sd_m": PIVOT_OFFSET_SD_M}
 VARIANTS: dict[str, dict] = {
     "v2 recipe, takes as captured": {"augment": AUG},
     "+ hand mounting self-calibrated per take": {"augment": AUG_CAL, "sessions": {"calibrate": True}},
@@ -40,6 +41,11 @@ VARIANTS: dict[str, dict] = {
     # median over emulated sessions, against 2.26 cm re-attached; a 3-D normal of 0.33 cm per axis has that mean)
     "re-attached + wrist pivot (hand offset left: 0.33 cm per axis)": {
         "augment": AUG, "sessions": {"remount": {"hand_offset_sd_m": PIVOT_OFFSET_SD_M}}},
+    # a model trained for pivot-calibrated sessions: its augmented copies' wrist estimates moved as little
+    "trained for the pivot (augmented hand offset 0.33 cm), takes as captured": {"augment": AUG_PIVOT},
+    "trained for the pivot, re-attached + wrist pivot": {
+        "augment": AUG_PIVOT, "sessions": {"remount": {"hand_offset_sd_m": PIVOT_OFFSET_SD_M}}},
+    "trained for the pivot, re-attached without it": {"augment": AUG_PIVOT, "sessions": {"remount": {}}},
     "re-attached + hand self-calibration, wrist estimate too": {
         "augment": {"sensors": 1, "calibrate": "wrist"},
         "sessions": {"remount": {}, "calibrate": True, "calibrate_wrist": True}},

@@ -29,7 +29,8 @@ def default_link() -> str:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--motion", help="a .take directory, a .bvh file, or a task: rand, rot, highrot "
-                                         "(default: rand, procedural; rot/highrot press the stylus while grasping)")
+                                         "(default: rand, procedural; rot/highrot press the stylus while grasping), "
+                                         "or wrist_pivot (the right hand's wrist pivot, for armnet pivot)")
     parser.add_argument("--parts", default=None,
                         help="body part of station 1,2,3,4 (default torso,head,right_hand,left_hand); a training "
                              "session: e.g. torso,head,right_hand,right_upper_arm (upper arm from the ground truth)")

@@ -9,7 +9,7 @@ other end is a :class:`~armnet.fastrak.device_model.FastrakDevice`, so the drive
 parameter     meaning                                                                default
 ============  =====================================================================  =========
 stations      receivers connected, stations 1..N                                     4
-motion        a task (rand, rot, highrot), a .take directory or a .bvh file           rand
+motion        a task (rand, rot, highrot, wrist_pivot), a .take directory or a .bvh   rand
 baud          the line rate that limits the device's throughput                      115200
 format        ascii or binary at power-up                                            ascii
 units         inches or cm at power-up                                               inches
