@@ -389,9 +389,9 @@ class ARMNET_OT_move_old_data(bpy.types.Operator):
         return {'FINISHED'}
 
 
-classes = (ARMNET_OT_report, ARMNET_OT_connect, ARMNET_OT_disconnect, ARMNET_OT_calibrate_upright, ARMNET_OT_wrist_pivot,
-           ARMNET_OT_save_user, ARMNET_OT_load_user, ARMNET_OT_detect_bones, ARMNET_OT_scale_to_user,
-           ARMNET_OT_check_model, ARMNET_OT_live_start, ARMNET_OT_live_stop, ARMNET_OT_build_task,
+classes = (ARMNET_OT_report, ARMNET_OT_connect, ARMNET_OT_disconnect, ARMNET_OT_calibrate_upright,
+           ARMNET_OT_wrist_pivot, ARMNET_OT_save_user, ARMNET_OT_load_user, ARMNET_OT_detect_bones,
+           ARMNET_OT_scale_to_user, ARMNET_OT_check_model, ARMNET_OT_live_start, ARMNET_OT_live_stop, ARMNET_OT_build_task,
            ARMNET_OT_record_start, ARMNET_OT_record_stop, ARMNET_OT_bake, ARMNET_OT_move_old_data,
            ARMNET_OT_save_bone_map, ARMNET_OT_load_bone_map, ARMNET_OT_reset_inbetween)
 

@@ -50,7 +50,8 @@ def run(args) -> int:
     print(f"{args.part} (station {station}): {fit.frames} of {fit.frames_given} samples, wrist fixed to "
           f"{fit.rms_m * 100:.2f} cm RMS, turns {fit.spread_deg[0]:.0f}/{fit.spread_deg[1]:.0f}/"
           f"{fit.spread_deg[2]:.0f} deg")
-    print(f"offset O (part axes, cm): {cm(new_o)}  (was {cm(old_o)}; moved {((new_o - old_o) ** 2).sum() ** 0.5 * 100:.2f} cm)")
+    moved_cm = float(((new_o - old_o) ** 2).sum() ** 0.5 * 100)
+    print(f"offset O (part axes, cm): {cm(new_o)}  (was {cm(old_o)}; moved {moved_cm:.2f} cm)")
     if args.out:
         user = take.labels.user
         Path(args.out).write_text(json.dumps({"user": user, "calibration": new.to_dict(),

@@ -50,6 +50,7 @@ __all__ = [
     "ASCII_CODE", "CHECKSUM_KEY", "CHECKSUMS_SINCE", "DEFAULT_CODES", "DEVICE_UNITS", "dtype_from_header",
     "END_FILE", "EVENT_CHECK", "EVENT_SEQ", "EVENTS_FILE", "FORMAT_ITEMS", "HAS_DEVICE_TIME", "HAS_EULER",
     "HAS_POS", "HAS_QUAT", "HAS_STYLUS", "HEADER_FILE", "ITEM_COLUMNS", "MAX_TORN_ROWS", "open_take", "read_events",
-    "read_header", "RECORD_DTYPE", "RECORDS_FILE", "RECORDS_FILE_HEADER", "RECORDS_MAGIC", "RecordWindow", "records_to_rows",
+    "read_header", "RECORD_DTYPE", "RECORDS_FILE", "RECORDS_FILE_HEADER", "RECORDS_MAGIC", "RecordWindow",
+    "records_to_rows",
     "RECORDS_VERSION", "ROW_SYNC", "SCHEMA", "SCHEMA_VERSION", "Take", "TAKE_SUFFIX", "take_units", "TakeError",
     "TakeLabels", "TakeWriter", "UNIT_ALIASES", "UNITS_TO_M", "with_checksum", "write_take_from_track"]

@@ -26,4 +26,5 @@ __all__ = [
     "measurements_from_settings", "model_info", "notify", "prefs", "rebind_after_undo", "Recording", "rig_alive",
     "rig_gone", "save_user", "SessionError", "shutdown", "solve_frame", "SolveThread", "start_live",
     "start_recording", "State", "STATE", "STATION_PARTS", "stop_live", "stop_recording", "swap_model", "TAKE_UNITS",
-    "takes_dir", "TIMER_INTERVAL_S", "UPPER_ARMS", "upright_from_device", "user_file", "users_dir", "wrist_pivot_from_take", "write_result"]
+    "takes_dir", "TIMER_INTERVAL_S", "UPPER_ARMS", "upright_from_device", "user_file", "users_dir",
+    "wrist_pivot_from_take", "write_result"]
