@@ -107,6 +107,11 @@ VARIANTS.update({
                                                       "sessions": {"calibrate": True}},
     "+ arm frame, hand mounting self-calibrated per take": {"augment": {"sensors": 1, "calibrate": True},
                                                             "sessions": {"calibrate": True}, "arm_frame": True},
+    # the hand sensor's offset in augmentation (v5: remount's 1.5 cm per axis; a wrist pivot leaves 0.33 cm)
+    "+ hand offset 0.33 cm sd in augmentation (v5: 1.5; what a wrist pivot leaves)": {
+        "augment": {"sensors": 1, "hand_offset_sd_m": 0.0033}},
+    "+ hand offset 0 in augmentation": {"augment": {"sensors": 1, "hand_offset_sd_m": 0.0}},
+    "+ hand offset 0.75 cm sd in augmentation": {"augment": {"sensors": 1, "hand_offset_sd_m": 0.0075}},
 })
 FOLDS = ("lopo:bandai2B", "lopo:cmu13_14", "loso:cmu_asf", "loso:cmu_daz")
 
