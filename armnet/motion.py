@@ -757,7 +757,7 @@ def _rot_events(motion: BodyMotion, keys: list[_Key], side: str, scene: dict) ->
 
 
 PIVOT_FLEXION_DEG = 45.0     # the emulated wrist pivot: hand flexion/extension amplitude
-PIVOT_DEVIATION_DEG = 15.0   # radial/ulnar deviation amplitude
+PIVOT_DEVIATION_DEG = 20.0   # radial/ulnar deviation amplitude
 PIVOT_PRONATION_DEG = 8.0    # a little forearm roll, which a resting forearm still allows
 
 
@@ -768,8 +768,9 @@ def wrist_pivot_motion(user: Measurements, side: str = "right", seed: int = 0, d
     waving about the wrist (flexion, deviation and a little roll, sums of slow sines), everything else at rest
     (the first frame of the rand task). Not an ideal pivot, as no wrist is: the hand turns about a centre
     ``centre_offset_m`` from the hand frame's origin (the wrist the calibration means; a random direction in hand
-    axes, fixed per ``seed``), and the forearm drifts by up to ``forearm_drift_m``. ``meta["pivot_centre_in_hand_m"]``
-    is that constant offset (hand axes)."""
+    axes, fixed per ``seed``), and the forearm drifts by up to ``forearm_drift_m`` per axis.
+    ``meta["pivot_centre_in_hand_m"]`` is that centre in hand axes. Every wave repeats over 8 s, so an emulator
+    looping an 8 s motion has no jump."""
     if side not in SIDES:
         raise ValueError(f"side must be one of {SIDES}, got {side!r}")
     if not (duration_s > 0 and rate_hz > 0):
@@ -787,14 +788,14 @@ def wrist_pivot_motion(user: Measurements, side: str = "right", seed: int = 0, d
         out = sum(np.sin(2 * np.pi * f * t + p) for f, p in zip(freqs_hz, phase, strict=True)) / len(freqs_hz)
         return np.radians(amplitude_deg) * out * np.sqrt(2.0)
 
-    flex = waves(PIVOT_FLEXION_DEG, (0.45, 0.8))
-    dev = waves(PIVOT_DEVIATION_DEG, (0.3, 0.65))
-    pron = waves(PIVOT_PRONATION_DEG, (0.2, 0.35))
+    flex = waves(PIVOT_FLEXION_DEG, (0.5, 0.875))  # multiples of 1/8 Hz
+    dev = waves(PIVOT_DEVIATION_DEG, (0.375, 0.625))
+    pron = waves(PIVOT_PRONATION_DEG, (0.25, 0.375))
     hand0 = rest.hand[side].rot[0]
     turn = rot_x(flex) @ rot_z(dev) @ rot_y(pron)  # hand axes: X across the palm, Y along the forearm, Z its normal
     hand_rot = hand0[None] @ turn
     offset = normalize(rng.normal(size=3)) * centre_offset_m
-    drift = np.stack([np.sin(2 * np.pi * (0.1 + 0.05 * k) * t + rng.uniform(0, 2 * np.pi)) for k in range(3)], -1)
+    drift = np.stack([np.sin(2 * np.pi * 0.125 * (k + 1) * t + rng.uniform(0, 2 * np.pi)) for k in range(3)], -1)
     centre = rest.wrist[side][0] - apply(hand0, offset) + forearm_drift_m * drift
     wrist = centre + apply(hand_rot, offset)
     shift = wrist - rest.wrist[side][0]
@@ -804,7 +805,7 @@ def wrist_pivot_motion(user: Measurements, side: str = "right", seed: int = 0, d
     wrists = {k: still(v) for k, v in rest.wrist.items()}
     wrists[side] = wrist
     meta = {k: v for k, v in rest.meta.items() if k not in ("events", "scene")}
-    meta.update(task="wrist_pivot", side=side, pivot_centre_in_hand_m=offset.tolist(),
+    meta.update(task="wrist_pivot", side=side, pivot_centre_in_hand_m=(-offset).tolist(),
                 mean_wrist_shift_m=float(np.linalg.norm(shift, axis=1).mean()))
     return BodyMotion(t, Poses(still(rest.torso.pos), still(rest.torso.rot)),
                       Poses(still(rest.head.pos), still(rest.head.rot)),

@@ -36,6 +36,7 @@ MIN_FRAMES = 30          # about a second at the FASTRAK's 30 Hz with four stati
 MIN_SPREAD_DEG = 8.0     # second-largest standard deviation of the turns: two axes of wrist motion
 MAX_RMS_M = 0.01         # a wrist centre that moved more than this is not a pivot (the forearm moved)
 OUTLIER_FACTOR = 3.0     # samples further than this many RMS from the centre are dropped once, then refitted
+HAND_PARTS = ("right_hand", "left_hand")
 
 
 class PivotError(ValueError):
@@ -98,6 +99,9 @@ def fit_pivot(poses: Poses, *, what: str = "wrist pivot") -> PivotFit:
     if len(pos) < MIN_FRAMES:
         raise PivotError(f"{what}: {len(pos)} usable samples, need at least {MIN_FRAMES} (a few seconds of motion)")
     spread = turn_spread_deg(rot)
+    if spread[0] < MIN_SPREAD_DEG:
+        raise PivotError(f"{what}: the hand hardly turned (spread {spread[0]:.0f} deg, need {MIN_SPREAD_DEG:.0f} deg "
+                         f"on two axes): bend the wrist up and down and side to side")
     if spread[1] < MIN_SPREAD_DEG:
         raise PivotError(f"{what}: the hand turned about one axis only (spread {spread[0]:.0f} deg and "
                          f"{spread[1]:.0f} deg, need {MIN_SPREAD_DEG:.0f} deg on two): bend the wrist up and down "
@@ -106,16 +110,21 @@ def fit_pivot(poses: Poses, *, what: str = "wrist pivot") -> PivotFit:
     rms = float(np.sqrt(np.mean(resid ** 2)))
     keep = resid <= OUTLIER_FACTOR * max(rms, 1e-4)
     if keep.sum() >= MIN_FRAMES and not keep.all():
-        v, c, resid = _solve(pos[keep], rot[keep])
+        pos, rot = pos[keep], rot[keep]
+        v, c, resid = _solve(pos, rot)
         rms = float(np.sqrt(np.mean(resid ** 2)))
+        spread = turn_spread_deg(rot)  # of the samples the fit used
     if rms > MAX_RMS_M:
         raise PivotError(f"{what}: the wrist moved by {rms * 100:.1f} cm RMS during the pivot (at most "
                          f"{MAX_RMS_M * 100:.1f} cm): rest the forearm and turn only the hand")
-    return PivotFit(v, c, rms, spread, int(keep.sum()) if keep.sum() >= MIN_FRAMES else len(pos), int(good.size))
+    return PivotFit(v, c, rms, spread, len(pos), int(good.size))
 
 
 def offset_from_pivot(calibration: Calibration, part: str, fit: PivotFit) -> Calibration:
-    """``calibration`` with ``part``'s offset O set from ``fit`` (``O = A^T v``, its axes A kept)."""
+    """``calibration`` with ``part``'s offset O set from ``fit`` (``O = A^T v``, its axes A kept); a hand only (the
+    torso's frame also goes through the torso correction, which this does not undo)."""
+    if part not in HAND_PARTS:
+        raise ValueError(f"wrist pivot: {part} is not a hand (one of {', '.join(HAND_PARTS)})")
     if part not in calibration.stations.values():
         raise ValueError(f"wrist pivot: the calibration has no station for {part}")
     old = calibration.offset(part)

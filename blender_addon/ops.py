@@ -95,7 +95,7 @@ class ARMNET_OT_wrist_pivot(bpy.types.Operator):
     waving about the wrist for a few seconds"""
     bl_idname = "armnet.wrist_pivot"
     bl_label = "Wrist Pivot"
-    bl_options = {'REGISTER', 'UNDO'}
+    bl_options = {'UNDO'}  # the scene's offset is an undo step; no redo panel (it also sets the running session)
 
     side: EnumProperty(name="Hand", items=(("right", "Right", ""), ("left", "Left", "")), default="right")
 

@@ -119,10 +119,7 @@ def test_personalise_adapt_moves_only_the_chosen_parameters(takes, tmp_path, mon
     moved = {k for k in before if not np.array_equal(before[k].detach().numpy(), after[k].detach().numpy())}
     m = armodel.OnnxPredictor(out).meta
     assert m["training"]["fine_tune"]["adapt"] == adapt
-    if m["training"]["fine_tune"]["kept_original"]:
-        assert not moved
-    else:
-        assert moved
+    assert not m["training"]["fine_tune"]["kept_original"] and moved  # it did fine-tune
     if adapt == "bias":
         assert all(k.endswith(".bias") for k in moved)
     else:  # the last Linear of each member: the highest-numbered layer of its Sequential
@@ -136,6 +133,43 @@ def test_personalise_adapt_moves_only_the_chosen_parameters(takes, tmp_path, mon
         assert all(layer(k)[1] == last[layer(k)[0]] for k in moved)
     held = m["errors"]["held_out_takes"]
     assert held["after"]["with_ik"]["mean_cm"] <= held["before"]["with_ik"]["mean_cm"] + 1e-6
+
+
+def test_trainable_freezes_the_rest_and_fine_tune_gives_the_flags_back():
+    import torch
+
+    from training.nets import ArmMLP, Ensemble, ThesisMLP
+    from training.personalise import PersonaliseConfig, fine_tune, trainable
+
+    net = Ensemble([ArmMLP(6, (8,), 2), ArmMLP(6, (8, 8), 2)])
+    last = trainable(net, "last")
+    assert {id(p) for p in last} == {id(p) for m in net.members for p in m.net[-1].parameters()}
+    assert [n for n, p in net.named_parameters() if p.requires_grad] == [
+        "members.0.net.2.weight", "members.0.net.2.bias", "members.1.net.4.weight", "members.1.net.4.bias"]
+    trainable(net, "bias")
+    assert all(p.requires_grad == n.endswith("bias") for n, p in net.named_parameters())
+    with pytest.raises(ValueError, match="adapt must be one of"):
+        trainable(net, "weights")
+    no_bias = ThesisMLP(6, (4,), 2)
+    for layer in no_bias.layers:
+        layer.bias = None
+    before = [p.requires_grad for p in no_bias.parameters()]
+    with pytest.raises(ValueError, match="leaves no parameter"):
+        trainable(no_bias, "bias")
+    assert [p.requires_grad for p in no_bias.parameters()] == before  # flags untouched on refusal
+
+    from training.data import Patterns
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(64, 6)).astype(np.float32)
+    y = rng.normal(size=(64, 2)).astype(np.float32)
+    pats = Patterns(x, y, np.ones(64, np.float32), np.arange(64) // 8)
+    net = Ensemble([ArmMLP(6, (8,), 2)])
+    net.members[0].net[0].weight.requires_grad_(False)  # a caller's own frozen layer stays frozen
+    w0 = net.members[0].net[0].weight.detach().clone()
+    fine_tune(net, pats, pats, PersonaliseConfig(max_epochs=2, adapt="bias"), weighted=False, progress=False)
+    assert [p.requires_grad for p in net.parameters()] == [False, True, True, True]
+    assert torch.equal(net.members[0].net[0].weight, w0)
 
 
 def test_from_model_needs_takes_and_a_fine_tunable_file(tmp_path, takes):

@@ -68,8 +68,16 @@ def test_motion_that_cannot_fix_the_wrist_is_refused_with_the_reason():
     one_axis = wrist_pivot_motion(THESIS_USERS["B"], seed=4)
     flat = type(one_axis.hand["right"])(np.repeat(one_axis.wrist["right"][:1], len(one_axis), 0),
                                         one_axis.hand["right"].rot[:1].repeat(len(one_axis), 0))
-    with pytest.raises(PivotError, match="one axis"):
+    with pytest.raises(PivotError, match="hardly turned"):
         fit_pivot(flat)
+    from armnet.rotations import rot_x
+
+    swing = np.radians(30.0) * np.sin(np.linspace(0, 6 * np.pi, len(one_axis)))
+    hinge = type(poses)(np.repeat(one_axis.wrist["right"][:1], len(one_axis), 0), rot_x(swing))
+    with pytest.raises(PivotError, match="one axis only"):
+        fit_pivot(hinge)
+    with pytest.raises(ValueError, match="torso is not a hand"):
+        offset_from_pivot(cap.calibration, "torso", fit_pivot(poses))
     moving = _capture(seed=4, imperfections=Imperfections.none(), forearm_drift_m=0.05)
     with pytest.raises(PivotError, match="the wrist moved"):
         fit_pivot(moving[0].track.stations[moving[1]])

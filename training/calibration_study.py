@@ -145,6 +145,12 @@ def run(mocap_dirs, out: Path, seconds=SECONDS, fold_names=None, epochs: int | N
                     "max_frames": max_frames, "seconds": [float(s) for s in seconds],
                     "personalise": vars(cfg), "guard_frames": GUARD_FRAMES, "split_by": split_by,
                     "split": {}, "measured": {}}
+    if models_from:  # the same training settings (the unseen model reads no half: any --split will do)
+        other = json.loads((Path(models_from) / "calibration.json").read_text())
+        differ = [k for k in ("epochs", "max_frames") if other.get(k) != report[k]]
+        if differ:
+            raise SystemExit(f"calibration_study: --models-from {models_from} was run with other {', '.join(differ)}")
+        report["models_from"] = str(models_from)
     path = out / "calibration.json"
     if path.exists():  # resume: keep what was measured with the same settings (and its folds)
         old = json.loads(path.read_text())
@@ -342,7 +348,7 @@ def main(argv=None) -> int:
                    help="PersonaliseConfig.adapt: which parameters move (default all, the default config)")
     p.add_argument("--lr", type=float, help="PersonaliseConfig.lr (default 1e-3, the default config)")
     p.add_argument("--models-from", metavar="OUT",
-                   help="copy the unseen fold models of this earlier run (same --epochs / --max-frames / --split)")
+                   help="copy the unseen fold models of this earlier run (same --epochs and --max-frames)")
     p.add_argument("--table", action="store_true", help="print the lines and table of <out> again; no training")
     a = p.parse_args(argv)
     if a.over_seeds:

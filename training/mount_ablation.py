@@ -37,8 +37,8 @@ VARIANTS: dict[str, dict] = {
     "sensors re-attached, offsets only (no turns)": {"augment": AUG, "sessions": {"remount": OFFSETS_ONLY}},
     "sensors re-attached, turns only (no offsets)": {"augment": AUG, "sessions": {"remount": TURNS_ONLY}},
     "turns only + hand self-calibration": {"augment": AUG_CAL, "sessions": {"remount": TURNS_ONLY, "calibrate": True}},
-    # the hand offset a wrist pivot leaves (armnet.wrist_pivot; benchmarks/bench_pivot.py: 0.53 cm from the wrist,
-    # median over emulated sessions, against 2.26 cm re-attached; a 3-D normal of 0.33 cm per axis has that mean)
+    # the hand offset a wrist pivot leaves (armnet.wrist_pivot; benchmarks/bench_pivot.py: 0.55 cm from the wrist,
+    # median over emulated sessions, against 2.26 cm re-attached; a 3-D normal of 0.33 cm per axis: 0.53 cm)
     "re-attached + wrist pivot (hand offset left: 0.33 cm per axis)": {
         "augment": AUG, "sessions": {"remount": {"hand_offset_sd_m": PIVOT_OFFSET_SD_M}}},
     # a model trained for pivot-calibrated sessions: its augmented copies' wrist estimates moved as little

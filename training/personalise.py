@@ -57,8 +57,9 @@ class PersonaliseConfig:
 
 ADAPT = {
     "all": "every weight and bias of every member",
-    "bias": "the biases only (BitFit, Ben Zaken et al. 2022): a shift of each layer's inputs; the first layer's is a "
-            "shift of the normalised inputs, the last one's a constant offset of the output",
+    "bias": "the biases only (BitFit, Ben Zaken et al. 2022): a shift of each layer's pre-activations; the first "
+            "layer's is a shift of the normalised inputs seen through its weights, the last one's a constant offset "
+            "of the output",
     "last": "the output layer of each member (weights and bias); the hidden features stay the general model's",
 }
 
@@ -191,8 +192,8 @@ def _param_anchor(net: torch.nn.Module):
 
 
 def trainable(net: torch.nn.Module, adapt: str) -> list[torch.nn.Parameter]:
-    """The parameters ``adapt`` (a key of :data:`ADAPT`) lets move; every other parameter of ``net`` gets
-    ``requires_grad = False``."""
+    """The parameters ``adapt`` (a key of :data:`ADAPT`) lets move (ValueError when none, flags untouched); every
+    other parameter of ``net`` gets ``requires_grad = False``."""
     if adapt not in ADAPT:
         raise ValueError(f"personalise: adapt must be one of {', '.join(ADAPT)}, not {adapt!r}")
     if adapt == "all":
@@ -204,11 +205,11 @@ def trainable(net: torch.nn.Module, adapt: str) -> list[torch.nn.Parameter]:
         for m in net.modules():
             if isinstance(m, ArmMLP | ThesisMLP):
                 chosen += list([x for x in m.modules() if isinstance(x, torch.nn.Linear)][-1].parameters())
+    if not chosen:
+        raise ValueError(f"personalise: adapt={adapt!r} leaves no parameter to fine-tune in this network")
     ids = {id(p) for p in chosen}
     for p in net.parameters():
         p.requires_grad_(id(p) in ids)
-    if not chosen:
-        raise ValueError(f"personalise: adapt={adapt!r} leaves no parameter to fine-tune in this network")
     return chosen
 
 
@@ -217,20 +218,23 @@ def fine_tune(net: torch.nn.Module, train_p: Patterns, val_p: Patterns, cfg: Per
     """Fine-tune ``net`` in place (normalisation kept; only :func:`trainable`'s ``cfg.adapt`` parameters move);
     returns (history, the original's held-out loss). Keeps the original weights when no epoch beats them on the
     held-out patterns."""
-    trainable(net, cfg.adapt)
     wrapped = net if not hasattr(net, "set_normalisation") else Ensemble([net])  # fit() must not renormalise
     before = evaluate_loss(wrapped, val_p, weighted)
     original = copy.deepcopy(net.state_dict())
     tc = TrainConfig(optimizer="adamw", lr=cfg.lr, weight_decay=0.0, batch_size=cfg.batch_size,
                      max_epochs=cfg.max_epochs, patience=cfg.patience, seed=cfg.seed, progress=progress)
-    if cfg.anchor > 0:
-        wrapped = _L2SP(wrapped, cfg.anchor)
     from training.experiments import torch_threads
 
-    with torch_threads(cfg.threads):
-        hist = fit(wrapped, train_p, val_p, tc, weighted=weighted, desc="personalise", on_epoch=on_epoch)
-    for p in net.parameters():
-        p.requires_grad_(True)
+    flags = [p.requires_grad for p in net.parameters()]
+    try:
+        trainable(net, cfg.adapt)
+        if cfg.anchor > 0:  # after trainable: its hooks go on the parameters that move
+            wrapped = _L2SP(wrapped, cfg.anchor)
+        with torch_threads(cfg.threads):
+            hist = fit(wrapped, train_p, val_p, tc, weighted=weighted, desc="personalise", on_epoch=on_epoch)
+    finally:  # the network's flags as they were, whatever happened
+        for p, flag in zip(net.parameters(), flags, strict=True):
+            p.requires_grad_(flag)
     if not hist.best_val < before:
         net.load_state_dict(original)
         hist.best_epoch = -1

@@ -16,11 +16,11 @@ import argparse
 import json
 from pathlib import Path
 
-HAND_PARTS = ("right_hand", "left_hand")
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("take", help="the pivot take (a .take directory)")
+    from armnet.wrist_pivot import HAND_PARTS
+
     parser.add_argument("--part", choices=HAND_PARTS, default="right_hand", help="the hand that waved")
     parser.add_argument("--calibration", help="calibration JSON to start from (default: the take's own)")
     parser.add_argument("--out", help="write the calibration with the new offset here (saved-user JSON)")
@@ -36,9 +36,12 @@ def run(args) -> int:
         cal = load_calibration_file(args.calibration) if args.calibration else take.calibration()
     except TakeError as exc:
         raise ValueError(str(exc)) from None
-    station = next((k for k, p in cal.stations.items() if p == args.part), None)
+    # the station the take recorded the hand on (its own map), whatever the calibration file maps
+    station = next((k for k, p in take.stations.items() if p == args.part), None)
     if station is None:
-        raise ValueError(f"{args.take}: the calibration maps no station to {args.part}")
+        raise ValueError(f"{args.take}: the take has no station for {args.part}")
+    if args.part not in cal.stations.values():
+        raise ValueError(f"{args.calibration or args.take}: the calibration maps no station to {args.part}")
     try:
         _, poses = take.station_poses(station)
     except TakeError as exc:
@@ -54,6 +57,9 @@ def run(args) -> int:
     print(f"offset O (part axes, cm): {cm(new_o)}  (was {cm(old_o)}; moved {moved_cm:.2f} cm)")
     if args.out:
         user = take.labels.user
+        if args.calibration:  # a saved-user file keeps its user's name
+            saved = json.loads(Path(args.calibration).read_text(encoding="utf-8"))
+            user = str(saved.get("user", user)) if isinstance(saved, dict) else user
         Path(args.out).write_text(json.dumps({"user": user, "calibration": new.to_dict(),
                                               "wrist_pivot": {args.part: dict(fit.to_dict(), take=take.name)}},
                                              indent=1), encoding="utf-8")

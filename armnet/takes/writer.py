@@ -430,7 +430,8 @@ def _rows_from_values(values: dict[int, dict[int, np.ndarray]], track, codes, fi
 
 
 class RecordWindow:
-    """The records of the first ``seconds`` (None: all) on the records' own clock (``Record.arrival_s``), from the
+    """The records of the first ``seconds`` (None: all) on the records' own clock (``Record.arrival_s``: the host's
+    clock for a device on a serial port or pty, the device's for an in-process ``fastrak://`` one), from the
     first record given: a take of a fixed length however busy the host is (``armnet record --seconds``, the add-on's
     *Stop after*). ``done`` once a record past the end has been seen."""
 

@@ -165,7 +165,9 @@ def live_tick(context=None) -> bool:
         elif live.worker is not None and live.worker.error is not None:
             raise live.worker.error
         if STATE.recording is not None and STATE.recording.full:  # its Stop-after seconds are in
-            stop_recording()
+            path = stop_recording()
+            if path is not None:  # as the Stop operator: the take just recorded is the one to bake
+                context.scene.armnet.bake_take = str(path)
         now = time.monotonic()
         frame = dev.reader.latest_frame()
         stats = dev.reader.stats

@@ -364,9 +364,11 @@ def test_stop_after_ends_the_take_by_itself_on_the_records_clock(scene, sess, li
         sess.live_tick(bpy.context)
         tick_wait(sess)
     assert sess.STATE.recording is None, "the take did not end by itself"
+    assert s.bake_take == str(path)  # as after Stop: the take just recorded is the one Bake offers
     assert sess.STATE.device is not None and (sess.STATE.live is not None) == live
     take = open_take(path)
     assert take.complete and len(take) > 0
     arrival = take.rows["arrival_s"]
-    assert 0.0 < arrival[-1] - arrival[0] < 1.5
+    # the host's arrival clock (a pty): a busy machine may read a burst late, so only a loose lower bound
+    assert 0.5 < arrival[-1] - arrival[0] < 1.5
     assert np.all(np.diff(take.rows["seq"]) == 1)
