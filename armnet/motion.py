@@ -798,15 +798,24 @@ def wrist_pivot_motion(user: Measurements, side: str = "right", seed: int = 0, d
     drift = np.stack([np.sin(2 * np.pi * 0.125 * (k + 1) * t + rng.uniform(0, 2 * np.pi)) for k in range(3)], -1)
     centre = rest.wrist[side][0] - apply(hand0, offset) + forearm_drift_m * drift
     wrist = centre + apply(hand_rot, offset)
-    shift = wrist - rest.wrist[side][0]
     hand = {k: Poses(still(v.pos), still(v.rot)) for k, v in rest.hand.items()}
     hand[side] = Poses(wrist, hand_rot)
     elbow = {k: still(v) + (forearm_drift_m * drift if k == side else 0.0) for k, v in rest.elbow.items()}
     wrists = {k: still(v) for k, v in rest.wrist.items()}
     wrists[side] = wrist
     meta = {k: v for k, v in rest.meta.items() if k not in ("events", "scene")}
-    meta.update(task="wrist_pivot", side=side, pivot_centre_in_hand_m=(-offset).tolist(),
-                mean_wrist_shift_m=float(np.linalg.norm(shift, axis=1).mean()))
+    meta.update(task="wrist_pivot", side=side, pivot_centre_in_hand_m=(-offset).tolist())
     return BodyMotion(t, Poses(still(rest.torso.pos), still(rest.torso.rot)),
                       Poses(still(rest.head.pos), still(rest.head.rot)),
                       {k: still(v) for k, v in rest.shoulder.items()}, elbow, wrists, hand, meta)
+
+
+MOTIONS = TASKS + ("wrist_pivot",)  # what the emulated subject can do: the thesis's tasks and the wrist pivot
+
+
+def subject_motion(name: str, user: Measurements, seed: int = 0, duration_s: float | None = None) -> BodyMotion:
+    """The emulated subject doing ``name`` (one of :data:`MOTIONS`): a task (:func:`task_motion`) or the right
+    hand's wrist pivot (:func:`wrist_pivot_motion`, 8 s unless ``duration_s``)."""
+    if name == "wrist_pivot":
+        return wrist_pivot_motion(user, "right", seed=seed, duration_s=duration_s or 8.0)
+    return task_motion(name, user, seed=seed, duration_s=duration_s)

@@ -14,6 +14,11 @@ UPRIGHT_S = 1.0  # the sit-upright initialisation averages the take's first seco
 
 def load_calibration_file(path) -> Calibration:
     """A calibration JSON: the add-on's saved user file (``{"user", "calibration"}``) or a bare calibration."""
+    return load_user_file(path)[1]
+
+
+def load_user_file(path) -> tuple[str | None, Calibration]:
+    """(the user's name, or None for a bare calibration; the calibration) of :func:`load_calibration_file`'s JSON."""
     path = Path(path)
     try:
         obj = json.loads(path.read_text(encoding="utf-8"))
@@ -21,12 +26,14 @@ def load_calibration_file(path) -> Calibration:
         raise ValueError(f"{path}: no such calibration file") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"{path}: not a JSON calibration ({exc})") from None
+    user = None
     if isinstance(obj, dict) and isinstance(obj.get("calibration"), dict):
+        user = str(obj["user"]) if obj.get("user") is not None else None
         obj = obj["calibration"]
     if not isinstance(obj, dict):
         raise ValueError(f"{path}: expected a JSON object with a calibration")
     try:
-        return Calibration.from_dict(obj)
+        return user, Calibration.from_dict(obj)
     except (ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{path}: {exc}") from None
 

@@ -9,13 +9,12 @@ import numpy as np
 
 from armnet.fastrak.codec import Record
 from armnet.fastrak.sensor_poses import records_to_poses
+from armnet.motion import MOTIONS
+from armnet.motion import TASKS as TASKS  # re-exported: the thesis tasks a --motion may name
 from armnet.poses import Poses, SensorTrack
 
 #: the sensors a FASTRAK carries in live use, station -> body part (armnet.virtual_sensors.DEFAULT_STATIONS)
 LIVE_PARTS = ("torso", "head", "right_hand", "left_hand")
-TASKS = ("rand", "rot", "highrot")
-#: the emulated subject's calibration motions (armnet.wrist_pivot: the right forearm resting, the hand waving)
-CALIBRATION_MOTIONS = ("wrist_pivot",)
 
 
 def check_parts(parts) -> tuple[str, ...]:
@@ -41,7 +40,7 @@ def load_motion(spec: str | None, *, seed: int = 0, duration_s: float | None = N
     default, else its stations are picked by part. A task's station 1 reports the stylus held during each grasp
     (:func:`armnet.motion.stylus_held`, never in ``rand``)."""
     parts = check_parts(parts)
-    if spec is None or spec in TASKS + CALIBRATION_MOTIONS:
+    if spec is None or spec in MOTIONS:
         return _task_track(spec or "rand", seed, duration_s, parts)
     path = Path(spec)
     if path.suffix == ".bvh":
@@ -65,16 +64,15 @@ def load_motion(spec: str | None, *, seed: int = 0, duration_s: float | None = N
                            {i + 1: track.buttons[by_part[p]] for i, p in enumerate(parts)
                             if by_part[p] in track.buttons})
     raise ValueError(f"--motion {spec!r}: expected a .take directory, a .bvh file or one of "
-                     f"{', '.join(TASKS + CALIBRATION_MOTIONS)}")
+                     f"{', '.join(MOTIONS)}")
 
 
 def _task_track(task: str, seed: int, duration_s: float | None, parts=LIVE_PARTS) -> SensorTrack:
     from armnet.body import THESIS_USERS
-    from armnet.motion import stylus_held, task_motion, wrist_pivot_motion
+    from armnet.motion import stylus_held, subject_motion
     from armnet.virtual_sensors import sensor_track
 
-    motion = (wrist_pivot_motion(THESIS_USERS["B"], "right", seed=seed, duration_s=duration_s or 8.0)
-              if task == "wrist_pivot" else task_motion(task, THESIS_USERS["B"], seed=seed, duration_s=duration_s))
+    motion = subject_motion(task, THESIS_USERS["B"], seed=seed, duration_s=duration_s)
     track = sensor_track(motion, parts=parts, seed=seed, stations={i + 1: p for i, p in enumerate(parts)}).track
     # the subject holds the stylus switch (station 1, item 16) while carrying a cylinder, as in the add-on
     return SensorTrack(track.t, track.stations, {1: stylus_held(motion, track.t)})

@@ -27,13 +27,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from armnet.take_calibration import load_calibration_file
+    from armnet.take_calibration import load_user_file
     from armnet.takes import TakeError, open_take
     from armnet.wrist_pivot import fit_pivot, offset_from_pivot
 
     try:
         take = open_take(args.take)
-        cal = load_calibration_file(args.calibration) if args.calibration else take.calibration()
+        user, cal = load_user_file(args.calibration) if args.calibration else (None, take.calibration())
     except TakeError as exc:
         raise ValueError(str(exc)) from None
     # the station the take recorded the hand on (its own map), whatever the calibration file maps
@@ -56,11 +56,7 @@ def run(args) -> int:
     moved_cm = float(((new_o - old_o) ** 2).sum() ** 0.5 * 100)
     print(f"offset O (part axes, cm): {cm(new_o)}  (was {cm(old_o)}; moved {moved_cm:.2f} cm)")
     if args.out:
-        user = take.labels.user
-        if args.calibration:  # a saved-user file keeps its user's name
-            saved = json.loads(Path(args.calibration).read_text(encoding="utf-8"))
-            user = str(saved.get("user", user)) if isinstance(saved, dict) else user
-        Path(args.out).write_text(json.dumps({"user": user, "calibration": new.to_dict(),
+        Path(args.out).write_text(json.dumps({"user": user or take.labels.user, "calibration": new.to_dict(),
                                               "wrist_pivot": {args.part: dict(fit.to_dict(), take=take.name)}},
                                              indent=1), encoding="utf-8")
         print(f"wrote {args.out}")

@@ -89,7 +89,7 @@ def emulated_stations(s) -> dict[str, int]:
 def _start_emulator(s):
     from armnet.fastrak.emulator import Emulator
     from armnet.fastrak.faults import parse_faults
-    from armnet.motion import stylus_held, task_motion, wrist_pivot_motion
+    from armnet.motion import stylus_held, subject_motion
     from armnet.poses import SensorTrack
     from armnet.virtual_sensors import sensor_track
 
@@ -98,8 +98,7 @@ def _start_emulator(s):
         faults = parse_faults(s.emulator_faults)
     except ValueError as exc:
         raise SessionError(f"emulator faults: {exc}") from None
-    motion = (wrist_pivot_motion(user, "right", seed=int(s.emulator_seed)) if s.emulator_task == "wrist_pivot"
-              else task_motion(s.emulator_task, user, seed=int(s.emulator_seed)))
+    motion = subject_motion(s.emulator_task, user, seed=int(s.emulator_seed))
     cap = sensor_track(motion, parts=STATION_PARTS)
     # the station map decides what is on the wire: e.g. a training session's right upper arm on station 4,
     # emitted from the motion's ground truth with the same imperfections as the other sensors
